@@ -1,18 +1,31 @@
 #!/usr/bin/env bash
 # GPU work in stages that each fit one device call (10 minutes); results under $OUT.
 #   bash bench/gpu_session.sh check            # CUDA checks and the env benchmark (~4 min cold)
-#   MINUTES=8 bash bench/gpu_session.sh low    # low-level pretraining (gpu preset), resumable
-#   MINUTES=8 bash bench/gpu_session.sh high   # high level over runs/low (add PARTIAL=1)
+#   MINUTES=7 bash bench/gpu_session.sh low    # CUDA tests, update benchmark, low-level pretraining
+#   MINUTES=7 bash bench/gpu_session.sh dodge  # feudal (full, partial) and end-to-end side by side
+#   bash bench/gpu_session.sh compile          # the update benchmark with torch.compile (cold: minutes)
+# EXTRA="--device cpu ..." adds flags to every training run.
 set -uo pipefail
 STAGE=${1:-check}
 OUT=${OUT:-runs/gpu}
-MINUTES=${MINUTES:-8}
+MINUTES=${MINUTES:-7}
 mkdir -p "$OUT"
 export PYTHONUNBUFFERED=1
 # A source checkout that is not pip-installed (the GPU machines run from the tree, with the
 # wheels on PYTHONPATH) has no wdodge.kernels/mjcf/train: link them where the wheel puts them.
 python -c "import wdodge.kernels, wdodge.train" 2>/dev/null || for p in kernels mjcf train; do ln -sfn "$PWD/$p" "wdodge/$p"; done
-budget=(--run.max-minutes "$MINUTES" --run.no-progress --run.resume)
+budget=(--run.max-minutes "$MINUTES" --run.no-progress --run.resume --run.checkpoint-every 10)
+low=(--feudal.low-checkpoint runs/low/policy.pt)
+
+# train NAME SCRIPT ARGS...: one run in runs/NAME, its log and results copied to $OUT.
+train() {
+  local name=$1 script=$2
+  shift 2
+  # shellcheck disable=SC2086  # EXTRA: more flags, word-split (a CPU dry run of this script)
+  python -m "wdodge.train.$script" gpu --run.dir "runs/$name" "${budget[@]}" "$@" ${EXTRA:-} 2>&1 | grep -v "^Module " >"$OUT/$name.log"
+  for f in progress.csv summary.json return.png policy.pt; do [ -e "runs/$name/$f" ] && cp "runs/$name/$f" "$OUT/${name}_$f"; done
+}
+
 case "$STAGE" in
   check)
     nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
@@ -20,15 +33,23 @@ case "$STAGE" in
     python bench/bench_env.py --device cuda:0 --num-worlds 1024 8192 32768 131072 --seconds 1.5 --out "$OUT/bench.jsonl"
     ;;
   low)
-    python -m wdodge.train.pretrain_low gpu --run.dir runs/low "${budget[@]}" --run.checkpoint-every 2
+    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
+    python -m pytest -q -p no:cacheprovider tests/test_sac_graphed.py 2>&1 | tail -3
+    python bench/bench_update.py --device cuda --batch-sizes 256 8192 32768 --modes eager graph --out "$OUT/update.jsonl"
+    train low pretrain_low
     ;;
-  high)
-    python -m wdodge.train.train_high gpu --feudal.low-checkpoint runs/low/checkpoint.pt --run.dir runs/high \
-      ${PARTIAL:+--env.partial} "${budget[@]}" --run.checkpoint-every 1
+  dodge)
+    # Staggered starts: the first run compiles the dodge-ball kernels into the shared cache.
+    train high train_high "${low[@]}" &
+    sleep 15 && train high_partial train_high "${low[@]}" --env.partial &
+    sleep 30 && train e2e train_e2e &
+    wait
     ;;
-  *) echo "stage must be check, low or high, got $STAGE" >&2; exit 2 ;;
-esac 2>&1 | grep -v "^Module " | tee "$OUT/$STAGE.log"
-if [ "$STAGE" != check ]; then
-  for f in progress.csv summary.json return.png; do [ -e "runs/$STAGE/$f" ] && cp "runs/$STAGE/$f" "$OUT/${STAGE}_$f"; done
-fi
+  compile)
+    python bench/bench_update.py --device cuda --batch-sizes 8192 --modes eager compile graph compile+graph \
+      --out "$OUT/update.jsonl"
+    ;;
+  *) echo "stage must be check, low, dodge or compile, got $STAGE" >&2; exit 2 ;;
+esac 2>&1 | grep -v "^Module " | tee "$OUT/stage_$STAGE.log"
+tail -n 3 "$OUT"/*.log
 ls -la "$OUT"

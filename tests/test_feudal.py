@@ -51,6 +51,17 @@ def test_frozen_low_level_loads_weights_and_normaliser(tmp_path):
   assert low.action_size == 8
 
 
+def test_policy_file_drives_the_same_low_level(tmp_path):
+  agent = low_level_checkpoint(tmp_path / "low.pt")
+  ckpt.save_atomic({"agent": agent.policy_state_dict()}, tmp_path / "policy.pt")
+  assert "critic" not in ckpt.load(tmp_path / "policy.pt")["agent"]
+  assert (tmp_path / "policy.pt").stat().st_size < (tmp_path / "low.pt").stat().st_size / 2
+  full = FrozenLowLevel.from_checkpoint(tmp_path / "low.pt", "cpu")
+  slim = FrozenLowLevel.from_checkpoint(tmp_path / "policy.pt", "cpu")
+  s_o, goal = torch.randn(7, wdodge.SO_SIZE), subgoal(torch.randn(7, 2))
+  torch.testing.assert_close(slim(s_o, goal), full(s_o, goal), rtol=0, atol=0)
+
+
 def test_frozen_low_level_samples_when_asked(tmp_path):
   low_level_checkpoint(tmp_path / "low.pt", normalize=False)
   low = FrozenLowLevel.from_checkpoint(tmp_path / "low.pt", "cpu", deterministic=False)

@@ -26,7 +26,7 @@ def check_run_dir(run_dir, epochs: int) -> list[dict]:
   rows = logs.read_csv(run_dir / logs.CSV_NAME)
   assert [int(r["epoch"]) for r in rows] == list(range(epochs))
   assert all(float(r["episodes"]) == 4 for r in rows)  # one 30-step episode per world per epoch
-  for name in (common.CHECKPOINT, "return.png", "summary.json", "config.json"):
+  for name in (common.CHECKPOINT, common.POLICY, "return.png", "summary.json", "config.json"):
     assert (run_dir / name).stat().st_size > 0, name
   assert any((run_dir / "tb").iterdir())
   assert not list(run_dir.glob("*.tmp"))
@@ -49,7 +49,7 @@ def test_pretrain_low_end_to_end(low_run):
 
 def test_train_high_end_to_end_and_resumed(low_run, tmp_path, capsys):
   low_dir, _ = low_run
-  low = str(low_dir / common.CHECKPOINT)
+  low = str(low_dir / common.POLICY)
   feudal = ["--feudal.low-checkpoint", low, "--feudal.k", "4", "--env.respawn-period", "10"]
   train_high.main(tiny_args(tmp_path, epochs=1) + feudal)
   summary = train_high.main(tiny_args(tmp_path, epochs=2) + feudal + ["--run.resume"])

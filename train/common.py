@@ -17,13 +17,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule
+from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule, UpdateStep
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.agent import require
 from wdodge.sac.collect import BatchedEnv, Collector, FlatCollector
 from wdodge.train import logs
 
 CHECKPOINT = "checkpoint.pt"
+POLICY = "policy.pt"  # the actor and normaliser alone, written beside every checkpoint
 METRICS = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q")
 
 
@@ -62,8 +63,11 @@ class RunConfig:
 
 # The gpu presets skip the env's per-step action check (its one host sync): a policy's
 # tanh output is finite, and were it ever NaN the worlds would show up in bad_resets.
-# Large-batch learner for thousands of worlds on one GPU: 4 updates of 8,192 per 4,096-world step.
-GPU_SAC = SACConfig(batch_size=8192, buffer_size=4_194_304, utd_ratio=1 / 1024, learning_starts=4096 * 10)
+# Large-batch learner for thousands of worlds on one GPU: 8 updates of 8,192 per 4,096-world
+# step, each replayed as a CUDA graph.
+GPU_SAC = SACConfig(
+  batch_size=8192, buffer_size=4_194_304, utd_ratio=1 / 512, learning_starts=4096 * 10, cuda_graph=True
+)
 # One 1,000-step dodge-ball episode of each of 4,096 worlds per epoch.
 GPU_DODGE_RUN = RunConfig(epochs=100, samples_per_epoch=4096 * 1000, checkpoint_every=5)
 
@@ -136,6 +140,10 @@ class Learner:
   replay: ReplayBuffer
   collector: Collector
   num_worlds: int
+  update: UpdateStep = dataclasses.field(init=False)
+
+  def __post_init__(self):
+    self.update = UpdateStep(self.agent, self.replay)
 
 
 def save_checkpoint(path: Path, learner: Learner, counters: Counters, config: dict) -> None:
@@ -148,6 +156,7 @@ def save_checkpoint(path: Path, learner: Learner, counters: Counters, config: di
     "config": config,
   }
   ckpt.save_atomic(state, path)
+  ckpt.save_atomic({"agent": learner.agent.policy_state_dict(), "config": config}, path.with_name(POLICY))
 
 
 def load_checkpoint(path: Path, learner: Learner) -> tuple[Counters, bool]:
@@ -173,7 +182,7 @@ def run_epoch(learner: Learner, schedule: UpdateSchedule, counters: Counters, st
     learner.collector.step(random_actions=counters.env_samples < config.learning_starts)
     counters.env_samples += learner.num_worlds
     for _ in range(schedule.owed(counters.env_samples)):
-      metrics = agent.update(learner.replay.sample(config.batch_size))
+      metrics = learner.update()
       metric_sums += torch.stack([metrics[name] for name in METRICS])
       updates += 1
   counters.updates += updates

@@ -2,8 +2,8 @@
 
   python -m wdodge.train.pretrain_low paper --device cuda
   python -m wdodge.train.pretrain_low gpu --run.dir runs/low
-The checkpoint it writes (<run dir>/checkpoint.pt) is what train_high loads as its frozen
-low level.
+Beside the resumable checkpoint (<run dir>/checkpoint.pt) it writes <run dir>/policy.pt, the
+actor and normaliser alone: what train_high loads as its frozen low level.
 """
 
 import dataclasses
@@ -29,7 +29,7 @@ PRESETS = {
     Config(),
   ),
   "gpu": (
-    "Large batch: 4,096 worlds, batch 8,192, 4 updates per env step, 300 env steps per epoch.",
+    "Large batch: 4,096 worlds, batch 8,192, 8 CUDA-graphed updates per env step, 300 env steps per epoch.",
     Config(device="cuda", num_worlds=4096, env=wdodge.DirectionConfig(check_actions=False),
            sac=common.GPU_SAC, run=common.RunConfig(
       epochs=200, samples_per_epoch=4096 * 300, checkpoint_every=5)),

@@ -28,7 +28,7 @@ PRESETS = {
     Config(),
   ),
   "gpu": (
-    "Large batch: 4,096 worlds, batch 8,192, 4 updates per env step, 1,000 env steps per epoch.",
+    "Large batch: 4,096 worlds, batch 8,192, 8 CUDA-graphed updates per env step, 1,000 env steps per epoch.",
     Config(device="cuda", num_worlds=4096, env=wdodge.DodgeBallConfig(check_actions=False),
            sac=common.GPU_SAC, run=common.GPU_DODGE_RUN),
   ),

@@ -1,6 +1,6 @@
 """Train the feudal high level on DodgeBall-v0 over a frozen pretrained low level.
 
-  python -m wdodge.train.train_high paper --feudal.low-checkpoint runs/pretrain_low-seed0/checkpoint.pt
+  python -m wdodge.train.train_high paper --feudal.low-checkpoint runs/pretrain_low-seed0/policy.pt
   python -m wdodge.train.train_high paper --env.partial ...   # partially observed ball
 The high level's action (2-D, normalised to a unit direction g) is held for k env steps;
 see wdodge.feudal for how windows, rewards and episode ends are handled.
@@ -22,8 +22,8 @@ from wdodge.train import common
 class FeudalConfig:
   """How the high level drives the frozen low level."""
 
-  low_checkpoint: str = "runs/pretrain_low-seed0/checkpoint.pt"
-  """Checkpoint of a pretrain_low run: the frozen low level."""
+  low_checkpoint: str = "runs/pretrain_low-seed0/policy.pt"
+  """policy.pt (or checkpoint.pt) of a pretrain_low run: the frozen low level."""
   k: int = 10
   """Env steps each subgoal is held (0.5 s at the env's 0.05 s step; a ball flies ~50 steps)."""
   low_deterministic: bool = True
@@ -49,7 +49,7 @@ PRESETS = {
     Config(),
   ),
   "gpu": (
-    "Large batch: 4,096 worlds, batch 8,192, 4 updates per env step, 1,000 env steps per epoch.",
+    "Large batch: 4,096 worlds, batch 8,192, 8 CUDA-graphed updates per env step, 1,000 env steps per epoch.",
     Config(device="cuda", num_worlds=4096, env=wdodge.DodgeBallConfig(check_actions=False),
            sac=common.GPU_SAC, run=common.GPU_DODGE_RUN),
   ),

@@ -3,6 +3,7 @@
 from wdodge.sac.agent import SAC as SAC
 from wdodge.sac.agent import SACConfig as SACConfig
 from wdodge.sac.agent import UpdateSchedule as UpdateSchedule
+from wdodge.sac.graphed import UpdateStep as UpdateStep
 from wdodge.sac.networks import Actor as Actor
 from wdodge.sac.networks import TwinQ as TwinQ
 from wdodge.sac.normalizer import RunningNormalizer as RunningNormalizer

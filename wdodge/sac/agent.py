@@ -61,6 +61,9 @@ class SACConfig:
   """Normalise observations by running statistics (stored with checkpoints)."""
   compile: bool = False
   """torch.compile the loss computations of the update step."""
+  cuda_graph: bool = False
+  """Replay the update step (replay sample included) as a captured CUDA graph; CUDA only.
+  bench/RESULTS.md measures it against eager and torch.compile."""
 
   def __post_init__(self):
     sizes = self.hidden_sizes
@@ -102,6 +105,8 @@ class SAC:
     self.action_size = action_size
     self.config = config
     self.device = torch.device(device)
+    if config.cuda_graph and self.device.type != "cuda":
+      raise ValueError(f"sac.cuda_graph needs a CUDA device (cuda, cuda:N), got device {str(self.device)!r}")
     self.target_entropy = -float(action_size) if config.target_entropy is None else config.target_entropy
     self.actor = Actor(obs_size, action_size, config.hidden_sizes).to(self.device)
     self.critic = TwinQ(obs_size, action_size, config.hidden_sizes).to(self.device)
@@ -111,9 +116,12 @@ class SAC:
     self._actor_params = list(self.actor.parameters())
     self._critic_params = list(self.critic.parameters())
     fused = True if self.device.type == "cuda" else None  # one kernel per network step on the GPU
-    self.actor_opt = torch.optim.Adam(self._actor_params, lr=config.actor_lr, fused=fused)
-    self.critic_opt = torch.optim.Adam(self._critic_params, lr=config.critic_lr, fused=fused)
-    self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=config.alpha_lr)
+    # capturable keeps Adam's step count on the device, which a captured graph needs.
+    adam = dict(fused=fused, capturable=config.cuda_graph)
+    self.actor_opt = torch.optim.Adam(self._actor_params, lr=config.actor_lr, **adam)
+    self.critic_opt = torch.optim.Adam(self._critic_params, lr=config.critic_lr, **adam)
+    self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=config.alpha_lr, capturable=config.cuda_graph)
+    self.generation = 0  # bumped by load_state_dict: a captured update must be captured again
     self._critic_loss = torch.compile(self._critic_loss_eager) if config.compile else self._critic_loss_eager
     self._actor_loss = torch.compile(self._actor_loss_eager) if config.compile else self._actor_loss_eager
 
@@ -197,6 +205,11 @@ class SAC:
       "alpha_opt": self.alpha_opt.state_dict(),
     }
 
+  def policy_state_dict(self) -> dict:
+    """What acting needs (actor, normaliser, sizes, config): a small file for other learners."""
+    state = self.state_dict()
+    return {name: state[name] for name in ("obs_size", "action_size", "config", "actor", "obs_norm")}
+
   def load_state_dict(self, state: dict) -> None:
     if (state["obs_size"], state["action_size"]) != (self.obs_size, self.action_size):
       raise ValueError(
@@ -213,6 +226,7 @@ class SAC:
     self.actor_opt.load_state_dict(state["actor_opt"])
     self.critic_opt.load_state_dict(state["critic_opt"])
     self.alpha_opt.load_state_dict(state["alpha_opt"])
+    self.generation += 1
 
 
 class UpdateSchedule:

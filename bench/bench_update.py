@@ -1,0 +1,95 @@
+"""SAC gradient steps per second: eager, torch.compile, CUDA graph, and both.
+
+    python bench/bench_update.py --device cpu --batch-sizes 256
+    python bench/bench_update.py --device cuda --batch-sizes 256 2048 8192 32768 --out bench/results-update.jsonl
+
+One step is UpdateStep()'s: a replay sample of batch_size transitions plus the critic,
+actor and temperature steps and the target update, on the low level's sizes (obs 29,
+action 8) and a full buffer of random transitions. Warm-up (compilation, capture) is
+excluded; the rate is the median of three timed rounds.
+"""
+
+import dataclasses
+import json
+import pathlib
+import statistics
+import time
+
+import torch
+import tyro
+
+from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateStep
+
+MODES = {"eager": {}, "compile": {"compile": True}, "graph": {"cuda_graph": True},
+         "compile+graph": {"compile": True, "cuda_graph": True}}  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
+class BenchConfig:
+  device: str = "cuda"
+  """Torch device."""
+  batch_sizes: tuple[int, ...] = (256, 8192)
+  """Batch sizes to measure."""
+  modes: tuple[str, ...] = ("eager", "graph")
+  """Any of eager, compile, graph, compile+graph (the graph modes need CUDA)."""
+  hidden_sizes: tuple[int, ...] = (256, 256)
+  """Network widths."""
+  seconds: float = 2.0
+  """Wall time of each measurement, over all rounds."""
+  out: pathlib.Path | None = None
+  """Append the results as JSON lines to this file."""
+
+
+def sync(device: torch.device) -> None:
+  if device.type == "cuda":
+    torch.cuda.synchronize(device)
+
+
+def updates_per_second(step: UpdateStep, device: torch.device, seconds: float) -> float:
+  for _ in range(5):  # eager warm-up, capture, compilation
+    step()
+  sync(device)
+  start = time.perf_counter()
+  step()
+  sync(device)
+  calls = max(3, int(seconds / 3 / max(time.perf_counter() - start, 1e-6)))
+  rates = []
+  for _ in range(3):
+    start = time.perf_counter()
+    for _ in range(calls):
+      step()
+    sync(device)
+    rates.append(calls / (time.perf_counter() - start))
+  return statistics.median(rates)
+
+
+def measure(mode: str, batch_size: int, config: BenchConfig) -> dict:
+  device = torch.device(config.device)
+  sac = SACConfig(hidden_sizes=config.hidden_sizes, batch_size=batch_size, **MODES[mode])
+  agent = SAC(29, 8, sac, device)
+  replay = ReplayBuffer(max(batch_size, 100_000), 29, 8, device)
+  n = replay.capacity
+  replay.add(torch.randn(n, 29, device=device), torch.rand(n, 8, device=device) * 2 - 1,
+             torch.randn(n, device=device), torch.randn(n, 29, device=device), torch.ones(n, device=device))  # fmt: skip
+  start = time.perf_counter()
+  rate = updates_per_second(UpdateStep(agent, replay), device, config.seconds)
+  return {"mode": mode, "batch_size": batch_size, "updates_per_s": rate, "hidden_sizes": list(config.hidden_sizes),
+          "wall_s": time.perf_counter() - start, "device": torch.cuda.get_device_name(device)
+          if device.type == "cuda" else "cpu", "torch": torch.__version__}  # fmt: skip
+
+
+def main(config: BenchConfig) -> None:
+  unknown = set(config.modes) - set(MODES)
+  if unknown:
+    raise ValueError(f"modes must be among {sorted(MODES)}, got {sorted(unknown)}")
+  for batch_size in config.batch_sizes:
+    for mode in config.modes:
+      row = measure(mode, batch_size, config)
+      print(f"batch {batch_size:>6}  {mode:>13}: {row['updates_per_s']:8.1f} updates/s", flush=True)
+      if config.out is not None:
+        with open(config.out, "a") as f:
+          f.write(json.dumps(row) + "\n")
+
+
+if __name__ == "__main__":
+  main(tyro.cli(BenchConfig))
