@@ -22,8 +22,10 @@ train() {
   local name=$1 script=$2
   shift 2
   # shellcheck disable=SC2086  # EXTRA: more flags, word-split (a CPU dry run of this script)
-  python -m "wdodge.train.$script" gpu --run.dir "runs/$name" "${budget[@]}" "$@" ${EXTRA:-} 2>&1 | grep -v "^Module " >"$OUT/$name.log"
+  python -m "wdodge.train.$script" gpu --run.dir "runs/$name" "${budget[@]}" "$@" ${EXTRA:-} 2>&1 | grep -v "^Module " >>"$OUT/$name.log"
+  local rc=${PIPESTATUS[0]}
   for f in progress.csv summary.json return.png policy.pt; do [ -e "runs/$name/$f" ] && cp "runs/$name/$f" "$OUT/${name}_$f"; done
+  return "$rc"
 }
 
 case "$STAGE" in
@@ -36,7 +38,7 @@ case "$STAGE" in
     nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     python -m pytest -q -p no:cacheprovider tests/test_sac_graphed.py 2>&1 | tail -3
     python bench/bench_update.py --device cuda --batch-sizes 256 8192 32768 --modes eager graph --out "$OUT/update.jsonl"
-    train low pretrain_low
+    train low pretrain_low || train low pretrain_low --sac.no-cuda-graph
     ;;
   dodge)
     # Staggered starts: the first run compiles the dodge-ball kernels into the shared cache.
