@@ -49,9 +49,9 @@ PRESETS = {
     Config(),
   ),
   "gpu": (
-    "Large batch: 4,096 worlds, batch 8,192, 8 CUDA-graphed updates per env step, 1,000 env steps per epoch.",
+    "Large batch: 4,096 worlds, batch 8,192, 2 CUDA-graphed updates per env step, 1,000 env steps per epoch.",
     Config(device="cuda", num_worlds=4096, env=wdodge.DodgeBallConfig(check_actions=False),
-           sac=common.GPU_SAC, run=common.GPU_DODGE_RUN),
+           sac=common.GPU_DODGE_SAC, run=common.GPU_DODGE_RUN),
   ),
 }
 
