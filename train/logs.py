@@ -100,8 +100,13 @@ def summarize(rows: list[dict], last: int = 10) -> dict[str, float]:
       return float("nan")
     return sum(v * n for v, n in values) / episodes
 
+  wall = sum(float(r["wall_s"]) for r in rows)  # the epochs' own time: no checkpoint writes
+  last_row = rows[-1] if rows else {"env_samples": 0, "updates": 0}
   return {
     "epochs": len(rows),
+    "wall_s": wall,
+    "env_sps": float(last_row["env_samples"]) / wall if wall else float("nan"),
+    "ups": float(last_row["updates"]) / wall if wall else float("nan"),
     "last_epochs": len(tail),
     "episodes": episodes,
     "return": mean("return"),
@@ -117,7 +122,8 @@ def summary_line(summary: dict[str, float], dodge: bool) -> str:
   if dodge:
     dodged, balls, hits = summary["dodged"], summary["balls"], summary["hits"]
     line += f"; balls dodged per episode: {dodged:.2f} of {balls:.2f} (hits {hits:.2f})"
-  return line
+  rates = f"{summary['wall_s'] / 60:.1f} min, {summary['env_sps']:,.0f} env samples/s, {summary['ups']:.1f} updates/s"
+  return line + f"\n{summary['epochs']} epochs in {rates}"
 
 
 def progress_line(row: dict, epochs: int) -> str:
