@@ -10,8 +10,8 @@ import pytest
 import torch
 
 import wdodge
-from wdodge.feudal import FeudalCollector, FrozenLowLevel, subgoal
-from wdodge.sac import SAC, ReplayBuffer, SACConfig
+from wdodge.feudal import FeudalCollector, FeudalPolicy, FrozenLowLevel, subgoal
+from wdodge.sac import SAC, FrozenPolicy, ReplayBuffer, SACConfig
 from wdodge.sac import checkpoint as ckpt
 
 OBS_SIZE = wdodge.SO_SIZE + 6
@@ -60,6 +60,25 @@ def test_policy_file_drives_the_same_low_level(tmp_path):
   slim = FrozenLowLevel.from_checkpoint(tmp_path / "policy.pt", "cpu")
   s_o, goal = torch.randn(7, wdodge.SO_SIZE), subgoal(torch.randn(7, 2))
   torch.testing.assert_close(slim(s_o, goal), full(s_o, goal), rtol=0, atol=0)
+
+
+def test_feudal_policy_holds_each_subgoal_for_k_steps(tmp_path):
+  low_agent = low_level_checkpoint(tmp_path / "low.pt")
+  high_agent = SAC(OBS_SIZE, 2, SACConfig(hidden_sizes=(16,)), "cpu")
+  ckpt.save_atomic({"agent": high_agent.policy_state_dict()}, tmp_path / "high.pt")
+  high = FrozenPolicy.from_checkpoint(tmp_path / "high.pt", "cpu")
+  policy = FeudalPolicy(high, FrozenLowLevel.from_checkpoint(tmp_path / "low.pt", "cpu"), k=3)
+  goals = []
+  for t in range(7):
+    obs = torch.randn(4, OBS_SIZE)
+    motor = policy(obs)
+    if t % 3 == 0:
+      decided = subgoal(high_agent.act(obs, deterministic=True))
+    goals.append(policy.goal.clone())
+    expected = low_agent.act(torch.cat([obs[:, : wdodge.SO_SIZE], decided], dim=-1), deterministic=True)
+    torch.testing.assert_close(motor, expected)
+  assert torch.equal(goals[0], goals[2]) and not torch.equal(goals[2], goals[3])
+  assert torch.equal(goals[3], goals[5]) and not torch.equal(goals[5], goals[6])
 
 
 def test_frozen_low_level_samples_when_asked(tmp_path):

@@ -27,6 +27,23 @@ def test_gif_round_trip(tmp_path):
   np.testing.assert_allclose(back[:, 0, 0, 0], [0, 40, 80, 120, 160], atol=2)
 
 
+def test_policy_checkpoints_are_checked_against_the_task(tmp_path):
+  from wdodge.sac import SAC, SACConfig
+  from wdodge.sac import checkpoint as ckpt
+
+  env = wdodge.make("DodgeBall-v0", num_worlds=1, seed=0)
+  agent = SAC(env.obs_size, 8, SACConfig(hidden_sizes=(8,)), "cpu")
+  ckpt.save_atomic({"agent": agent.policy_state_dict()}, tmp_path / "e2e.pt")
+  e2e = render.make_policy(render.RenderConfig(checkpoint=tmp_path / "e2e.pt"), env)
+  obs = env.reset()
+  torch.testing.assert_close(e2e(obs), agent.act(obs, deterministic=True))
+  with pytest.raises(ValueError, match="checkpoint takes obs of size 33; Direction-v0 has 29"):
+    render.make_policy(render.RenderConfig(task="Direction-v0", checkpoint=tmp_path / "e2e.pt"),
+                       wdodge.make("Direction-v0", num_worlds=1, seed=0))  # fmt: skip
+  with pytest.raises(ValueError, match="high_checkpoint and low_checkpoint go together"):
+    render.make_policy(render.RenderConfig(high_checkpoint=tmp_path / "e2e.pt"), env)
+
+
 @pytest.mark.skipif(not os.environ.get("MUJOCO_GL"), reason="needs an OpenGL backend: set MUJOCO_GL (egl, osmesa)")
 def test_render_shows_the_ball_moving():
   env = wdodge.make("DodgeBall-v0", num_worlds=1, seed=0)

@@ -16,11 +16,10 @@ world reset for bad physics (info["nan_reset"]) are dropped.
 import os
 
 import torch
-from torch import nn
 
 from wdodge import SO_SIZE
-from wdodge.sac import SAC, Actor, ReplayBuffer, RunningNormalizer
-from wdodge.sac import checkpoint as ckpt
+from wdodge.sac import SAC, ReplayBuffer
+from wdodge.sac.policy import FrozenPolicy
 from wdodge.sac.collect import (
   BatchedEnv,
   EpisodeStats,
@@ -48,51 +47,43 @@ def subgoal(action: torch.Tensor) -> torch.Tensor:
   return torch.where(norm > MIN_ACTION_NORM, action / norm.clamp(min=MIN_ACTION_NORM), default)
 
 
-class FrozenLowLevel(nn.Module):
+class FrozenLowLevel(FrozenPolicy):
   """A pretrained low-level policy that never trains: eval mode, no gradients.
 
   Maps (s_o (B, 27), g (B, 2)) to motor commands (B, 8) through the saved observation
   normaliser; the mean action by default, a sample when deterministic is False.
   """
 
-  def __init__(self, actor: Actor, obs_norm: RunningNormalizer | None, deterministic: bool = True):
-    super().__init__()
-    self.actor = actor
-    self.obs_norm = obs_norm
-    self.deterministic = deterministic
-    self.requires_grad_(False)
-    self.eval()
-
   @classmethod
   def from_checkpoint(
     cls, path: str | os.PathLike, device: torch.device | str, deterministic: bool = True
   ) -> "FrozenLowLevel":
-    """Loads the actor (and normaliser) of a pretrain_low checkpoint onto device."""
-    agent_state = ckpt.load(path)["agent"]
-    obs_size, action_size = agent_state["obs_size"], agent_state["action_size"]
-    if obs_size != SO_SIZE + GOAL_SIZE:
-      raise ValueError(f"a low level takes obs of size {SO_SIZE + GOAL_SIZE} (s_o, g); {path} has {obs_size}")
-    actor = Actor(obs_size, action_size, tuple(agent_state["config"]["hidden_sizes"]))
-    actor.load_state_dict(agent_state["actor"])
-    obs_norm = None
-    if agent_state["obs_norm"] is not None:
-      obs_norm = RunningNormalizer(obs_size)
-      obs_norm.load_state_dict(agent_state["obs_norm"])
-    return cls(actor, obs_norm, deterministic).to(device)
+    """Loads the actor (and normaliser) of a pretrain_low policy.pt or checkpoint.pt onto device."""
+    low = super().from_checkpoint(path, device, deterministic)
+    if low.obs_size != SO_SIZE + GOAL_SIZE:
+      raise ValueError(f"a low level takes obs of size {SO_SIZE + GOAL_SIZE} (s_o, g); {path} has {low.obs_size}")
+    return low
 
-  @property
-  def action_size(self) -> int:
-    return self.actor.trunk[-1].out_features // 2
-
-  def train(self, mode: bool = True) -> "FrozenLowLevel":
-    return super().train(False)  # frozen: stays in eval mode whatever the caller asks
-
-  @torch.no_grad()
   def forward(self, s_o: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-    x = torch.cat([s_o, goal], dim=-1)
-    if self.obs_norm is not None:
-      x = self.obs_norm(x)
-    return self.actor.mode(x) if self.deterministic else self.actor.sample(x)[0]
+    return super().forward(torch.cat([s_o, goal], dim=-1))
+
+
+class FeudalPolicy:
+  """The trained hierarchy for rollouts: the high level's mean subgoal, held for k steps,
+  walked by the low level. Every world decides on the same steps (all start together)."""
+
+  def __init__(self, high: FrozenPolicy, low: FrozenLowLevel, k: int):
+    if high.action_size != GOAL_SIZE:
+      raise ValueError(f"the high level's action is the subgoal (size {GOAL_SIZE}), got {high.action_size}")
+    self.high, self.low, self.k = high, low, k
+    self.steps = 0
+    self.goal: torch.Tensor | None = None
+
+  def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+    if self.steps % self.k == 0:
+      self.goal = subgoal(self.high(obs))
+    self.steps += 1
+    return self.low(obs[:, :SO_SIZE], self.goal)
 
 
 class FeudalCollector:

@@ -67,9 +67,17 @@ class RenderConfig:
   task: Literal["DodgeBall-v0", "Direction-v0"] = "DodgeBall-v0"
   """Task to film."""
   policy: Literal["random", "still"] = "still"
-  """random: uniform actions; still: zero torques (ignored with low_checkpoint)."""
+  """random: uniform actions; still: zero torques (when no checkpoint is given)."""
+  checkpoint: pathlib.Path | None = None
+  """policy.pt of a flat SAC run on the task's obs: train_e2e (DodgeBall-v0), pretrain_low (Direction-v0)."""
+  high_checkpoint: pathlib.Path | None = None
+  """policy.pt of a train_high run: the feudal agent on DodgeBall-v0 (with low_checkpoint)."""
   low_checkpoint: pathlib.Path | None = None
-  """A pretrain_low checkpoint: Direction-v0 driven by that frozen low level."""
+  """policy.pt of the pretrain_low run the high level was trained over."""
+  k: int = 10
+  """Env steps each subgoal of the feudal agent is held (as in its training)."""
+  partial: bool = False
+  """DodgeBall-v0 with the partially observed ball (as the policy was trained)."""
   steps: int = 300
   """Env steps to film (20 frames per simulated second)."""
   out: pathlib.Path = pathlib.Path("runs/rollout.mp4")
@@ -80,22 +88,32 @@ class RenderConfig:
   """Env seed."""
 
 
+def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
+  from wdodge.feudal import FeudalPolicy, FrozenLowLevel  # noqa: PLC0415
+  from wdodge.sac.policy import FrozenPolicy  # noqa: PLC0415
+
+  if (config.high_checkpoint is None) != (config.low_checkpoint is None):
+    raise ValueError("high_checkpoint and low_checkpoint go together (the feudal agent)")
+  if config.high_checkpoint is not None:
+    if config.task != "DodgeBall-v0":
+      raise ValueError(f"the feudal agent plays DodgeBall-v0, got task {config.task!r}")
+    high = FrozenPolicy.from_checkpoint(config.high_checkpoint, env.device)
+    return FeudalPolicy(high, FrozenLowLevel.from_checkpoint(config.low_checkpoint, env.device), config.k)
+  if config.checkpoint is not None:
+    policy = FrozenPolicy.from_checkpoint(config.checkpoint, env.device)
+    if policy.obs_size != env.obs_size:
+      raise ValueError(f"checkpoint takes obs of size {policy.obs_size}; {config.task} has {env.obs_size}")
+    return policy
+  if config.policy == "random":
+    return lambda obs: torch.rand(1, env.action_size, device=env.device) * 2 - 1
+  return lambda obs: torch.zeros(1, env.action_size, device=env.device)
+
+
 def main():
   config = tyro.cli(RenderConfig)
-  env = make(config.task, num_worlds=1, device=config.device, seed=config.seed)
-  if config.low_checkpoint is not None:
-    from wdodge import SO_SIZE  # noqa: PLC0415
-    from wdodge.feudal import FrozenLowLevel  # noqa: PLC0415
-
-    if config.task != "Direction-v0":
-      raise ValueError(f"low_checkpoint drives Direction-v0, got task {config.task!r}")
-    low = FrozenLowLevel.from_checkpoint(config.low_checkpoint, env.device)
-    policy = lambda obs: low(obs[:, :SO_SIZE], obs[:, SO_SIZE:])  # noqa: E731
-  elif config.policy == "random":
-    policy = lambda obs: torch.rand(1, env.action_size, device=env.device) * 2 - 1  # noqa: E731
-  else:
-    policy = lambda obs: torch.zeros(1, env.action_size, device=env.device)  # noqa: E731
-  qpos = record_qpos(env, policy, config.steps)
+  task_config = {"partial": config.partial} if config.task == "DodgeBall-v0" else {}
+  env = make(config.task, num_worlds=1, device=config.device, seed=config.seed, **task_config)
+  qpos = record_qpos(env, make_policy(config, env), config.steps)
   path = save_video(render(env.mjm, qpos), config.out)
   print(f"wrote {path} ({len(qpos)} frames)")
 

@@ -7,5 +7,6 @@ from wdodge.sac.graphed import UpdateStep as UpdateStep
 from wdodge.sac.networks import Actor as Actor
 from wdodge.sac.networks import TwinQ as TwinQ
 from wdodge.sac.normalizer import RunningNormalizer as RunningNormalizer
+from wdodge.sac.policy import FrozenPolicy as FrozenPolicy
 from wdodge.sac.replay import Batch as Batch
 from wdodge.sac.replay import ReplayBuffer as ReplayBuffer

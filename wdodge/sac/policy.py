@@ -1,0 +1,53 @@
+"""A trained SAC actor (and its obs normaliser) loaded for acting only."""
+
+import os
+
+import torch
+from torch import nn
+
+from wdodge.sac import checkpoint as ckpt
+from wdodge.sac.networks import Actor
+from wdodge.sac.normalizer import RunningNormalizer
+
+
+class FrozenPolicy(nn.Module):
+  """Raw obs (B, obs_size) -> actions (B, action_size) in [-1, 1]; eval mode, no gradients.
+
+  The mean action by default, a sample when deterministic is False.
+  """
+
+  def __init__(self, actor: Actor, obs_norm: RunningNormalizer | None, deterministic: bool = True):
+    super().__init__()
+    self.actor = actor
+    self.obs_norm = obs_norm
+    self.deterministic = deterministic
+    self.requires_grad_(False)
+    self.eval()
+
+  @classmethod
+  def from_checkpoint(cls, path: str | os.PathLike, device: torch.device | str, deterministic: bool = True):
+    """Loads the actor (and normaliser) of a training run's policy.pt or checkpoint.pt."""
+    state = ckpt.load(path)["agent"]
+    actor = Actor(state["obs_size"], state["action_size"], tuple(state["config"]["hidden_sizes"]))
+    actor.load_state_dict(state["actor"])
+    obs_norm = None
+    if state["obs_norm"] is not None:
+      obs_norm = RunningNormalizer(state["obs_size"])
+      obs_norm.load_state_dict(state["obs_norm"])
+    return cls(actor, obs_norm, deterministic).to(device)
+
+  @property
+  def obs_size(self) -> int:
+    return self.actor.trunk[0].in_features
+
+  @property
+  def action_size(self) -> int:
+    return self.actor.trunk[-1].out_features // 2
+
+  def train(self, mode: bool = True) -> "FrozenPolicy":
+    return super().train(False)  # frozen: stays in eval mode whatever the caller asks
+
+  @torch.no_grad()
+  def forward(self, obs: torch.Tensor) -> torch.Tensor:
+    x = obs if self.obs_norm is None else self.obs_norm(obs)
+    return self.actor.mode(x) if self.deterministic else self.actor.sample(x)[0]
