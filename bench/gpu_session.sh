@@ -2,7 +2,7 @@
 # GPU work in stages that each fit one device call (10 minutes); results under $OUT.
 #   bash bench/gpu_session.sh check            # CUDA checks and the env benchmark (~4 min cold)
 #   MINUTES=7 bash bench/gpu_session.sh low    # CUDA tests, update benchmark, low-level pretraining
-#   MINUTES=7 bash bench/gpu_session.sh dodge  # feudal (k sweep, partial) and end-to-end side by side
+#   MINUTES=7 bash bench/gpu_session.sh dodge  # feudal (full, partial) and end-to-end side by side
 #   bash bench/gpu_session.sh compile          # the update benchmark with torch.compile (cold: minutes)
 # EXTRA="--device cpu ..." adds flags to every training run.
 set -uo pipefail
@@ -41,13 +41,15 @@ case "$STAGE" in
     train low pretrain_low || train low pretrain_low --sac.no-cuda-graph
     ;;
   dodge)
-    # Five runs share the GPU: k in {5, 10, 20} on the full obs, feudal against end-to-end
-    # on the partial obs. Staggered starts: the first compiles the kernels into the shared cache.
+    # Runs share the GPU: feudal on the full and the partial obs, end-to-end on the partial;
+    # K_SWEEP=1 adds k = 5 and 20. Staggered starts: the first compiles the kernels.
     train high_k10 train_high "${low[@]}" --feudal.k 10 &
-    sleep 10 && train high_k5 train_high "${low[@]}" --feudal.k 5 &
-    sleep 20 && train high_k20 train_high "${low[@]}" --feudal.k 20 &
-    sleep 30 && train high_partial train_high "${low[@]}" --env.partial &
-    sleep 40 && train e2e_partial train_e2e --env.partial &
+    sleep 10 && train high_partial train_high "${low[@]}" --env.partial &
+    sleep 20 && train e2e_partial train_e2e --env.partial &
+    if [ -n "${K_SWEEP:-}" ]; then
+      sleep 30 && train high_k5 train_high "${low[@]}" --feudal.k 5 &
+      sleep 40 && train high_k20 train_high "${low[@]}" --feudal.k 20 &
+    fi
     wait
     ;;
   compile)
