@@ -37,6 +37,7 @@ def _finish_step(
   # Params (per world):
   max_episode_steps: wp.array(dtype=int),
   healthy_z_range: wp.array(dtype=wp.vec2),
+  healthy_min_up: wp.array(dtype=float),
   terminate_when_unhealthy: wp.array(dtype=wp.bool),
   # Data in:
   qpos_in: wp.array2d(dtype=float),
@@ -80,7 +81,12 @@ def _finish_step(
 
   z = qpos_in[worldid, torso_z_adr]
   z_range = healthy_z_range[worldid]
-  unhealthy = not (z >= z_range[0] and z <= z_range[1])
+  # The free joint's quaternion (w, x, y, z) follows the torso position; the z component of
+  # the torso's up axis is 1 - 2 (x^2 + y^2): 1 upright, -1 upside down.
+  qx = qpos_in[worldid, torso_z_adr + 2]
+  qy = qpos_in[worldid, torso_z_adr + 3]
+  up = 1.0 - 2.0 * (qx * qx + qy * qy)
+  unhealthy = not (z >= z_range[0] and z <= z_range[1] and up >= healthy_min_up[worldid])
   terminated = not bad and terminate_when_unhealthy[worldid] and unhealthy
   # A bad world ends as truncated: its end says nothing about the policy's value.
   truncated = not terminated and (bad or step >= max_episode_steps[worldid])
@@ -105,6 +111,7 @@ def finish_step(
   nconmax: int,
   max_episode_steps: wp.array,
   healthy_z_range: wp.array,
+  healthy_min_up: wp.array,
   terminate_when_unhealthy: wp.array,
   qpos: wp.array,
   qvel: wp.array,
@@ -134,7 +141,7 @@ def finish_step(
     _finish_step,
     dim=qpos.shape[0],
     inputs=[
-      nq, nv, torso_z_adr, nconmax, max_episode_steps, healthy_z_range, terminate_when_unhealthy,
+      nq, nv, torso_z_adr, nconmax, max_episode_steps, healthy_z_range, healthy_min_up, terminate_when_unhealthy,
       qpos, qvel, naconmax, nacon, ncon,
     ],
     outputs=[

@@ -1,13 +1,16 @@
 """The direction task (low-level pretraining), measured through the env on Warp's CPU device."""
 
 import numpy as np
+import pytest
 import torch
 
 import wdodge
 
 
 def test_reward_is_velocity_along_goal_and_goal_resamples():
-  env = wdodge.make("Direction-v0", num_worlds=4, seed=1, healthy_reward=0.5, ctrl_cost_weight=0.1)
+  # Random actions flip an ant now and then: no termination, so every episode runs 300 steps.
+  config = dict(healthy_reward=0.5, ctrl_cost_weight=0.1, terminate_when_unhealthy=False)
+  env = wdodge.make("Direction-v0", num_worlds=4, seed=1, **config)
   obs = env.reset()
   generator = torch.Generator().manual_seed(0)
   goals = [obs[:, 27:29].clone()]
@@ -27,6 +30,19 @@ def test_reward_is_velocity_along_goal_and_goal_resamples():
     goals.append(obs[:, 27:29].clone())
     assert truncated.all() == (step == 300) and not terminated.any()
   assert (info["episode_length"] == 300).all()
+
+
+@pytest.mark.parametrize("min_up", [0.0, -1.0])
+def test_a_flipped_ant_ends_its_episode(min_up):
+  env = wdodge.make("Direction-v0", num_worlds=3, seed=0, healthy_min_up=min_up)
+  env.reset()
+  qpos = env.state["qpos"]
+  qpos[0, 3:7] = torch.tensor([0.0, 1.0, 0.0, 0.0])  # upside down: up axis (0, 0, -1)
+  qpos[1, 3:7] = torch.tensor([0.8660254, 0.5, 0.0, 0.0])  # tilted by 60 degrees: up axis z = 0.5
+  _, _, terminated, truncated, info = env.step(torch.zeros(3, env.action_size))
+  assert terminated.tolist() == [min_up == 0.0, False, False] and not truncated.any()
+  if min_up == 0.0:
+    assert info["episode_length"][0] == 1 and env.state["qpos"][0, 3] > 0.9  # reset upright
 
 
 def test_goal_directions_cover_the_circle():

@@ -49,6 +49,7 @@ def test_count_contacts_matches_reference(nacon, zeroed):
 def _step_inputs(nworld: int, seed: int) -> dict:
   r = np.random.default_rng(seed)
   qpos = r.uniform(-1.0, 1.0, (nworld, _NQ)).astype(np.float32)
+  _unit_quaternions(qpos)
   qvel = r.normal(size=(nworld, _NV)).astype(np.float32)
   z_range = np.stack([r.uniform(0.1, 0.4, nworld), r.uniform(0.8, 1.2, nworld)], axis=1).astype(np.float32)
   qpos[:, _TORSO_Z_ADR] = r.uniform(0.0, 1.4, nworld)
@@ -70,6 +71,9 @@ def _step_inputs(nworld: int, seed: int) -> dict:
   terminate[8:12] = True
   qpos[10, _TORSO_Z_ADR] = 5.0  # unhealthy at the limit: terminated, not truncated
   qpos[[11, 13], _TORSO_Z_ADR] = z_range[[11, 13]].mean(axis=1)
+  min_up = r.uniform(-1.0, 0.5, nworld).astype(np.float32)
+  min_up[[8, 9, 10, 11, 13]] = -3.0  # below any up value of the random quaternions: z alone decides
+  qpos[14, _TORSO_Z_ADR], min_up[14], terminate[14] = z_range[14].mean(), 0.9, True  # tilted only
   ncon = r.integers(0, _NCONMAX + 3, nworld).astype(np.int32)
   ncon[8:14] = 0  # never blamed for an overflow
   return {
@@ -77,6 +81,7 @@ def _step_inputs(nworld: int, seed: int) -> dict:
     "qvel": qvel,
     "max_episode_steps": max_steps,
     "healthy_z_range": z_range,
+    "healthy_min_up": min_up,
     "terminate_when_unhealthy": terminate,
     "ncon": ncon,
     "reward": r.normal(size=nworld).astype(np.float32),
@@ -101,11 +106,30 @@ def _finish(inputs: dict, naconmax: int, nacon: int, bool_fill: bool) -> dict:
   episode.finish_step(
     _NQ, _NV, _TORSO_Z_ADR, _NCONMAX,
     _i(inputs["max_episode_steps"]), wp.array(inputs["healthy_z_range"], dtype=wp.vec2, device=_DEVICE),
-    _b(inputs["terminate_when_unhealthy"]), _f(inputs["qpos"]), _f(inputs["qvel"]),
+    _f(inputs["healthy_min_up"]), _b(inputs["terminate_when_unhealthy"]), _f(inputs["qpos"]), _f(inputs["qvel"]),
     naconmax, _i([nacon]), _i(inputs["ncon"]),
     *arrays.values(),
   )  # fmt: skip
   return {name: array.numpy() for name, array in arrays.items()}
+
+
+def _up(qpos: np.ndarray) -> np.ndarray:
+  """z of the torso's up axis: the rotation matrix of quaternion qpos[3:7] times (0, 0, 1)."""
+  w, x, y, z = (qpos[:, _TORSO_Z_ADR + 1 + i].astype(np.float64) for i in range(4))
+  return (w * w - x * x - y * y + z * z) / (w * w + x * x + y * y + z * z)
+
+
+def _healthy(inputs: dict) -> np.ndarray:
+  z, z_range = inputs["qpos"][:, _TORSO_Z_ADR], inputs["healthy_z_range"]
+  with np.errstate(invalid="ignore"):
+    return (z >= z_range[:, 0]) & (z <= z_range[:, 1]) & (_up(inputs["qpos"]) >= inputs["healthy_min_up"])
+
+
+def _unit_quaternions(qpos: np.ndarray) -> None:
+  """Normalises the torso quaternions in place (MuJoCo keeps them unit); leaves NaN rows alone."""
+  quat = qpos[:, _TORSO_Z_ADR + 1 : _TORSO_Z_ADR + 5]
+  with np.errstate(invalid="ignore"):
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
 
 
 def _finish_reference(inputs: dict, naconmax: int, nacon: int) -> dict:
@@ -115,10 +139,7 @@ def _finish_reference(inputs: dict, naconmax: int, nacon: int) -> dict:
   reward = np.where(bad, np.float32(0.0), inputs["reward"])
   step = inputs["step_count"] + 1
   ret = inputs["episode_return"] + reward
-  z = inputs["qpos"][:, _TORSO_Z_ADR]
-  with np.errstate(invalid="ignore"):
-    healthy = (z >= inputs["healthy_z_range"][:, 0]) & (z <= inputs["healthy_z_range"][:, 1])
-  terminated = ~bad & inputs["terminate_when_unhealthy"] & ~healthy
+  terminated = ~bad & inputs["terminate_when_unhealthy"] & ~_healthy(inputs)
   truncated = ~terminated & (bad | (step >= inputs["max_episode_steps"]))
   done = terminated | truncated
   return {
@@ -145,9 +166,10 @@ def test_finish_step_matches_reference(nacon_over):
   ref = _finish_reference(inputs, naconmax, nacon)
 
   # Every case occurs: non-finite, terminated, truncated by time, unhealthy without termination.
-  healthy_z = inputs["healthy_z_range"]
-  z = inputs["qpos"][:, _TORSO_Z_ADR]
-  unhealthy = ~((z >= healthy_z[:, 0]) & (z <= healthy_z[:, 1]))
+  unhealthy = ~_healthy(inputs)
+  z, z_range = inputs["qpos"][:, _TORSO_Z_ADR], inputs["healthy_z_range"]
+  z_in_range = (z >= z_range[:, 0]) & (z <= z_range[:, 1])
+  assert ref["terminated"][14] and (ref["terminated"] & z_in_range).sum() >= 2  # ended by the tilt alone
   assert ref["bad"][:7].all() and ref["terminated"].any() and (ref["truncated"] & ~ref["bad"]).any()
   assert (unhealthy & ~inputs["terminate_when_unhealthy"] & ~ref["done"]).any() and (~ref["done"]).any()
   assert ref["terminated"][10] and not ref["truncated"][10] and ref["truncated"][11] and ref["truncated"][13]
@@ -165,11 +187,14 @@ def test_finish_step_without_ends():
   """No world ends: any_done stays 0, bad_resets and the final_* arrays are untouched."""
   nworld = 16
   r = np.random.default_rng(4)
+  qpos = r.uniform(-1.0, 1.0, (nworld, _NQ)).astype(np.float32)
+  _unit_quaternions(qpos)
   inputs = {
-    "qpos": r.uniform(-1.0, 1.0, (nworld, _NQ)).astype(np.float32),
+    "qpos": qpos,
     "qvel": r.normal(size=(nworld, _NV)).astype(np.float32),
     "max_episode_steps": np.full(nworld, 1000, np.int32),
     "healthy_z_range": np.tile(np.float32([-2.0, 2.0]), (nworld, 1)),
+    "healthy_min_up": np.full(nworld, -1.0, np.float32),
     "terminate_when_unhealthy": np.ones(nworld, bool),
     "ncon": np.full(nworld, _NCONMAX + 1, np.int32),
     "reward": r.normal(size=nworld).astype(np.float32),

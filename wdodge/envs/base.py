@@ -81,6 +81,7 @@ class BatchedEnv:
     self._params = {
       "max_episode_steps": per_world(c.max_episode_steps, n, int),
       "healthy_z_range": per_world(c.healthy_z_range, n, wp.vec2),
+      "healthy_min_up": per_world(c.healthy_min_up, n, float),
       "terminate_when_unhealthy": per_world(c.terminate_when_unhealthy, n, wp.bool),
       "reset_noise_scale": per_world(c.reset_noise_scale, n, float),
       **self._task_params(),
@@ -170,7 +171,7 @@ class BatchedEnv:
     p = self._params
     episode.finish_step(
       m.nq, m.nv, self._torso_qposadr + 2, self.config.nconmax,
-      p["max_episode_steps"], p["healthy_z_range"], p["terminate_when_unhealthy"],
+      p["max_episode_steps"], p["healthy_z_range"], p["healthy_min_up"], p["terminate_when_unhealthy"],
       d.qpos, d.qvel, d.naconmax, d.nacon, self._ncon,
       self._reward, self._step_count, self._episode_return,
       self._terminated, self._truncated, self._bad, self._done, self._any_done, self._bad_resets,

@@ -48,9 +48,14 @@ class SimConfig:
   reset_noise_scale: float = 0.1
   """Ant-v5's start noise: qpos0 + U(-s, s), qvel = s * N(0, 1)."""
   terminate_when_unhealthy: bool = False
-  """End an episode (terminated) when the torso height leaves healthy_z_range."""
+  """End an episode (terminated) when the torso is unhealthy: its height leaves
+  healthy_z_range or its up axis tilts below healthy_min_up."""
   healthy_z_range: tuple[float, float] = (0.2, 1.0)
   """Torso heights (m) counted as healthy."""
+  healthy_min_up: float = -1.0
+  """Lowest z component of the torso's up axis counted as healthy: 1 upright, 0 on its side,
+  -1 (any orientation, Ant-v5's rule) upside down. An ant on its back rests at z 0.27,
+  inside Ant-v5's height range."""
   cone: Literal["pyramidal", "elliptic"] = "pyramidal"
   """Friction cone. Pyramidal is Ant-v5's and the cheaper; elliptic does not depend on the
   contact's tangent frame, which mujoco-warp and MuJoCo C choose differently."""
@@ -68,6 +73,8 @@ class SimConfig:
     check_finite(self, "reset_noise_scale")
     check(self.reset_noise_scale >= 0.0, "reset_noise_scale", ">= 0", self.reset_noise_scale)
     check_range("healthy_z_range", self.healthy_z_range)
+    check_finite(self, "healthy_min_up")
+    check(-1.0 <= self.healthy_min_up <= 1.0, "healthy_min_up", "in [-1, 1]", self.healthy_min_up)
     check(self.cone in ("pyramidal", "elliptic"), "cone", "'pyramidal' or 'elliptic'", self.cone)
 
 
@@ -108,6 +115,12 @@ class DirectionConfig(SimConfig):
 
   max_episode_steps: int = 300
   """Env steps per episode (then truncated)."""
+  terminate_when_unhealthy: bool = True
+  """End the episode when the torso is unhealthy (see healthy_min_up): the walker learns to
+  stay upright instead of flipping over and rolling."""
+  healthy_min_up: float = 0.0
+  """Lowest z component of the torso's up axis counted as healthy: past its side, the ant
+  has flipped."""
   goal_period: int = 100
   """A new goal direction every this many env steps, the first at the episode's start."""
   progress_weight: float = 1.0
