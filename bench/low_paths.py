@@ -75,8 +75,8 @@ def main(config: PathsConfig) -> None:
       ax.plot(segment[:, 0], segment[:, 1], color=f"C{start // period}", lw=1)
       ax.arrow(*segment[0], *(0.5 * goals[start, world]), color=f"C{start // period}", width=0.02, alpha=0.5)
   ax.set(xlabel="x (m)", ylabel="y (m)", aspect="equal",
-         title=f"torso paths; arrows: goal per {period}-step segment\nalong goal {speeds['along_goal_m_s']:.2f} m/s, "
-               f"across {speeds['across_goal_m_s']:.2f} m/s, flipped {speeds['flipped_share']:.0%} of steps")  # fmt: skip
+         title=f"torso paths, arrows: goals ({period} steps each)\nalong {speeds['along_goal_m_s']:.2f} m/s, "
+               f"across {speeds['across_goal_m_s']:.2f} m/s, flipped {speeds['flipped_share']:.0%}")  # fmt: skip
   ax.grid(alpha=0.3)
   fig.tight_layout()
   config.out.parent.mkdir(parents=True, exist_ok=True)
