@@ -42,12 +42,12 @@ case "$STAGE" in
     ;;
   dodge)
     # Runs share the GPU: feudal on the full and the partial obs, end-to-end on the partial;
-    # K_SWEEP=1 adds k = 5 and 20. Staggered starts: the first compiles the kernels.
-    train high_k10 train_high "${low[@]}" --feudal.k 10 &
+    # K_SWEEP=1 adds k = 10 and 20. Staggered starts: the first compiles the kernels.
+    train high_k5 train_high "${low[@]}" --feudal.k 5 &
     sleep 10 && train high_partial train_high "${low[@]}" --env.partial &
     sleep 20 && train e2e_partial train_e2e --env.partial &
     if [ -n "${K_SWEEP:-}" ]; then
-      sleep 30 && train high_k5 train_high "${low[@]}" --feudal.k 5 &
+      sleep 30 && train high_k10 train_high "${low[@]}" --feudal.k 10 &
       sleep 40 && train high_k20 train_high "${low[@]}" --feudal.k 20 &
     fi
     wait

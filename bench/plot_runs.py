@@ -35,6 +35,8 @@ def main(config: PlotConfig) -> None:
     label, sep, path = spec.partition("=")
     if not sep:
       raise ValueError(f"runs must be LABEL=PATH pairs, got {spec!r}")
+    if not pathlib.Path(path).is_file():
+      raise ValueError(f"runs: no progress.csv at {path!r} (from {spec!r})")
     rows = logs.read_csv(pathlib.Path(path))
     if rows and config.metric not in rows[0]:
       raise ValueError(f"metric must be a column of {path} ({', '.join(rows[0])}), got {config.metric!r}")

@@ -69,8 +69,8 @@ GPU_SAC = SACConfig(
   batch_size=8192, buffer_size=4_194_304, utd_ratio=1 / 512, learning_starts=4096 * 10, cuda_graph=True
 )
 # The dodge-ball learners (feudal high level, end-to-end) take 2 updates per 4,096-world step:
-# a high-level transition spans k env steps, so this is already 40 high-level samples
-# trained on per transition at k = 10.
+# a high-level transition spans k env steps, so this is already 20 high-level samples
+# trained on per transition at k = 5.
 GPU_DODGE_SAC = dataclasses.replace(GPU_SAC, utd_ratio=1 / 2048)
 # One 1,000-step dodge-ball episode of each of 4,096 worlds per epoch.
 GPU_DODGE_RUN = RunConfig(epochs=100, samples_per_epoch=4096 * 1000, checkpoint_every=5)

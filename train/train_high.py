@@ -24,8 +24,9 @@ class FeudalConfig:
 
   low_checkpoint: str = "runs/pretrain_low-seed0/policy.pt"
   """policy.pt (or checkpoint.pt) of a pretrain_low run: the frozen low level."""
-  k: int = 10
-  """Env steps each subgoal is held (0.5 s at the env's 0.05 s step; a ball flies ~50 steps)."""
+  k: int = 5
+  """Env steps each subgoal is held (0.25 s at the env's 0.05 s step; a ball flies ~50 steps).
+  Of 5, 10 and 20, 5 dodged best (bench/RESULTS.md)."""
   low_deterministic: bool = True
   """Drive the low level with its mean action (False: sample from it)."""
 

@@ -74,8 +74,8 @@ class RenderConfig:
   """policy.pt of a train_high run: the feudal agent on DodgeBall-v0 (with low_checkpoint)."""
   low_checkpoint: pathlib.Path | None = None
   """policy.pt of the pretrain_low run the high level was trained over."""
-  k: int = 10
-  """Env steps each subgoal of the feudal agent is held (as in its training)."""
+  k: int = 5
+  """Env steps each subgoal of the feudal agent is held: as in its training (train_high's default is 5)."""
   partial: bool = False
   """DodgeBall-v0 with the partially observed ball (as the policy was trained)."""
   steps: int = 300
