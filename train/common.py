@@ -25,7 +25,7 @@ from wdodge.train import logs
 
 CHECKPOINT = "checkpoint.pt"
 POLICY = "policy.pt"  # the actor and normaliser alone, written beside every checkpoint
-METRICS = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q")
+METRICS = logs.TRAIN_SCALARS  # the update's metrics, averaged per epoch and logged
 
 
 @dataclasses.dataclass(frozen=True)

@@ -13,7 +13,7 @@ CSV_FIELDS = (
   "nan_resets", "critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q", "env_sps", "ups", "wall_s",
 )  # fmt: skip
 EPISODE_SCALARS = ("return", "length", "hits", "dodged", "episodes", "nan_resets")
-TRAIN_SCALARS = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q")
+TRAIN_SCALARS = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q")  # SAC.update's metrics
 
 
 class EpochLog:
