@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # GPU work in stages that each fit one device call (10 minutes); results under $OUT.
-#   bash bench/gpu_session.sh check            # CUDA checks and the env benchmark (~4 min cold)
-#   MINUTES=7 bash bench/gpu_session.sh low    # CUDA tests, update benchmark, low-level pretraining
+#   bash bench/gpu_session.sh check            # CUDA checks, CUDA tests, env and update benchmarks
+#   MINUTES=7 bash bench/gpu_session.sh low    # low-level pretraining
 #   MINUTES=7 bash bench/gpu_session.sh dodge  # feudal (full, partial) and end-to-end side by side
 #   bash bench/gpu_session.sh compile          # the update benchmark with torch.compile (cold: minutes)
 # EXTRA="--device cpu ..." adds flags to every training run.
@@ -15,7 +15,7 @@ export PYTHONUNBUFFERED=1
 # wheels on PYTHONPATH) has no wdodge.kernels/mjcf/train: link them where the wheel puts them.
 python -c "import wdodge.kernels, wdodge.train" 2>/dev/null || for p in kernels mjcf train; do ln -sfn "$PWD/$p" "wdodge/$p"; done
 budget=(--run.max-minutes "$MINUTES" --run.no-progress --run.resume --run.checkpoint-every 10)
-low=(--feudal.low-checkpoint runs/low/policy.pt)
+SHIPPED_LOW=bench/training-cpu
 
 # train NAME SCRIPT ARGS...: one run in runs/NAME, its log and results copied to $OUT.
 train() {
@@ -33,14 +33,21 @@ case "$STAGE" in
     nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     python bench/gpu_check.py --out "$OUT/gpu_check.json"
     python bench/bench_env.py --device cuda:0 --num-worlds 1024 8192 32768 131072 --seconds 1.5 --out "$OUT/bench.jsonl"
+    python -m pytest -q -p no:cacheprovider tests/test_sac_graphed.py 2>&1 | tail -3
+    python bench/bench_update.py --device cuda --batch-sizes 256 8192 32768 --modes eager graph --out "$OUT/update.jsonl"
     ;;
   low)
     nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
-    python -m pytest -q -p no:cacheprovider tests/test_sac_graphed.py 2>&1 | tail -3
-    python bench/bench_update.py --device cuda --batch-sizes 256 8192 32768 --modes eager graph --out "$OUT/update.jsonl"
     train low pretrain_low || train low pretrain_low --sac.no-cuda-graph
     ;;
   dodge)
+    # The low level: runs/low's (stage low) where its return beats the shipped CPU-trained one's.
+    low=$SHIPPED_LOW/low_policy.pt
+    if [ -e runs/low/policy.pt ] && python -c "import json, sys
+ret = [json.load(open(p))['return'] for p in sys.argv[1:]]
+sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary.json "$SHIPPED_LOW/low_summary.json"; then low=runs/low/policy.pt; fi
+    echo "low level: $low"
+    low=(--feudal.low-checkpoint "$low")
     # Runs share the GPU: feudal on the full and the partial obs, end-to-end on the partial;
     # K_SWEEP=1 adds k = 10 and 20. Staggered starts: the first compiles the kernels.
     train high_k5 train_high "${low[@]}" --feudal.k 5 &
@@ -59,4 +66,6 @@ case "$STAGE" in
   *) echo "stage must be check, low, dodge or compile, got $STAGE" >&2; exit 2 ;;
 esac 2>&1 | grep -v "^Module " | tee "$OUT/stage_$STAGE.log"
 tail -n 3 "$OUT"/*.log
-ls -la "$OUT"
+# A device call brings back at most 8 files: the logs and results travel as one archive.
+tar -czf "/tmp/$STAGE.tgz" -C "$OUT" --exclude "stage_$STAGE.log" . && find "$OUT" -mindepth 1 ! -name "stage_$STAGE.log" -delete \
+  && mv "/tmp/$STAGE.tgz" "$OUT/" && tar -tzvf "$OUT/$STAGE.tgz"
