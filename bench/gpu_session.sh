@@ -41,9 +41,9 @@ case "$STAGE" in
     train low pretrain_low || train low pretrain_low --sac.no-cuda-graph
     ;;
   dodge)
-    # The low level: runs/low's (stage low) where its return beats the shipped CPU-trained one's.
-    low=$SHIPPED_LOW/low_policy.pt
-    if [ -e runs/low/policy.pt ] && python -c "import json, sys
+    # The low level: $LOW, else runs/low's (stage low) where its return beats the shipped one's.
+    low=${LOW:-$SHIPPED_LOW/low_policy.pt}
+    if [ -z "${LOW:-}" ] && [ -e runs/low/policy.pt ] && python -c "import json, sys
 ret = [json.load(open(p))['return'] for p in sys.argv[1:]]
 sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary.json "$SHIPPED_LOW/low_summary.json"; then low=runs/low/policy.pt; fi
     echo "low level: $low"
