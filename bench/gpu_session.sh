@@ -3,6 +3,7 @@
 #   bash bench/gpu_session.sh check            # CUDA checks, CUDA tests, env and update benchmarks
 #   MINUTES=7 bash bench/gpu_session.sh low    # low-level pretraining
 #   MINUTES=7 bash bench/gpu_session.sh dodge  # feudal (full, partial) and end-to-end side by side
+#   RUNS=high_k5 LOW=runs/low/policy.pt ...   # some of the dodge runs; another low level
 #   bash bench/gpu_session.sh compile          # the update benchmark with torch.compile (cold: minutes)
 # EXTRA="--device cpu ..." adds flags to every training run.
 set -uo pipefail
@@ -49,14 +50,20 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     echo "low level: $low"
     low=(--feudal.low-checkpoint "$low")
     # Runs share the GPU: feudal on the full and the partial obs, end-to-end on the partial;
-    # K_SWEEP=1 adds k = 10 and 20. Staggered starts: the first compiles the kernels.
-    train high_k5 train_high "${low[@]}" --feudal.k 5 &
-    sleep 10 && train high_partial train_high "${low[@]}" --env.partial &
-    sleep 20 && train e2e_partial train_e2e --env.partial &
-    if [ -n "${K_SWEEP:-}" ]; then
-      sleep 30 && train high_k10 train_high "${low[@]}" --feudal.k 10 &
-      sleep 40 && train high_k20 train_high "${low[@]}" --feudal.k 20 &
-    fi
+    # K_SWEEP=1 adds k = 10 and 20; RUNS="high_k5" (say) picks some. Staggered starts: the
+    # first compiles the kernels.
+    runs=${RUNS:-high_k5 high_partial e2e_partial${K_SWEEP:+ high_k10 high_k20}}
+    declare -A args=(
+      [high_k5]="train_high --feudal.k 5" [high_partial]="train_high --feudal.k 5 --env.partial"
+      [e2e_partial]="train_e2e --env.partial" [high_k10]="train_high --feudal.k 10" [high_k20]="train_high --feudal.k 20"
+    )
+    delay=0
+    for name in $runs; do
+      read -ra run_args <<<"${args[$name]:?unknown run $name}"
+      [[ ${run_args[0]} == train_high ]] && run_args+=("${low[@]}")
+      (sleep "$delay" && train "$name" "${run_args[@]}") &
+      delay=$((delay + 10))
+    done
     wait
     ;;
   compile)
