@@ -39,10 +39,10 @@ def up_z(qpos: torch.Tensor) -> torch.Tensor:
   return 1.0 - 2.0 * (qpos[:, 4] ** 2 + qpos[:, 5] ** 2)
 
 
-def record(config: PathsConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-  """Torso xy (T + 1, N, 2), the goal of each step (T, N, 2) and the torso's up-axis z
-  (T + 1, N), T one step short of the episode: the last step resets the worlds
-  (same-step autoreset)."""
+def record(config: PathsConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+  """Torso xy (T + 1, N, 2), the goal of each step (T, N, 2), the torso's up-axis z
+  (T + 1, N) and the env step in seconds, T one step short of the episode: the last step
+  resets the worlds (same-step autoreset)."""
   # No termination: a flipped ant stays in the record (and in flipped_share) instead of resetting.
   env = wdodge.make("Direction-v0", config.num_worlds, seed=config.seed, terminate_when_unhealthy=False)
   low = FrozenLowLevel.from_checkpoint(config.checkpoint, env.device)
@@ -53,12 +53,12 @@ def record(config: PathsConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     obs, *_ = env.step(low(obs[:, : wdodge.SO_SIZE], obs[:, wdodge.SO_SIZE :]))
     xy.append(env.state["qpos"][:, :2].clone())
     up.append(up_z(env.state["qpos"]))
-  return torch.stack(xy).numpy(), torch.stack(goals).numpy(), torch.stack(up).numpy()
+  dt = env.config.frame_skip * env.mjm.opt.timestep
+  return torch.stack(xy).numpy(), torch.stack(goals).numpy(), torch.stack(up).numpy(), dt
 
 
 def main(config: PathsConfig) -> None:
-  xy, goals, up = record(config)
-  dt = 0.05  # env step: frame_skip 5 x dt 0.01
+  xy, goals, up, dt = record(config)
   velocity = np.diff(xy, axis=0) / dt
   along = (velocity * goals).sum(-1)
   across = np.abs(velocity[..., 0] * goals[..., 1] - velocity[..., 1] * goals[..., 0])
