@@ -192,14 +192,10 @@ class SAC:
   def state_dict(self) -> dict:
     """Everything needed to continue training, plus the sizes that rebuild the networks."""
     return {
-      "obs_size": self.obs_size,
-      "action_size": self.action_size,
-      "config": dataclasses.asdict(self.config),
-      "actor": self.actor.state_dict(),
+      **self.policy_state_dict(),
       "critic": self.critic.state_dict(),
       "critic_target": self.critic_target.state_dict(),
       "log_alpha": self.log_alpha.detach().clone(),
-      "obs_norm": None if self.obs_norm is None else self.obs_norm.state_dict(),
       "actor_opt": self.actor_opt.state_dict(),
       "critic_opt": self.critic_opt.state_dict(),
       "alpha_opt": self.alpha_opt.state_dict(),
@@ -207,8 +203,13 @@ class SAC:
 
   def policy_state_dict(self) -> dict:
     """What acting needs (actor, normaliser, sizes, config): a small file for other learners."""
-    state = self.state_dict()
-    return {name: state[name] for name in ("obs_size", "action_size", "config", "actor", "obs_norm")}
+    return {
+      "obs_size": self.obs_size,
+      "action_size": self.action_size,
+      "config": dataclasses.asdict(self.config),
+      "actor": self.actor.state_dict(),
+      "obs_norm": None if self.obs_norm is None else self.obs_norm.state_dict(),
+    }
 
   def load_state_dict(self, state: dict) -> None:
     if (state["obs_size"], state["action_size"]) != (self.obs_size, self.action_size):
