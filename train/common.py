@@ -19,7 +19,7 @@ import torch
 
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule, UpdateStep
 from wdodge.sac import checkpoint as ckpt
-from wdodge.sac.agent import require
+from wdodge.checks import check
 from wdodge.sac.collect import BatchedEnv, Collector, FlatCollector
 from wdodge.train import logs
 
@@ -52,13 +52,13 @@ class RunConfig:
   torch's spinning OpenMP workers stall it and are stalled by it), torch's default otherwise."""
 
   def __post_init__(self):
-    require(self.epochs >= 1, "epochs", "an int >= 1", self.epochs)
-    require(self.samples_per_epoch >= 1, "samples_per_epoch", "an int >= 1", self.samples_per_epoch)
-    require(self.checkpoint_every >= 1, "checkpoint_every", "an int >= 1", self.checkpoint_every)
+    check(self.epochs >= 1, "epochs", "an int >= 1", self.epochs)
+    check(self.samples_per_epoch >= 1, "samples_per_epoch", "an int >= 1", self.samples_per_epoch)
+    check(self.checkpoint_every >= 1, "checkpoint_every", "an int >= 1", self.checkpoint_every)
     threads = self.torch_threads
-    require(threads is None or threads >= 1, "torch_threads", "an int >= 1 or None", threads)
+    check(threads is None or threads >= 1, "torch_threads", "an int >= 1 or None", threads)
     minutes = self.max_minutes
-    require(minutes is None or (math.isfinite(minutes) and minutes > 0), "max_minutes", "a float > 0 or None", minutes)
+    check(minutes is None or (math.isfinite(minutes) and minutes > 0), "max_minutes", "a float > 0 or None", minutes)
 
 
 # The gpu presets skip the env's per-step action check (its one host sync): a policy's
@@ -88,8 +88,8 @@ def setup_torch(seed: int, device: str, run: RunConfig) -> None:
 
 
 def check_common(num_worlds: int, device: str, buffer_size: int) -> None:
-  require(isinstance(num_worlds, int) and num_worlds >= 1, "num_worlds", "an int >= 1", num_worlds)
-  require(buffer_size >= num_worlds, "sac.buffer_size", f">= num_worlds ({num_worlds})", buffer_size)
+  check(isinstance(num_worlds, int) and num_worlds >= 1, "num_worlds", "an int >= 1", num_worlds)
+  check(buffer_size >= num_worlds, "sac.buffer_size", f">= num_worlds ({num_worlds})", buffer_size)
   try:
     torch.device(device)
   except RuntimeError:

@@ -14,7 +14,7 @@ import tyro
 import wdodge
 from wdodge.feudal import GOAL_SIZE, FeudalCollector, FrozenLowLevel
 from wdodge.sac import SAC, ReplayBuffer
-from wdodge.sac.agent import require
+from wdodge.checks import check
 from wdodge.train import common
 
 
@@ -31,7 +31,7 @@ class FeudalConfig:
   """Drive the low level with its mean action (False: sample from it)."""
 
   def __post_init__(self):
-    require(isinstance(self.k, int) and self.k >= 1, "k", "an int >= 1", self.k)
+    check(isinstance(self.k, int) and self.k >= 1, "k", "an int >= 1", self.k)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -15,7 +15,8 @@ import numpy as np
 import torch
 import warp as wp
 
-from wdodge.envs.config import SimConfig, check
+from wdodge.checks import check
+from wdodge.envs.config import SimConfig
 from wdodge.kernels import action as action_kernels
 from wdodge.kernels import episode, observe, rng
 

@@ -13,16 +13,11 @@ import math
 import torch
 from torch import nn
 
+from wdodge.checks import check
 from wdodge.sac import losses
 from wdodge.sac.networks import Actor, TwinQ
 from wdodge.sac.normalizer import RunningNormalizer
 from wdodge.sac.replay import Batch
-
-
-def require(ok: bool, name: str, accepted: str, value: object) -> None:
-  """Raises ValueError naming the field, its accepted range and the value given."""
-  if not ok:
-    raise ValueError(f"{name} must be {accepted}, got {value!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,18 +62,18 @@ class SACConfig:
 
   def __post_init__(self):
     sizes = self.hidden_sizes
-    require(len(sizes) >= 1 and all(int(h) == h and h >= 1 for h in sizes), "hidden_sizes",
+    check(len(sizes) >= 1 and all(int(h) == h and h >= 1 for h in sizes), "hidden_sizes",
             "a non-empty tuple of ints >= 1", sizes)  # fmt: skip
     for name in ("actor_lr", "critic_lr", "alpha_lr", "utd_ratio", "init_alpha"):
       value = getattr(self, name)
-      require(math.isfinite(value) and value > 0, name, "a finite float > 0", value)
-    require(0.0 <= self.discount <= 1.0, "discount", "in [0, 1]", self.discount)
-    require(0.0 < self.tau <= 1.0, "tau", "in (0, 1]", self.tau)
-    require(self.batch_size >= 1, "batch_size", "an int >= 1", self.batch_size)
-    require(self.buffer_size >= 1, "buffer_size", "an int >= 1", self.buffer_size)
-    require(self.learning_starts >= 0, "learning_starts", "an int >= 0", self.learning_starts)
+      check(math.isfinite(value) and value > 0, name, "a finite float > 0", value)
+    check(0.0 <= self.discount <= 1.0, "discount", "in [0, 1]", self.discount)
+    check(0.0 < self.tau <= 1.0, "tau", "in (0, 1]", self.tau)
+    check(self.batch_size >= 1, "batch_size", "an int >= 1", self.batch_size)
+    check(self.buffer_size >= 1, "buffer_size", "an int >= 1", self.buffer_size)
+    check(self.learning_starts >= 0, "learning_starts", "an int >= 0", self.learning_starts)
     entropy = self.target_entropy
-    require(entropy is None or math.isfinite(entropy), "target_entropy", "a finite float or None", entropy)
+    check(entropy is None or math.isfinite(entropy), "target_entropy", "a finite float or None", entropy)
 
 
 def _apply_gradients(optimizer: torch.optim.Optimizer, loss: torch.Tensor, params: list[nn.Parameter]) -> None:
