@@ -248,6 +248,14 @@ def train(
   return summary
 
 
+def train_dodge(learner: Learner, config, script: str, agent: str) -> dict[str, float]:
+  """`train` for a DodgeBall-v0 script's Config: run directory and plot title from its obs and agent."""
+  partial = config.env.partial
+  directory = run_dir(config.run, f"{script}-partial" if partial else script, config.seed)
+  title = f"DodgeBall-v0 ({'partial' if partial else 'full'} obs), {agent}"
+  return train(learner, config.run, directory, config.seed, dataclasses.asdict(config), title, dodge=True)
+
+
 def flat_learner(env: BatchedEnv, sac_config: SACConfig) -> Learner:
   """SAC straight on the env's obs and actions (the low level, the end-to-end baseline)."""
   agent = SAC(env.obs_size, env.action_size, sac_config, env.device)

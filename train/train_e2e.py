@@ -39,11 +39,7 @@ def run(config: Config) -> dict[str, float]:
   """Trains, writes the run directory and returns the summary of the last epochs."""
   common.setup_torch(config.seed, config.device, config.run)
   env = wdodge.make("DodgeBall-v0", config.num_worlds, config.device, config.seed, **dataclasses.asdict(config.env))
-  learner = common.flat_learner(env, config.sac)
-  name = "train_e2e-partial" if config.env.partial else "train_e2e"
-  title = f"DodgeBall-v0 ({'partial' if config.env.partial else 'full'} obs), end-to-end"
-  directory = common.run_dir(config.run, name, config.seed)
-  return common.train(learner, config.run, directory, config.seed, dataclasses.asdict(config), title, dodge=True)
+  return common.train_dodge(common.flat_learner(env, config.sac), config, "train_e2e", "end-to-end")
 
 
 def main(args: Sequence[str] | None = None) -> dict[str, float]:

@@ -69,11 +69,7 @@ def feudal_learner(config: Config) -> common.Learner:
 def run(config: Config) -> dict[str, float]:
   """Trains, writes the run directory and returns the summary of the last epochs."""
   common.setup_torch(config.seed, config.device, config.run)
-  learner = feudal_learner(config)
-  name = "train_high-partial" if config.env.partial else "train_high"
-  title = f"DodgeBall-v0 ({'partial' if config.env.partial else 'full'} obs), feudal, k={config.feudal.k}"
-  directory = common.run_dir(config.run, name, config.seed)
-  return common.train(learner, config.run, directory, config.seed, dataclasses.asdict(config), title, dodge=True)
+  return common.train_dodge(feudal_learner(config), config, "train_high", f"feudal, k={config.feudal.k}")
 
 
 def main(args: Sequence[str] | None = None) -> dict[str, float]:
