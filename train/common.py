@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from wdodge.checks import check, check_counts
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule, UpdateStep
 from wdodge.sac import checkpoint as ckpt
-from wdodge.checks import check
 from wdodge.sac.collect import BatchedEnv, Collector, FlatCollector
 from wdodge.train import logs
 
@@ -52,9 +52,7 @@ class RunConfig:
   torch's spinning OpenMP workers stall it and are stalled by it), torch's default otherwise."""
 
   def __post_init__(self):
-    check(self.epochs >= 1, "epochs", "an int >= 1", self.epochs)
-    check(self.samples_per_epoch >= 1, "samples_per_epoch", "an int >= 1", self.samples_per_epoch)
-    check(self.checkpoint_every >= 1, "checkpoint_every", "an int >= 1", self.checkpoint_every)
+    check_counts(self, "epochs", "samples_per_epoch", "checkpoint_every")
     threads = self.torch_threads
     check(threads is None or threads >= 1, "torch_threads", "an int >= 1 or None", threads)
     minutes = self.max_minutes

@@ -12,9 +12,9 @@ from collections.abc import Sequence
 import tyro
 
 import wdodge
+from wdodge.checks import check_counts
 from wdodge.feudal import GOAL_SIZE, FeudalCollector, FrozenLowLevel
 from wdodge.sac import SAC, ReplayBuffer
-from wdodge.checks import check
 from wdodge.train import common
 
 
@@ -31,7 +31,7 @@ class FeudalConfig:
   """Drive the low level with its mean action (False: sample from it)."""
 
   def __post_init__(self):
-    check(isinstance(self.k, int) and self.k >= 1, "k", "an int >= 1", self.k)
+    check_counts(self, "k")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -13,7 +13,7 @@ import math
 import torch
 from torch import nn
 
-from wdodge.checks import check
+from wdodge.checks import check, check_counts
 from wdodge.sac import losses
 from wdodge.sac.networks import Actor, TwinQ
 from wdodge.sac.normalizer import RunningNormalizer
@@ -69,8 +69,7 @@ class SACConfig:
       check(math.isfinite(value) and value > 0, name, "a finite float > 0", value)
     check(0.0 <= self.discount <= 1.0, "discount", "in [0, 1]", self.discount)
     check(0.0 < self.tau <= 1.0, "tau", "in (0, 1]", self.tau)
-    check(self.batch_size >= 1, "batch_size", "an int >= 1", self.batch_size)
-    check(self.buffer_size >= 1, "buffer_size", "an int >= 1", self.buffer_size)
+    check_counts(self, "batch_size", "buffer_size")
     check(self.learning_starts >= 0, "learning_starts", "an int >= 0", self.learning_starts)
     entropy = self.target_entropy
     check(entropy is None or math.isfinite(entropy), "target_entropy", "a finite float or None", entropy)
