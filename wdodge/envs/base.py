@@ -48,6 +48,8 @@ class BatchedEnv:
     max_episode_steps: env steps per episode.
     params: per-world task parameters, name -> torch view (N,) or (N, 2); write into
       them to randomise a task per world; the captured graph reads them every step.
+    step_count: view (N,) int32 of the env steps taken in each world's current episode
+      (0 right after a reset); read-only for callers.
   """
 
   obs_size: int
@@ -109,6 +111,7 @@ class BatchedEnv:
     t = wp.to_torch
     self.params = {name: t(array) for name, array in self._params.items()}
     self._action_t = t(self._action)
+    self.step_count = t(self._step_count)
     self._obs_t = [t(o) for o in self._obs]
     self._reward_t = t(self._reward)
     self._terminated_t = t(self._terminated)
