@@ -1,4 +1,4 @@
-"""Actions into ``d.ctrl``, clamped to the actuators' control range."""
+"""Actions into ``d.ctrl``, clamped to the actuators' control range; non-finite ones flagged."""
 
 import warp as wp
 
@@ -13,12 +13,22 @@ def _apply_action(
   action_in: wp.array2d(dtype=float),
   # Data out:
   ctrl_out: wp.array2d(dtype=float),
+  # Out:
+  bad_action_out: wp.array(dtype=wp.bool),
 ):
   worldid, actid = wp.tid()
+  a = action_in[worldid, actid]
+  if not wp.isfinite(a):
+    # clamp(NaN) is a bound, which would pass for a real command: zero it and flag the world.
+    bad_action_out[worldid] = True
+    a = 0.0
   ctrlrange = actuator_ctrlrange[worldid % actuator_ctrlrange.shape[0], actid]
-  ctrl_out[worldid, actid] = wp.clamp(action_in[worldid, actid], ctrlrange[0], ctrlrange[1])
+  ctrl_out[worldid, actid] = wp.clamp(a, ctrlrange[0], ctrlrange[1])
 
 
-def apply_action(actuator_ctrlrange: wp.array, action: wp.array, ctrl: wp.array):
-  """ctrl = clamp(action, ctrlrange) for every world and actuator."""
-  wp.launch(_apply_action, dim=ctrl.shape, inputs=[actuator_ctrlrange, action], outputs=[ctrl], device=ctrl.device)
+def apply_action(actuator_ctrlrange: wp.array, action: wp.array, ctrl: wp.array, bad_action: wp.array):
+  """ctrl = clamp(action, ctrlrange) for every world and actuator; a non-finite action
+  entry becomes 0 and sets ``bad_action`` of its world (zero it first)."""
+  wp.launch(
+    _apply_action, dim=ctrl.shape, inputs=[actuator_ctrlrange, action], outputs=[ctrl, bad_action], device=ctrl.device
+  )

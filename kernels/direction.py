@@ -19,7 +19,8 @@ def _sample_goals(
   goal_out: wp.array(dtype=wp.vec2),
 ):
   worldid = wp.tid()
-  if step_count_in[worldid] % goal_period[worldid] != 0:
+  period = goal_period[worldid]
+  if period <= 0 or step_count_in[worldid] % period != 0:  # a raw write of 0 must not divide by zero
     return
   rng = rng_inout[worldid]
   angle = wp.randf(rng) * 2.0 * wp.pi

@@ -5,25 +5,40 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 
+# Indices of fault_counts: why a world was reset as bad.
+FAULT_NAN_PHYSICS, FAULT_OVERFLOW, FAULT_BAD_ACTION = 0, 1, 2
+NUM_FAULTS = 3
+
+
 @wp.kernel
-def _count_contacts(
+def _check_overflow(
   # Data in:
   naconmax_in: int,
+  njmax_in: int,
   nacon_in: wp.array(dtype=int),
-  contact_worldid_in: wp.array(dtype=int),
+  ncollision_in: wp.array(dtype=int),
+  nefc_in: wp.array(dtype=int),
   # Out:
-  ncon_out: wp.array(dtype=int),
+  overflow_out: wp.array(dtype=wp.bool),
 ):
-  conid = wp.tid()
-  if conid >= wp.min(nacon_in[0], naconmax_in):
-    return
-  wp.atomic_add(ncon_out, contact_worldid_in[conid], 1)
+  worldid = wp.tid()
+  # The contact and collision-pair buffers are shared by all worlds and fill in no set
+  # order: once either overflows, any world may have lost contacts, so every world is
+  # flagged. Constraint rows are per world: only the world past njmax lost rows.
+  shared = nacon_in[0] > naconmax_in or ncollision_in[0] > naconmax_in
+  if shared or nefc_in[worldid] > njmax_in:
+    overflow_out[worldid] = True
 
 
-def count_contacts(naconmax: int, nacon: wp.array, contact_worldid: wp.array, ncon: wp.array):
-  """Adds each world's number of contacts in the buffer to ``ncon`` (zero it first)."""
+def check_overflow(naconmax: int, njmax: int, nacon: wp.array, ncollision: wp.array, nefc: wp.array, overflow):
+  """Sets ``overflow`` (N,) where this physics step dropped contacts or constraint rows;
+  run after every substep (zero ``overflow`` once per env step)."""
   wp.launch(
-    _count_contacts, dim=naconmax, inputs=[naconmax, nacon, contact_worldid], outputs=[ncon], device=ncon.device
+    _check_overflow,
+    dim=overflow.shape[0],
+    inputs=[naconmax, njmax, nacon, ncollision, nefc],
+    outputs=[overflow],
+    device=overflow.device,
   )
 
 
@@ -33,7 +48,6 @@ def _finish_step(
   nq: int,
   nv: int,
   torso_z_adr: int,
-  nconmax: int,
   # Params (per world):
   max_episode_steps: wp.array(dtype=int),
   healthy_z_range: wp.array(dtype=wp.vec2),
@@ -42,9 +56,8 @@ def _finish_step(
   # Data in:
   qpos_in: wp.array2d(dtype=float),
   qvel_in: wp.array2d(dtype=float),
-  naconmax_in: int,
-  nacon_in: wp.array(dtype=int),
-  ncon_in: wp.array(dtype=int),
+  overflow_in: wp.array(dtype=wp.bool),
+  bad_action_in: wp.array(dtype=wp.bool),
   # In/out:
   reward_inout: wp.array(dtype=float),
   step_count_inout: wp.array(dtype=int),
@@ -52,25 +65,28 @@ def _finish_step(
   # Out:
   terminated_out: wp.array(dtype=wp.bool),
   truncated_out: wp.array(dtype=wp.bool),
+  nan_physics_out: wp.array(dtype=wp.bool),
   bad_out: wp.array(dtype=wp.bool),
   done_out: wp.array(dtype=wp.bool),
   any_done_out: wp.array(dtype=int),
   bad_resets_out: wp.array(dtype=int),
+  fault_counts_out: wp.array(dtype=int),
   final_return_out: wp.array(dtype=float),
   final_length_out: wp.array(dtype=int),
 ):
   worldid = wp.tid()
 
-  finite = bool(True)
+  # A non-finite reward (a NaN per-world weight, say) is caught with the physics state.
+  finite = wp.isfinite(reward_inout[worldid])
   for i in range(nq):
     if not wp.isfinite(qpos_in[worldid, i]):
       finite = False
   for i in range(nv):
     if not wp.isfinite(qvel_in[worldid, i]):
       finite = False
-  # The buffer is shared: on overflow, blame the worlds that used their whole share.
-  overflow = nacon_in[0] > naconmax_in and ncon_in[worldid] >= nconmax
-  bad = not finite or overflow
+  overflow = overflow_in[worldid]
+  bad_action = bad_action_in[worldid]
+  bad = not finite or overflow or bad_action
 
   if bad:
     reward_inout[worldid] = 0.0
@@ -94,6 +110,7 @@ def _finish_step(
 
   terminated_out[worldid] = terminated
   truncated_out[worldid] = truncated
+  nan_physics_out[worldid] = not finite
   bad_out[worldid] = bad
   done_out[worldid] = done
   if done:
@@ -102,54 +119,62 @@ def _finish_step(
     final_length_out[worldid] = step
   if bad:
     wp.atomic_add(bad_resets_out, 0, 1)
+  if not finite:
+    wp.atomic_add(fault_counts_out, FAULT_NAN_PHYSICS, 1)
+  if overflow:
+    wp.atomic_add(fault_counts_out, FAULT_OVERFLOW, 1)
+  if bad_action:
+    wp.atomic_add(fault_counts_out, FAULT_BAD_ACTION, 1)
 
 
 def finish_step(
   nq: int,
   nv: int,
   torso_z_adr: int,
-  nconmax: int,
   max_episode_steps: wp.array,
   healthy_z_range: wp.array,
   healthy_min_up: wp.array,
   terminate_when_unhealthy: wp.array,
   qpos: wp.array,
   qvel: wp.array,
-  naconmax: int,
-  nacon: wp.array,
-  ncon: wp.array,
+  overflow: wp.array,
+  bad_action: wp.array,
   reward: wp.array,
   step_count: wp.array,
   episode_return: wp.array,
   terminated: wp.array,
   truncated: wp.array,
+  nan_physics: wp.array,
   bad: wp.array,
   done: wp.array,
   any_done: wp.array,
   bad_resets: wp.array,
+  fault_counts: wp.array,
   final_return: wp.array,
   final_length: wp.array,
 ):
   """Advances the episode counters and decides which worlds end this step.
 
-  A world is bad when its qpos or qvel is not finite, or when the shared contact buffer
-  overflowed and it holds ``nconmax`` contacts or more: its reward is zeroed, it ends as
-  truncated and ``bad_resets[0]`` counts it. ``any_done[0]`` is set to 1 if any world
-  ends (zero it first); ``final_return`` and ``final_length`` are written where done.
+  A world is bad when its qpos, qvel or reward is not finite (``nan_physics``), when its
+  physics dropped contacts or constraint rows (``overflow``) or when its action was not
+  finite (``bad_action``): its reward is zeroed, it ends as truncated, ``bad_resets[0]``
+  counts it and ``fault_counts`` (NUM_FAULTS,) counts each of its faults. ``any_done[0]``
+  is set to 1 if any world ends (zero it first); ``final_return`` and ``final_length`` are
+  written where done.
   """
   wp.launch(
     _finish_step,
     dim=qpos.shape[0],
     inputs=[
-      nq, nv, torso_z_adr, nconmax, max_episode_steps, healthy_z_range, healthy_min_up, terminate_when_unhealthy,
-      qpos, qvel, naconmax, nacon, ncon,
+      nq, nv, torso_z_adr, max_episode_steps, healthy_z_range, healthy_min_up, terminate_when_unhealthy,
+      qpos, qvel, overflow, bad_action,
     ],
     outputs=[
-      reward, step_count, episode_return, terminated, truncated, bad, done, any_done, bad_resets,
-      final_return, final_length,
+      reward, step_count, episode_return, terminated, truncated, nan_physics, bad, done, any_done, bad_resets,
+      fault_counts, final_return, final_length,
     ],
     device=qpos.device,
-  )
+  )  # fmt: skip
 
 
 @wp.kernel

@@ -29,7 +29,8 @@ def _respawn_ball(
 ):
   worldid = wp.tid()
   step = step_count_in[worldid]
-  if step % respawn_period[worldid] != 0:
+  period = respawn_period[worldid]
+  if period <= 0 or step % period != 0:  # a raw write of 0 must not divide by zero
     return
 
   rng = rng_inout[worldid]

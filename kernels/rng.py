@@ -17,5 +17,8 @@ def _seed_worlds(
 
 
 def seed_worlds(rng: wp.array, seed: int):
-  """Starts world w's stream at offset w of ``seed``, so a seed reproduces a whole batch."""
-  wp.launch(_seed_worlds, dim=rng.shape[0], inputs=[int(seed)], outputs=[rng], device=rng.device)
+  """Starts world w's stream at offset w of ``seed`` (in [0, 2**32)), so a seed reproduces a
+  whole batch. Seeds past 2**31 pass as their int32 bit pattern: every uint32 seed is its own."""
+  seed = int(seed)
+  wp.launch(_seed_worlds, dim=rng.shape[0], inputs=[seed - 2**32 if seed >= 2**31 else seed], outputs=[rng],
+            device=rng.device)  # fmt: skip

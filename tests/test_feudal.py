@@ -128,12 +128,12 @@ class ScriptedEnv:
     reward = 10.0 * torch.arange(3.0) + self.t
     terminated = torch.tensor([False, self.t == 2, False])
     truncated = torch.tensor([False, False, self.t == 4])
-    nan_reset = torch.tensor([self.t == 5, False, False])
+    bad_reset = torch.tensor([self.t == 5, False, False])
     final_obs = self._obs()
-    done = terminated | truncated | nan_reset
+    done = terminated | truncated | bad_reset
     self.episode_step[done] = 0
-    info = {"final_obs": final_obs, "nan_reset": nan_reset, "episode_return": reward, "episode_length": final_obs[:, 1]}
-    return self._obs(), reward, terminated, truncated | nan_reset, info
+    info = {"final_obs": final_obs, "bad_reset": bad_reset, "episode_return": reward, "episode_length": final_obs[:, 1]}
+    return self._obs(), reward, terminated, truncated | bad_reset, info
 
 
 @pytest.fixture

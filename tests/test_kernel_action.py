@@ -1,4 +1,4 @@
-"""Tests for kernels/action.py: actions clamped into per-actuator control ranges."""
+"""Tests for kernels/action.py: actions clamped into per-actuator control ranges, non-finite ones flagged."""
 
 import numpy as np
 import pytest
@@ -30,14 +30,20 @@ def test_apply_action_matches_reference(per_world):
   act[3] = np.nextafter(rows[3, :, 1], np.float32(np.inf))
   act[4] = np.nextafter(rows[4, :, 0], np.float32(np.inf))
   act[5, :4], act[5, 4:] = np.inf, -np.inf
+  act[6, 2] = np.nan
 
   ctrl = wp.array(np.full((nworld, _NU), np.nan, dtype=np.float32), dtype=float, device=_DEVICE)
+  prior = np.zeros(nworld, bool)
+  prior[7] = True  # set by the caller's earlier launch: kept
+  bad = wp.array(prior, dtype=wp.bool, device=_DEVICE)
   action.apply_action(
-    wp.array(ctrlrange, dtype=wp.vec2, device=_DEVICE), wp.array(act, dtype=float, device=_DEVICE), ctrl
+    wp.array(ctrlrange, dtype=wp.vec2, device=_DEVICE), wp.array(act, dtype=float, device=_DEVICE), ctrl, bad
   )
-  expected = np.clip(act, rows[..., 0], rows[..., 1])
+  finite = np.isfinite(act)
+  expected = np.clip(np.where(finite, act, 0.0), rows[..., 0], rows[..., 1])
   assert (expected != act).any() and (expected == act).any()
   np.testing.assert_array_equal(ctrl.numpy(), expected)
+  np.testing.assert_array_equal(bad.numpy(), prior | ~finite.all(axis=1))
 
 
 def test_per_world_ranges_are_not_shared():
@@ -48,7 +54,9 @@ def test_per_world_ranges_are_not_shared():
   act = np.full((nworld, _NU), -100.0, dtype=np.float32)
   act[::2] = 100.0
   ctrl = wp.array(np.full((nworld, _NU), np.nan, dtype=np.float32), dtype=float, device=_DEVICE)
+  bad = wp.zeros(nworld, dtype=wp.bool, device=_DEVICE)
   action.apply_action(
-    wp.array(ctrlrange, dtype=wp.vec2, device=_DEVICE), wp.array(act, dtype=float, device=_DEVICE), ctrl
+    wp.array(ctrlrange, dtype=wp.vec2, device=_DEVICE), wp.array(act, dtype=float, device=_DEVICE), ctrl, bad
   )
   np.testing.assert_array_equal(ctrl.numpy(), np.where(act > 0.0, lo + 0.5, lo))
+  assert not bad.numpy().any()

@@ -1,4 +1,4 @@
-"""Tests for kernels/episode.py: contact counts, the end-of-step bookkeeping, episode starts."""
+"""Tests for kernels/episode.py: overflow flags, the end-of-step bookkeeping, episode starts."""
 
 import numpy as np
 import pytest
@@ -11,8 +11,8 @@ _SENTINEL = -12345
 _NQ, _NV = 22, 20  # the dodge-ball layout
 _ANT_NQ, _ANT_NV = 15, 14
 _TORSO_Z_ADR = 2
-_NCONMAX = 8
 _BAD_RESETS0 = 5
+_FAULTS0 = np.array([3, 1, 4], np.int32)
 
 
 def _i(x) -> wp.array:
@@ -27,20 +27,23 @@ def _b(x) -> wp.array:
   return wp.array(x, dtype=wp.bool, device=_DEVICE)
 
 
-# ---- count_contacts ------------------------------------------------------------------------
+# ---- check_overflow ------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("nacon", [60, 100, 130])  # fewer than naconmax, all, overflowing
-@pytest.mark.parametrize("zeroed", [True, False], ids=["zeroed", "accumulate"])
-def test_count_contacts_matches_reference(nacon, zeroed):
-  nworld, naconmax = 13, 100
-  r = np.random.default_rng(nacon)
-  worldid = r.integers(0, nworld, naconmax).astype(np.int32)
-  ncon0 = np.zeros(nworld, np.int32) if zeroed else r.integers(0, 50, nworld).astype(np.int32)
-  ncon = _i(ncon0)
-  episode.count_contacts(naconmax, _i([nacon]), _i(worldid), ncon)
-  expected = ncon0 + np.bincount(worldid[: min(nacon, naconmax)], minlength=nworld)
-  np.testing.assert_array_equal(ncon.numpy(), expected)
+@pytest.mark.parametrize("shared", ["none", "contacts", "pairs"])
+def test_check_overflow_matches_reference(shared):
+  nworld, naconmax, njmax = 17, 40, 12
+  r = np.random.default_rng(len(shared))
+  nacon = naconmax + (1 if shared == "contacts" else -r.integers(0, 5))
+  ncollision = naconmax + (3 if shared == "pairs" else -r.integers(0, 5))
+  nefc = r.integers(0, 2 * njmax, nworld).astype(np.int32)
+  nefc[:2] = njmax, njmax + 1  # on the limit: fits; one past it: overflows
+  prior = r.random(nworld) < 0.2  # flags of an earlier substep are kept
+  overflow = _b(prior)
+  episode.check_overflow(naconmax, njmax, _i([nacon]), _i([ncollision]), _i(nefc), overflow)
+  expected = prior | (nefc > njmax) | (shared != "none")
+  np.testing.assert_array_equal(overflow.numpy(), expected)
+  assert shared != "none" or (expected != prior).any()
 
 
 # ---- finish_step ---------------------------------------------------------------------------
@@ -67,6 +70,8 @@ def _step_inputs(nworld: int, seed: int) -> dict:
   step[8:10] = 0
   step[10:13] = max_steps[10:13] - 1  # reach the limit this step
   step[13] = max_steps[13] + 3  # already past it
+  reward = r.normal(size=nworld).astype(np.float32)
+  reward[18], reward[19] = np.nan, -np.inf  # a NaN weight's reward is caught like NaN physics
   terminate = r.random(nworld) < 0.5
   terminate[8:12] = True
   qpos[10, _TORSO_Z_ADR] = 5.0  # unhealthy at the limit: terminated, not truncated
@@ -74,8 +79,11 @@ def _step_inputs(nworld: int, seed: int) -> dict:
   min_up = r.uniform(-1.0, 0.5, nworld).astype(np.float32)
   min_up[[8, 9, 10, 11, 13]] = -3.0  # below any up value of the random quaternions: z alone decides
   qpos[14, _TORSO_Z_ADR], min_up[14], terminate[14] = z_range[14].mean(), 0.9, True  # tilted only
-  ncon = r.integers(0, _NCONMAX + 3, nworld).astype(np.int32)
-  ncon[8:14] = 0  # never blamed for an overflow
+  overflow = r.random(nworld) < 0.15
+  bad_action = r.random(nworld) < 0.15
+  overflow[8:15] = bad_action[8:15] = False
+  overflow[15], bad_action[16] = True, True
+  overflow[17] = bad_action[17] = True
   return {
     "qpos": qpos,
     "qvel": qvel,
@@ -83,31 +91,33 @@ def _step_inputs(nworld: int, seed: int) -> dict:
     "healthy_z_range": z_range,
     "healthy_min_up": min_up,
     "terminate_when_unhealthy": terminate,
-    "ncon": ncon,
-    "reward": r.normal(size=nworld).astype(np.float32),
+    "overflow": overflow,
+    "bad_action": bad_action,
+    "reward": reward,
     "step_count": step,
     "episode_return": r.normal(scale=10.0, size=nworld).astype(np.float32),
   }
 
 
-def _finish(inputs: dict, naconmax: int, nacon: int, bool_fill: bool) -> dict:
+def _finish(inputs: dict, bool_fill: bool) -> dict:
   """Runs finish_step on fresh copies; flags start at ``bool_fill``, final_* at NaN/sentinel."""
   nworld = len(inputs["reward"])
   arrays = {
     "reward": _f(inputs["reward"]),
     "step_count": _i(inputs["step_count"]),
     "episode_return": _f(inputs["episode_return"]),
-    **{name: _b(np.full(nworld, bool_fill)) for name in ("terminated", "truncated", "bad", "done")},
+    **{name: _b(np.full(nworld, bool_fill)) for name in ("terminated", "truncated", "nan_physics", "bad", "done")},
     "any_done": _i([0]),
     "bad_resets": _i([_BAD_RESETS0]),
+    "fault_counts": _i(_FAULTS0),
     "final_return": _f(np.full(nworld, np.nan, np.float32)),
     "final_length": _i(np.full(nworld, _SENTINEL, np.int32)),
   }
   episode.finish_step(
-    _NQ, _NV, _TORSO_Z_ADR, _NCONMAX,
+    _NQ, _NV, _TORSO_Z_ADR,
     _i(inputs["max_episode_steps"]), wp.array(inputs["healthy_z_range"], dtype=wp.vec2, device=_DEVICE),
     _f(inputs["healthy_min_up"]), _b(inputs["terminate_when_unhealthy"]), _f(inputs["qpos"]), _f(inputs["qvel"]),
-    naconmax, _i([nacon]), _i(inputs["ncon"]),
+    _b(inputs["overflow"]), _b(inputs["bad_action"]),
     *arrays.values(),
   )  # fmt: skip
   return {name: array.numpy() for name, array in arrays.items()}
@@ -132,10 +142,10 @@ def _unit_quaternions(qpos: np.ndarray) -> None:
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
 
 
-def _finish_reference(inputs: dict, naconmax: int, nacon: int) -> dict:
+def _finish_reference(inputs: dict) -> dict:
   finite = np.isfinite(inputs["qpos"]).all(axis=1) & np.isfinite(inputs["qvel"]).all(axis=1)
-  overflow = (nacon > naconmax) & (inputs["ncon"] >= _NCONMAX)
-  bad = ~finite | overflow
+  finite &= np.isfinite(inputs["reward"])
+  bad = ~finite | inputs["overflow"] | inputs["bad_action"]
   reward = np.where(bad, np.float32(0.0), inputs["reward"])
   step = inputs["step_count"] + 1
   ret = inputs["episode_return"] + reward
@@ -148,22 +158,22 @@ def _finish_reference(inputs: dict, naconmax: int, nacon: int) -> dict:
     "episode_return": ret,
     "terminated": terminated,
     "truncated": truncated,
+    "nan_physics": ~finite,
     "bad": bad,
     "done": done,
     "any_done": np.array([int(done.any())]),
     "bad_resets": np.array([_BAD_RESETS0 + bad.sum()]),
+    "fault_counts": _FAULTS0 + np.array([(~finite).sum(), inputs["overflow"].sum(), inputs["bad_action"].sum()]),
     "final_return": np.where(done, ret, np.float32(np.nan)),
     "final_length": np.where(done, step, _SENTINEL),
   }
 
 
-@pytest.mark.parametrize("nacon_over", [-5, 0, 7])  # overflow only when nacon > naconmax
-def test_finish_step_matches_reference(nacon_over):
+@pytest.mark.parametrize("seed", [3, 4])
+def test_finish_step_matches_reference(seed):
   nworld = 64
-  naconmax = nworld * _NCONMAX // 2
-  nacon = naconmax + nacon_over
-  inputs = _step_inputs(nworld, seed=3)
-  ref = _finish_reference(inputs, naconmax, nacon)
+  inputs = _step_inputs(nworld, seed=seed)
+  ref = _finish_reference(inputs)
 
   # Every case occurs: non-finite, terminated, truncated by time, unhealthy without termination.
   unhealthy = ~_healthy(inputs)
@@ -174,11 +184,11 @@ def test_finish_step_matches_reference(nacon_over):
   assert (unhealthy & ~inputs["terminate_when_unhealthy"] & ~ref["done"]).any() and (~ref["done"]).any()
   assert ref["terminated"][10] and not ref["truncated"][10] and ref["truncated"][11] and ref["truncated"][13]
   assert not ref["done"][8] and not ref["done"][9]
-  overflowed = ref["bad"][7:].any()
-  assert overflowed == (nacon_over > 0)
+  assert ref["bad"][15:20].all() and not ref["nan_physics"][15:18].any() and ref["nan_physics"][18:20].all()
+  assert (ref["reward"][ref["bad"]] == 0.0).all()
 
   for bool_fill in (False, True):
-    out = _finish(inputs, naconmax, nacon, bool_fill)
+    out = _finish(inputs, bool_fill)
     for name, expected in ref.items():
       np.testing.assert_array_equal(out[name], expected, err_msg=f"mismatch: {name} (flags prefilled {bool_fill})")
 
@@ -196,14 +206,16 @@ def test_finish_step_without_ends():
     "healthy_z_range": np.tile(np.float32([-2.0, 2.0]), (nworld, 1)),
     "healthy_min_up": np.full(nworld, -1.0, np.float32),
     "terminate_when_unhealthy": np.ones(nworld, bool),
-    "ncon": np.full(nworld, _NCONMAX + 1, np.int32),
+    "overflow": np.zeros(nworld, bool),
+    "bad_action": np.zeros(nworld, bool),
     "reward": r.normal(size=nworld).astype(np.float32),
     "step_count": r.integers(0, 900, nworld).astype(np.int32),
     "episode_return": r.normal(size=nworld).astype(np.float32),
   }
-  out = _finish(inputs, 64, 64, bool_fill=True)
+  out = _finish(inputs, bool_fill=True)
   assert out["any_done"][0] == 0 and out["bad_resets"][0] == _BAD_RESETS0
-  assert not (out["done"] | out["terminated"] | out["truncated"] | out["bad"]).any()
+  np.testing.assert_array_equal(out["fault_counts"], _FAULTS0)
+  assert not (out["done"] | out["terminated"] | out["truncated"] | out["bad"] | out["nan_physics"]).any()
   assert np.isnan(out["final_return"]).all() and (out["final_length"] == _SENTINEL).all()
   np.testing.assert_array_equal(out["step_count"], inputs["step_count"] + 1)
   np.testing.assert_array_equal(out["episode_return"], inputs["episode_return"] + inputs["reward"])

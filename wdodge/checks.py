@@ -10,11 +10,28 @@ def check(ok: bool, name: str, accepted: str, value) -> None:
     raise ValueError(f"{name} must be {accepted}, got {value!r}")
 
 
-def check_counts(config, *names: str) -> None:
-  """Each named field is an int >= 1."""
+INT32_MAX = 2**31 - 1  # what a per-world int parameter can hold on the device
+
+
+def is_int(value) -> bool:
+  """An int and not a bool (True is an int to Python, never a count or a seed here)."""
+  return isinstance(value, int) and not isinstance(value, bool)
+
+
+def check_counts(config, *names: str, int32: bool = False) -> None:
+  """Each named field is an int >= 1 (and <= INT32_MAX if ``int32``: it is stored as int32)."""
   for name in names:
     value = getattr(config, name)
-    check(isinstance(value, int) and not isinstance(value, bool) and value >= 1, name, "an int >= 1", value)
+    check(is_int(value) and value >= 1, name, "an int >= 1", value)
+    if int32:
+      check(value <= INT32_MAX, name, f"an int >= 1 and <= {INT32_MAX} (stored as int32)", value)
+
+
+def check_bools(config, *names: str) -> None:
+  """Each named field is a bool (a truthy string or 1 is refused, not read as True)."""
+  for name in names:
+    value = getattr(config, name)
+    check(isinstance(value, bool), name, "True or False", value)
 
 
 def check_finite(config, *names: str, positive: bool = False) -> None:
@@ -27,7 +44,10 @@ def check_finite(config, *names: str, positive: bool = False) -> None:
 
 def check_range(name: str, value) -> None:
   check(
-    isinstance(value, (tuple, list)) and len(value) == 2 and math.isfinite(value[0]) and value[0] <= value[1],
+    isinstance(value, (tuple, list))
+    and len(value) == 2
+    and all(isinstance(v, (int, float)) and math.isfinite(v) for v in value)
+    and value[0] <= value[1],
     name,
     "a pair (lo, hi) of finite numbers with lo <= hi",
     value,

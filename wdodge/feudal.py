@@ -10,7 +10,7 @@ end, whichever comes first. A closed window is one high-level transition
 (obs at the decision, a, reward sum, obs after the window, bootstrap), discounted by the
 high level's gamma once per transition whatever its length. Windows closed by a
 termination do not bootstrap; windows closed by a truncation or by k do. Windows of a
-world reset for bad physics (info["nan_reset"]) are dropped.
+world reset as bad (info["bad_reset"]) are dropped.
 """
 
 import os

@@ -11,7 +11,8 @@ TASKS = {"DodgeBall-v0": DodgeBallEnv, "Direction-v0": DirectionEnv}
 
 def make(task: str, num_worlds: int = 1, device: str = "cpu", seed: int = 0, **config) -> BatchedEnv:
   """Builds ``num_worlds`` worlds of ``task`` on ``device``; ``config`` sets the task's
-  config fields (see DodgeBallConfig and DirectionConfig)."""
+  config fields (see DodgeBallConfig and DirectionConfig), and ``verbose=True`` shows
+  Warp's module-load lines while the env compiles and captures its step."""
   if task not in TASKS:
     raise ValueError(f"task must be one of {sorted(TASKS)}, got {task!r}")
   return TASKS[task](num_worlds=num_worlds, device=device, seed=seed, **config)

@@ -7,7 +7,9 @@ is captured once as a graph (CUDA graph on GPU, Warp's CPU graph on CPU) and rep
 a step never waits on the host. Tensors handed out are ``wp.to_torch`` views.
 """
 
+import contextlib
 import dataclasses
+import os
 
 import mujoco
 import mujoco_warp as mjw
@@ -15,10 +17,15 @@ import numpy as np
 import torch
 import warp as wp
 
-from wdodge.checks import check
+from wdodge import models
+from wdodge.checks import check, is_int
+from wdodge.envs import params as rules
 from wdodge.envs.config import SimConfig
 from wdodge.kernels import action as action_kernels
 from wdodge.kernels import episode, observe, rng
+
+FAULTS = ("nan_physics", "overflow", "bad_action")  # info flags of a bad world, in fault_counts order
+_RUNTIME_FIELDS = ("check_actions", "graph")  # config fields that do not change what a state means
 
 
 def resolve_device(device: str | torch.device) -> wp.Device:
@@ -28,6 +35,60 @@ def resolve_device(device: str | torch.device) -> wp.Device:
   except (ValueError, RuntimeError, TypeError):
     names = [d.alias for d in wp.get_devices()]
     raise ValueError(f"device must be one of {names}, got {device!r}") from None
+
+
+@contextlib.contextmanager
+def warp_log(verbose: bool):
+  """Warp's init and module-load lines only when ``verbose``; Warp's own level is restored."""
+  level = wp.config.log_level
+  if not verbose:
+    wp.config.log_level = max(level, wp.LOG_WARNING)
+  try:
+    yield
+  finally:
+    wp.config.log_level = level
+
+
+def _array_bytes(obj) -> int:
+  """Bytes of every Warp array in a (nested) mujoco-warp dataclass."""
+  total = 0
+  for value in vars(obj).values():
+    if isinstance(value, wp.array):
+      total += value.capacity
+    elif dataclasses.is_dataclass(value):
+      total += _array_bytes(value)
+  return total
+
+
+def check_memory(mjm: mujoco.MjModel, num_worlds: int, nconmax: int, njmax: int, device: wp.Device) -> None:
+  """Refuses, before any large allocation, a world count whose mujoco-warp data cannot fit."""
+  with wp.ScopedDevice("cpu"):
+    per_world_bytes = _array_bytes(mjw.make_data(mjm, nworld=1, nconmax=nconmax, njmax=njmax))
+  need = per_world_bytes * num_worlds
+  free = device.free_memory if device.is_cuda else os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+  gib = 2.0**30
+  check(
+    need <= free,
+    "num_worlds",
+    f"at most {free // per_world_bytes:,} on {device} ({per_world_bytes / 1024:.0f} KiB of physics data a world, "
+    f"{free / gib:.1f} GiB free; need {need / gib:.1f} GiB)",
+    num_worlds,
+  )
+
+
+def check_seed(seed) -> None:
+  check(is_int(seed) and 0 <= seed < 2**32, "seed", "an int in [0, 2**32)", seed)
+
+
+def _diff(got, want) -> str:
+  """The fields where a state's identity differs from the env's."""
+  if not isinstance(got, dict):
+    return f"it has no identity (got {type(got).__name__}); take it with get_state()"
+  flat_got = {**{k: v for k, v in got.items() if k != "config"}, **got.get("config", {})}
+  flat_want = {**{k: v for k, v in want.items() if k != "config"}, **want["config"]}
+  keys = sorted(set(flat_got) | set(flat_want))
+  return ", ".join(f"{k}: {flat_got.get(k)!r} in the state, {flat_want.get(k)!r} here" for k in keys
+                   if flat_got.get(k) != flat_want.get(k))  # fmt: skip
 
 
 def per_world(value, num_worlds: int, dtype) -> wp.array:
@@ -50,31 +111,47 @@ class BatchedEnv:
       them to randomise a task per world; the captured graph reads them every step.
     step_count: view (N,) int32 of the env steps taken in each world's current episode
       (0 right after a reset); read-only for callers.
+    fault_counts: view (3,) int32 of the bad worlds reset since the last reset(), by fault
+      (FAULTS order: NaN physics, contact/constraint overflow, non-finite action).
   """
 
   obs_size: int
+  task_id: str
 
-  def __init__(self, mjm: mujoco.MjModel, config: SimConfig, num_worlds: int, device: str | torch.device, seed: int):
-    check(isinstance(num_worlds, int) and num_worlds >= 1, "num_worlds", "an int >= 1", num_worlds)
-    check(isinstance(seed, int), "seed", "an int", seed)
+  def __init__(
+    self,
+    mjm: mujoco.MjModel,
+    config: SimConfig,
+    num_worlds: int,
+    device: str | torch.device,
+    seed: int,
+    verbose: bool = False,
+  ):
+    check(is_int(num_worlds) and num_worlds >= 1, "num_worlds", "an int >= 1", num_worlds)
+    check_seed(seed)
     self.config = config
     self.num_worlds = num_worlds
     self.action_size = mjm.nu
     self.max_episode_steps = config.max_episode_steps
     self.seed = seed
-    self._wp_device = resolve_device(device)
+    with warp_log(verbose):  # the first Warp call prints Warp's init lines
+      self._wp_device = resolve_device(device)
     self.device = torch.device(str(wp.device_to_torch(self._wp_device)))
     self._torso_qposadr = mjm.jnt_qposadr[mjm.body("torso").jntadr[0]]
-    with wp.ScopedDevice(self._wp_device):
-      self.mjm = mjm
-      self.model = mjw.put_model(mjm)
-      self.data = mjw.make_data(mjm, nworld=num_worlds, nconmax=config.nconmax, njmax=config.njmax)
-      self._allocate()
     self._graphs = None
     self._streams = {}
     self._parity = 0
     self._needs_reset = True
-    self._warm_up_and_capture()
+    with warp_log(verbose), wp.ScopedDevice(self._wp_device):
+      self.mjm = mjm
+      self.model = mjw.put_model(mjm)
+      pairs = self.model.nxn_geom_pair_filtered.numpy()
+      self.nconmax = config.nconmax or models.contact_bound(mjm, pairs)
+      self.njmax = config.njmax or models.constraint_bound(mjm, pairs, self.nconmax)
+      check_memory(mjm, num_worlds, self.nconmax, self.njmax, self._wp_device)
+      self.data = mjw.make_data(mjm, nworld=num_worlds, nconmax=self.nconmax, njmax=self.njmax)
+      self._allocate()
+      self._warm_up_and_capture()
 
   # ---- allocation --------------------------------------------------------------------
 
@@ -95,10 +172,13 @@ class BatchedEnv:
     self._terminated = wp.zeros(n, dtype=wp.bool)
     self._truncated = wp.zeros(n, dtype=wp.bool)
     self._bad = wp.zeros(n, dtype=wp.bool)
+    self._nan_physics = wp.zeros(n, dtype=wp.bool)
+    self._overflow = wp.zeros(n, dtype=wp.bool)
+    self._bad_action = wp.zeros(n, dtype=wp.bool)
     self._done = wp.zeros(n, dtype=wp.bool)
     self._any_done = wp.zeros(1, dtype=int)
     self._bad_resets = wp.zeros(1, dtype=int)
-    self._ncon = wp.zeros(n, dtype=int)
+    self._fault_counts = wp.zeros(episode.NUM_FAULTS, dtype=int)
     self._step_count = wp.zeros(n, dtype=int)
     self._episode_return = wp.zeros(n, dtype=float)
     self._final_return = wp.zeros(n, dtype=float)
@@ -112,6 +192,7 @@ class BatchedEnv:
     self.params = {name: t(array) for name, array in self._params.items()}
     self._action_t = t(self._action)
     self.step_count = t(self._step_count)
+    self.fault_counts = t(self._fault_counts)
     self._obs_t = [t(o) for o in self._obs]
     self._reward_t = t(self._reward)
     self._terminated_t = t(self._terminated)
@@ -121,7 +202,10 @@ class BatchedEnv:
       "done": t(self._done),
       "episode_return": t(self._final_return),
       "episode_length": t(self._final_length),
-      "nan_reset": t(self._bad),
+      "bad_reset": t(self._bad),
+      "nan_physics": t(self._nan_physics),
+      "overflow": t(self._overflow),
+      "bad_action": t(self._bad_action),
       "bad_resets": t(self._bad_resets),
       **self._task_info(),
     }
@@ -130,6 +214,16 @@ class BatchedEnv:
 
   def _task_params(self) -> dict[str, wp.array]:
     return {}
+
+  def _param_rules(self) -> dict[str, rules.Rule]:
+    """What each name of ``params`` accepts; tasks add theirs."""
+    return {
+      "max_episode_steps": rules.COUNT,
+      "healthy_z_range": rules.PAIR,
+      "healthy_min_up": rules.within(-1.0, 1.0),
+      "terminate_when_unhealthy": rules.FLAG,
+      "reset_noise_scale": rules.NON_NEGATIVE,
+    }
 
   def _allocate_task(self):
     pass
@@ -164,22 +258,24 @@ class BatchedEnv:
     m, d = self.model, self.data
     self._reward.zero_()
     self._any_done.zero_()
-    self._ncon.zero_()
-    action_kernels.apply_action(m.actuator_ctrlrange, self._action, d.ctrl)
+    self._overflow.zero_()
+    self._bad_action.zero_()
+    action_kernels.apply_action(m.actuator_ctrlrange, self._action, d.ctrl, self._bad_action)
     self._before_physics()
     for _ in range(self.config.frame_skip):
       mjw.step(m, d)
+      # Every substep: an overflow in an early one is gone from nacon by the last.
+      episode.check_overflow(d.naconmax, d.njmax, d.nacon, d.ncollision, d.nefc, self._overflow)
       self._after_substep()
     self._task_reward()
-    episode.count_contacts(d.naconmax, d.nacon, d.contact.worldid, self._ncon)
     p = self._params
     episode.finish_step(
-      m.nq, m.nv, self._torso_qposadr + 2, self.config.nconmax,
+      m.nq, m.nv, self._torso_qposadr + 2,
       p["max_episode_steps"], p["healthy_z_range"], p["healthy_min_up"], p["terminate_when_unhealthy"],
-      d.qpos, d.qvel, d.naconmax, d.nacon, self._ncon,
+      d.qpos, d.qvel, self._overflow, self._bad_action,
       self._reward, self._step_count, self._episode_return,
-      self._terminated, self._truncated, self._bad, self._done, self._any_done, self._bad_resets,
-      self._final_return, self._final_length,
+      self._terminated, self._truncated, self._nan_physics, self._bad, self._done, self._any_done,
+      self._bad_resets, self._fault_counts, self._final_return, self._final_length,
     )  # fmt: skip
     self._observe(self._final_obs)
     wp.capture_if(self._any_done, on_true=self._reset_done)
@@ -208,6 +304,7 @@ class BatchedEnv:
   def _warm_up_and_capture(self):
     """Compiles every kernel with one eager step, then captures one graph per obs buffer."""
     with wp.ScopedDevice(self._wp_device), wp.ScopedStream(self._stream()):
+      rng.seed_worlds(self._rng, self.seed)
       self._reset_all()
       self._step_body(1)
     if not self.config.graph:
@@ -226,6 +323,7 @@ class BatchedEnv:
   def _reset_all(self):
     self._done.fill_(True)
     self._bad_resets.zero_()
+    self._fault_counts.zero_()
     self._reset_done()
     self._begin_segments()
     self._observe(self._obs[0])
@@ -240,7 +338,7 @@ class BatchedEnv:
     continue the streams. Returns obs (N, obs_size).
     """
     if seed is not None:
-      check(isinstance(seed, int), "seed", "an int or None", seed)
+      check_seed(seed)
       self.seed = seed
     with wp.ScopedDevice(self._wp_device), wp.ScopedStream(self._stream()):
       if seed is not None or self._needs_reset:
@@ -260,7 +358,8 @@ class BatchedEnv:
     if self._needs_reset:
       raise RuntimeError("call reset() before the first step()")
     self._check_action(action)
-    self._action_t.copy_(action)
+    with torch.no_grad():  # an action that requires grad must not chain the env's buffer into its graph
+      self._action_t.copy_(action)
     self._parity ^= 1
     if self._graphs is None:
       with wp.ScopedDevice(self._wp_device), wp.ScopedStream(self._stream()):
@@ -292,31 +391,82 @@ class BatchedEnv:
       "episode_return": self._episode_return, **self._params, **self._task_state(),
     }  # fmt: skip
 
-  def get_state(self) -> dict[str, torch.Tensor]:
+  def _identity(self) -> dict:
+    """What a state must match to mean the same in this env: the task and every config
+    field that is not a per-world parameter (those travel in the state itself)."""
+    fields = dataclasses.asdict(self.config)
+    kept = {k: v for k, v in fields.items() if k not in self._params and k not in _RUNTIME_FIELDS}
+    return {"task": self.task_id, "num_worlds": self.num_worlds, "config": kept}
+
+  def get_state(self) -> dict:
     """A copy of the env's state (physics, per-world counters and random streams, task
-    parameters and the current obs), on the env's device; ``set_state`` restores it."""
+    parameters and the current obs), on the env's device; ``set_state`` restores it.
+    Besides the tensors it holds ``"identity"``: the task and config it belongs to."""
     if self._needs_reset:
       raise RuntimeError("call reset() before get_state()")
     state = {name: wp.to_torch(array).clone() for name, array in self._state_arrays().items()}
     state["obs"] = self._obs_t[self._parity].clone()
+    state["identity"] = self._identity()
     return state
 
-  def set_state(self, state: dict[str, torch.Tensor]) -> torch.Tensor:
-    """Restores a ``get_state`` copy (from this env or one of the same task, size and
-    device): the steps that follow are those that followed the copy. Returns the obs."""
-    arrays = self._state_arrays()
-    missing = sorted(set(arrays) - set(state))
+  def _check_state(self, state: dict) -> dict[str, torch.Tensor]:
+    """Every field of ``state`` checked (nothing written); returns the tensors to copy."""
+    if not isinstance(state, dict):
+      raise TypeError(f"state must be a dict from get_state(), got {type(state).__name__}")
+    identity = state.get("identity")
+    if identity != self._identity():
+      raise ValueError(f"state must come from an env of the same task, size and config: {_diff(identity, self._identity())}")
+    views = {name: wp.to_torch(array) for name, array in self._state_arrays().items()}
+    views["obs"] = self._obs_t[0]
+    missing = sorted(set(views) - set(state))
     if missing:
       raise ValueError(f"state must hold every field of get_state(); missing {missing}")
-    for name, array in arrays.items():
-      view = wp.to_torch(array)
-      if tuple(state[name].shape) != tuple(view.shape):
-        raise ValueError(f"state[{name!r}] must have shape {tuple(view.shape)}, got {tuple(state[name].shape)}")
-      view.copy_(state[name])
+    staged = {}
+    for name, view in views.items():
+      value = state[name]
+      if not isinstance(value, torch.Tensor) or value.dtype != view.dtype or tuple(value.shape) != tuple(view.shape):
+        got = f"{value.dtype} {tuple(value.shape)}" if isinstance(value, torch.Tensor) else type(value).__name__
+        raise ValueError(f"state[{name!r}] must be a {view.dtype} tensor of shape {tuple(view.shape)}, got {got}")
+      if name in self._params:
+        value = rules.stage(name, self._param_rules()[name], view, None, value.to(view.device))
+      elif view.dtype.is_floating_point and not bool(torch.isfinite(value).all()):
+        raise ValueError(f"state[{name!r}] must be finite, got NaN or inf")
+      staged[name] = value
+    return staged
+
+  def set_state(self, state: dict) -> torch.Tensor:
+    """Restores a ``get_state`` copy (from this env or one of the same task, size and
+    config, on any device): the steps that follow are those that followed the copy.
+    Every field is checked before any is written. Returns the obs."""
+    staged = self._check_state(state)
+    obs = staged.pop("obs")
+    for name, array in self._state_arrays().items():
+      wp.to_torch(array).copy_(staged[name])
     self._parity = 0
-    self._obs_t[0].copy_(state["obs"])
+    self._obs_t[0].copy_(obs)
     self._needs_reset = False
     return self._obs_t[0]
+
+  def set_params(self, worlds=None, **values) -> None:
+    """Checks and writes per-world parameters: ``set_params(visibility_radius=2.0)`` for
+    every world, ``set_params(torch.arange(8), ball_speed=speeds)`` for some (an index
+    tensor, bool mask or slice). A value is a scalar or a tensor that broadcasts to the
+    selected worlds. Nothing is written unless every value passes its rule."""
+    param_rules = self._param_rules()
+    staged = []
+    for name, value in values.items():
+      if name not in self.params:
+        raise ValueError(f"set_params: name must be one of {sorted(self.params)}, got {name!r}")
+      staged.append((self.params[name], rules.stage(name, param_rules[name], self.params[name], worlds, value)))
+    for view, value in staged:
+      if worlds is None:
+        view.copy_(value)
+      else:
+        view[worlds] = value
+
+  def faults(self) -> dict[str, int]:
+    """Bad worlds reset since the last reset(), by fault (one host sync)."""
+    return dict(zip(FAULTS, self.fault_counts.tolist()))
 
   @property
   def state(self) -> dict[str, torch.Tensor]:

@@ -7,7 +7,7 @@ learner can randomise any of them per world without rebuilding or recapturing th
 import dataclasses
 from typing import Literal
 
-from wdodge.checks import check, check_counts, check_finite, check_range
+from wdodge.checks import check, check_bools, check_counts, check_finite, check_range, is_int
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,17 +30,25 @@ class SimConfig:
   cone: Literal["pyramidal", "elliptic"] = "pyramidal"
   """Friction cone. Pyramidal is Ant-v5's and the cheaper; elliptic does not depend on the
   contact's tangent frame, which mujoco-warp and MuJoCo C choose differently."""
-  nconmax: int = 16
-  """Contacts allocated per world (the buffer is shared by all worlds)."""
-  njmax: int = 64
-  """Constraint rows allocated per world."""
+  nconmax: int | None = None
+  """Contacts allocated per world (the buffer is shared by all worlds); None: the most the
+  model's collision pairs can make (wdodge.models.contact_bound), so no step can overflow."""
+  njmax: int | None = None
+  """Constraint rows allocated per world; None: the most the model's contacts, joint limits
+  and equalities can need (wdodge.models.constraint_bound)."""
   check_actions: bool = True
-  """Check actions for NaN/inf on every step (one device-to-host sync on CUDA)."""
+  """Refuse actions with NaN/inf with an error (one device-to-host sync a step on CUDA).
+  Off, such a world's non-finite entries become 0 and the world is reset as bad
+  (info["bad_action"]), inside the graph."""
   graph: bool = True
   """Replay the step as a captured graph (CUDA graph, or Warp's CPU graph)."""
 
   def __post_init__(self):
-    check_counts(self, "frame_skip", "nconmax", "njmax")
+    check_counts(self, "frame_skip", int32=True)
+    for name in ("nconmax", "njmax"):
+      value = getattr(self, name)
+      check(value is None or (is_int(value) and value >= 1), name, "an int >= 1 or None (from the model)", value)
+    check_bools(self, "terminate_when_unhealthy", "check_actions", "graph")
     check_finite(self, "reset_noise_scale")
     check(self.reset_noise_scale >= 0.0, "reset_noise_scale", ">= 0", self.reset_noise_scale)
     check_range("healthy_z_range", self.healthy_z_range)
@@ -74,10 +82,14 @@ class DodgeBallConfig(SimConfig):
 
   def __post_init__(self):
     super().__post_init__()
-    check_counts(self, "max_episode_steps", "respawn_period")
+    check_counts(self, "max_episode_steps", "respawn_period", int32=True)
+    check_bools(self, "partial")
     check_finite(self, "ball_radius", "ball_speed", "spawn_distance", "visibility_radius", positive=True)
     check_finite(self, "hit_reward")
     check_range("spawn_height", self.spawn_height)
+    radius = self.ball_radius
+    check(self.spawn_distance > radius, "spawn_distance", f"> ball_radius ({radius}): the ball spawns clear of the torso",
+          self.spawn_distance)  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,5 +115,5 @@ class DirectionConfig(SimConfig):
 
   def __post_init__(self):
     super().__post_init__()
-    check_counts(self, "max_episode_steps", "goal_period")
+    check_counts(self, "max_episode_steps", "goal_period", int32=True)
     check_finite(self, "progress_weight", "healthy_reward", "ctrl_cost_weight")

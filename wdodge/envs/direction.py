@@ -4,6 +4,7 @@ import torch
 import warp as wp
 
 from wdodge import models
+from wdodge.envs import params as rules
 from wdodge.envs.base import BatchedEnv, per_world
 from wdodge.envs.config import DirectionConfig
 from wdodge.kernels import direction, observe
@@ -20,11 +21,14 @@ class DirectionEnv(BatchedEnv):
   Extra info: ``goal`` (N, 2), the current direction.
   """
 
+  task_id = "Direction-v0"
   obs_size = observe.AGENT_STATE_SIZE + 2
 
-  def __init__(self, num_worlds: int = 1, device: str | torch.device = "cpu", seed: int = 0, **config):
+  def __init__(
+    self, num_worlds: int = 1, device: str | torch.device = "cpu", seed: int = 0, verbose: bool = False, **config
+  ):
     self.config = DirectionConfig(**config)
-    super().__init__(models.ant_model(self.config.cone), self.config, num_worlds, device, seed)
+    super().__init__(models.ant_model(self.config.cone), self.config, num_worlds, device, seed, verbose)
 
   def _task_params(self):
     n, c = self.num_worlds, self.config
@@ -34,6 +38,16 @@ class DirectionEnv(BatchedEnv):
       "progress_weight": per_world(c.progress_weight, n, float),
       "healthy_reward": per_world(c.healthy_reward, n, float),
       "ctrl_cost_weight": per_world(c.ctrl_cost_weight, n, float),
+    }
+
+  def _param_rules(self):
+    return {
+      **super()._param_rules(),
+      "goal_period": rules.COUNT,
+      "dt": rules.POSITIVE,
+      "progress_weight": rules.FINITE,
+      "healthy_reward": rules.FINITE,
+      "ctrl_cost_weight": rules.FINITE,
     }
 
   def _allocate_task(self):

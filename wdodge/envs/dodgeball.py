@@ -4,6 +4,7 @@ import torch
 import warp as wp
 
 from wdodge import models
+from wdodge.envs import params as rules
 from wdodge.envs.base import BatchedEnv, per_world
 from wdodge.envs.config import DodgeBallConfig
 from wdodge.kernels import hits, observe, respawn
@@ -21,9 +22,12 @@ class DodgeBallEnv(BatchedEnv):
   ``episode_hits`` and ``episode_balls`` of the episode that ended (valid where done).
   """
 
+  task_id = "DodgeBall-v0"
   obs_size = observe.AGENT_STATE_SIZE + 6
 
-  def __init__(self, num_worlds: int = 1, device: str | torch.device = "cpu", seed: int = 0, **config):
+  def __init__(
+    self, num_worlds: int = 1, device: str | torch.device = "cpu", seed: int = 0, verbose: bool = False, **config
+  ):
     self.config = DodgeBallConfig(**config)
     mjm = models.dodgeball_model(self.config.ball_radius, self.config.cone)
     ball = mjm.body("ball")
@@ -31,7 +35,7 @@ class DodgeBallEnv(BatchedEnv):
     self._ball_qposadr = int(mjm.jnt_qposadr[ball.jntadr[0]])
     self._ball_dofadr = int(mjm.jnt_dofadr[ball.jntadr[0]])
     self._geom_is_ant = [bool(mjm.geom_bodyid[g] != 0 and mjm.geom_bodyid[g] != ball.id) for g in range(mjm.ngeom)]
-    super().__init__(mjm, self.config, num_worlds, device, seed)
+    super().__init__(mjm, self.config, num_worlds, device, seed, verbose)
 
   def _task_params(self):
     n, c = self.num_worlds, self.config
@@ -42,6 +46,17 @@ class DodgeBallEnv(BatchedEnv):
       "ball_speed": per_world(c.ball_speed, n, float),
       "hit_reward": per_world(c.hit_reward, n, float),
       "visibility_radius": per_world(c.visibility_radius if c.partial else float("inf"), n, float),
+    }
+
+  def _param_rules(self):
+    return {
+      **super()._param_rules(),
+      "respawn_period": rules.COUNT,
+      "spawn_distance": rules.above(self.config.ball_radius, "ball_radius"),
+      "spawn_height": rules.PAIR,
+      "ball_speed": rules.POSITIVE,
+      "hit_reward": rules.FINITE,
+      "visibility_radius": rules.radius_or_inf(),
     }
 
   def _allocate_task(self):

@@ -3,7 +3,7 @@
 A collector owns the current observation of every world and the per-epoch episode
 statistics. Envs follow the wdodge batched API: step(action) returns
 (obs, reward, terminated, truncated, info) with same-step autoreset, info["final_obs"]
-holding the last obs of every episode that ended and info["nan_reset"] marking worlds
+holding the last obs of every episode that ended and info["bad_reset"] marking worlds
 reset because their physics went bad.
 """
 
@@ -58,7 +58,7 @@ class EpisodeStats:
 
   def add(self, info: dict, done: torch.Tensor) -> None:
     """Adds the episodes that ended this step; done (N,) is terminated | truncated."""
-    bad = info.get("nan_reset")
+    bad = info.get("bad_reset")
     ended = done if bad is None else done & ~bad
     zeros = torch.zeros(done.shape, device=self.device)
     values = torch.stack([info.get(key, zeros).float() for key in EPISODE_KEYS], dim=1)
@@ -86,7 +86,7 @@ def final_next_obs(next_obs: torch.Tensor, done: torch.Tensor, info: dict) -> to
 
 def valid_rows(info: dict, like: torch.Tensor) -> torch.Tensor:
   """Rows to keep: all but the worlds reset for bad physics this step."""
-  bad = info.get("nan_reset")
+  bad = info.get("bad_reset")
   return torch.ones(like.shape, dtype=torch.bool, device=like.device) if bad is None else ~bad
 
 
@@ -97,7 +97,7 @@ def env_state(env: BatchedEnv) -> dict | None:
 
 def restore_env(env: BatchedEnv, state: dict) -> torch.Tensor:
   """Restores an env_state snapshot (loaded on the CPU) and returns a copy of its obs."""
-  return env.set_state({name: value.to(env.device) for name, value in state.items()}).clone()
+  return env.set_state({k: v.to(env.device) if isinstance(v, torch.Tensor) else v for k, v in state.items()}).clone()
 
 
 def uniform_actions(num_worlds: int, action_size: int, device: torch.device) -> torch.Tensor:

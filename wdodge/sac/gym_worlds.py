@@ -48,7 +48,7 @@ class GymWorlds:
       "final_obs": torch.as_tensor(final_obs, dtype=torch.float32),
       "episode_return": torch.as_tensor(self._returns.copy()),
       "episode_length": torch.as_tensor(self._lengths.copy()),
-      "nan_reset": torch.zeros(self.num_worlds, dtype=torch.bool),
+      "bad_reset": torch.zeros(self.num_worlds, dtype=torch.bool),
     }
     self._returns[done] = 0.0
     self._lengths[done] = 0

@@ -1,0 +1,72 @@
+"""What each per-world parameter accepts, checked before a value reaches the graph.
+
+``env.params`` are the arrays the captured step reads; ``env.set_params`` checks values
+against these rules and writes them, all or nothing. The kernels also survive raw writes
+(a period of 0 never divides, a NaN reward resets the world as bad), but only
+``set_params`` says what was wrong.
+"""
+
+import dataclasses
+from collections.abc import Callable
+
+import torch
+
+from wdodge.checks import INT32_MAX
+
+
+@dataclasses.dataclass(frozen=True)
+class Rule:
+  """One parameter's accepted values: ``ok`` maps values (float64 or int64, one entry per
+  world, or (N, 2) for pairs) to a bool mask per world."""
+
+  accepted: str
+  ok: Callable[[torch.Tensor], torch.Tensor]
+  kind: str = "float"  # "float", "int", "bool" or "pair"
+
+
+COUNT = Rule(f"an int >= 1 and <= {INT32_MAX}", lambda x: (x >= 1) & (x <= INT32_MAX), "int")
+FLAG = Rule("True or False", lambda x: torch.ones(x.shape, dtype=torch.bool, device=x.device), "bool")
+FINITE = Rule("a finite number", torch.isfinite)
+POSITIVE = Rule("a finite number > 0", lambda x: torch.isfinite(x) & (x > 0))
+NON_NEGATIVE = Rule("a finite number >= 0", lambda x: torch.isfinite(x) & (x >= 0))
+PAIR = Rule(
+  "a pair (lo, hi) of finite numbers with lo <= hi",
+  lambda x: torch.isfinite(x).all(-1) & (x[..., 0] <= x[..., 1]),
+  "pair",
+)
+
+
+def above(bound: float, what: str) -> Rule:
+  """A finite number > bound."""
+  return Rule(f"a finite number > {what} ({bound})", lambda x: torch.isfinite(x) & (x > bound))
+
+
+def within(lo: float, hi: float) -> Rule:
+  return Rule(f"a finite number in [{lo}, {hi}]", lambda x: torch.isfinite(x) & (x >= lo) & (x <= hi))
+
+
+def radius_or_inf() -> Rule:
+  """A distance > 0, inf meaning everywhere."""
+  return Rule("a number > 0 (inf: everywhere)", lambda x: ~torch.isnan(x) & (x > 0))
+
+
+def stage(name: str, rule: Rule, view: torch.Tensor, worlds, value) -> torch.Tensor:
+  """``value`` checked against ``rule`` and shaped like ``view[worlds]``, in ``view``'s dtype."""
+  target = view if worlds is None else view[worlds]
+  value = torch.as_tensor(value, device=view.device)
+  if rule.kind == "bool" and value.dtype != torch.bool:
+    raise ValueError(f"params[{name!r}] must be {rule.accepted}, got dtype {value.dtype}")
+  if value.dtype.is_complex or (rule.kind == "int" and (value.dtype.is_floating_point or value.dtype == torch.bool)):
+    raise ValueError(f"params[{name!r}] must be {rule.accepted}, got dtype {value.dtype}")
+  wide = value.to(torch.int64 if rule.kind == "int" else torch.bool if rule.kind == "bool" else torch.float64)
+  try:
+    wide = wide.expand(target.shape)
+  except RuntimeError:
+    raise ValueError(
+      f"params[{name!r}] must be a scalar or broadcast to shape {tuple(target.shape)}, got {tuple(value.shape)}"
+    ) from None
+  ok = rule.ok(wide)
+  if not bool(ok.all()):
+    first = wide[~ok][0].tolist()
+    raise ValueError(f"params[{name!r}] must be {rule.accepted}, got {first!r}")
+  return wide.to(view.dtype)
