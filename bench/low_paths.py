@@ -21,6 +21,8 @@ from matplotlib.figure import Figure
 import wdodge
 from wdodge.feudal import FrozenLowLevel
 
+SO_SIZE = 27  # the ant's s_o: qpos without the torso's x, y (13), then qvel (14)
+
 
 @dataclasses.dataclass(frozen=True)
 class PathsConfig:
@@ -49,8 +51,8 @@ def record(config: PathsConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, flo
   obs = env.reset()
   xy, goals, up = [env.state["qpos"][:, :2].clone()], [], [up_z(env.state["qpos"])]
   for _ in range(env.config.max_episode_steps - 1):
-    goals.append(obs[:, wdodge.SO_SIZE :].clone())
-    obs, *_ = env.step(low(obs[:, : wdodge.SO_SIZE], obs[:, wdodge.SO_SIZE :]))
+    goals.append(obs[:, SO_SIZE :].clone())
+    obs, *_ = env.step(low(obs[:, : SO_SIZE], obs[:, SO_SIZE :]))
     xy.append(env.state["qpos"][:, :2].clone())
     up.append(up_z(env.state["qpos"]))
   dt = env.config.frame_skip * env.mjm.opt.timestep

@@ -1,4 +1,5 @@
-"""Actions into ``d.ctrl``, clamped to the actuators' control range; non-finite ones flagged."""
+"""Actions into ``d.ctrl`` through the robot's action map, clamped to the actuators' control range;
+non-finite ones flagged."""
 
 import warp as wp
 
@@ -9,6 +10,8 @@ wp.set_module_options({"enable_backward": False})
 def _apply_action(
   # Model:
   actuator_ctrlrange: wp.array2d(dtype=wp.vec2),
+  action_offset: wp.array(dtype=float),
+  action_scale: wp.array(dtype=float),
   # In:
   action_in: wp.array2d(dtype=float),
   # Data out:
@@ -23,12 +26,26 @@ def _apply_action(
     bad_action_out[worldid] = True
     a = 0.0
   ctrlrange = actuator_ctrlrange[worldid % actuator_ctrlrange.shape[0], actid]
-  ctrl_out[worldid, actid] = wp.clamp(a, ctrlrange[0], ctrlrange[1])
+  ctrl = action_offset[actid] + action_scale[actid] * a
+  ctrl_out[worldid, actid] = wp.clamp(ctrl, ctrlrange[0], ctrlrange[1])
 
 
-def apply_action(actuator_ctrlrange: wp.array, action: wp.array, ctrl: wp.array, bad_action: wp.array):
-  """ctrl = clamp(action, ctrlrange) for every world and actuator; a non-finite action
-  entry becomes 0 and sets ``bad_action`` of its world (zero it first)."""
+def apply_action(
+  actuator_ctrlrange: wp.array,
+  action_offset: wp.array,
+  action_scale: wp.array,
+  action: wp.array,
+  ctrl: wp.array,
+  bad_action: wp.array,
+):
+  """ctrl = clamp(offset + scale * action, ctrlrange) for every world and actuator (the
+  robot's action map: offset 0 and scale 1 for torque motors, the home pose and a range in
+  rad for position servos); a non-finite action entry becomes 0 and sets ``bad_action`` of
+  its world (zero it first)."""
   wp.launch(
-    _apply_action, dim=ctrl.shape, inputs=[actuator_ctrlrange, action], outputs=[ctrl, bad_action], device=ctrl.device
+    _apply_action,
+    dim=ctrl.shape,
+    inputs=[actuator_ctrlrange, action_offset, action_scale, action],
+    outputs=[ctrl, bad_action],
+    device=ctrl.device,
   )

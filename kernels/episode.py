@@ -2,6 +2,8 @@
 
 import warp as wp
 
+from wdodge.kernels.robot import RobotLayout
+
 wp.set_module_options({"enable_backward": False})
 
 
@@ -180,8 +182,7 @@ def finish_step(
 @wp.kernel
 def _begin_episode(
   # Model:
-  ant_nq: int,
-  ant_nv: int,
+  robot: RobotLayout,
   # Params (per world):
   reset_noise_scale: wp.array(dtype=float),
   # In:
@@ -197,21 +198,21 @@ def _begin_episode(
   worldid = wp.tid()
   if not reset_in[worldid]:
     return
-  # Ant-v5's start: qpos0 + U(-s, s), qvel = s * N(0, 1).
+  # Ant-v5's start: qpos0 + U(-s, s), qvel = s * N(0, 1), over the robot's noised coordinates.
   scale = reset_noise_scale[worldid]
   rng = rng_inout[worldid]
-  for i in range(ant_nq):
-    qpos_inout[worldid, i] = qpos_inout[worldid, i] + scale * (2.0 * wp.randf(rng) - 1.0)
-  for i in range(ant_nv):
-    qvel_out[worldid, i] = scale * wp.randn(rng)
+  for i in range(robot.noise_nq):
+    adr = robot.noise_qposadr + i
+    qpos_inout[worldid, adr] = qpos_inout[worldid, adr] + scale * (2.0 * wp.randf(rng) - 1.0)
+  for i in range(robot.nv):
+    qvel_out[worldid, robot.root_dofadr + i] = scale * wp.randn(rng)
   rng_inout[worldid] = rng
   step_count_out[worldid] = 0
   episode_return_out[worldid] = 0.0
 
 
 def begin_episode(
-  ant_nq: int,
-  ant_nv: int,
+  robot: RobotLayout,
   reset_noise_scale: wp.array,
   reset: wp.array,
   rng: wp.array,
@@ -220,12 +221,12 @@ def begin_episode(
   step_count: wp.array,
   episode_return: wp.array,
 ):
-  """Adds Ant-v5's reset noise to the ant's first ``ant_nq``/``ant_nv`` coordinates of the
-  worlds in ``reset`` (after ``mujoco_warp.reset_data``) and zeroes their counters."""
+  """Adds reset noise to the robot's noised qpos and its qvel in the worlds in ``reset``
+  (after ``mujoco_warp.reset_data``) and zeroes their counters."""
   wp.launch(
     _begin_episode,
     dim=qpos.shape[0],
-    inputs=[ant_nq, ant_nv, reset_noise_scale, reset],
+    inputs=[robot, reset_noise_scale, reset],
     outputs=[rng, qpos, qvel, step_count, episode_return],
     device=qpos.device,
   )

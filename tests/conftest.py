@@ -42,3 +42,20 @@ class WarpRng:
 def warp_rng():
   """The WarpRng class, for references that replay a kernel's draws."""
   return WarpRng
+
+
+def _layout(root_qposadr=0, root_dofadr=0, nq=15, nv=14, noise_root=True):
+  """A RobotLayout: the ant's by default (first in the model, 15 qpos, 14 dofs)."""
+  from wdodge.kernels.robot import RobotLayout  # noqa: PLC0415
+
+  layout = RobotLayout()
+  layout.root_qposadr, layout.root_dofadr, layout.nq, layout.nv = root_qposadr, root_dofadr, nq, nv
+  layout.noise_qposadr = root_qposadr if noise_root else root_qposadr + 7
+  layout.noise_nq = nq if noise_root else nq - 7
+  return layout
+
+
+@pytest.fixture
+def robot_layout():
+  """Factory of kernels.robot.RobotLayout values (keywords as its fields; the ant's by default)."""
+  return _layout

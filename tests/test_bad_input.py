@@ -53,7 +53,7 @@ def test_good_action_after_bad_ones_still_steps(env):
     ({"respawn_period": 0}, r"respawn_period must be an int >= 1"),
     ({"max_episode_steps": 0}, r"max_episode_steps must be an int >= 1"),
     ({"frame_skip": 0}, r"frame_skip must be an int >= 1"),
-    ({"cone": "round"}, r"cone must be 'pyramidal' or 'elliptic'"),
+    ({"cone": "round"}, r"cone must be 'pyramidal', 'elliptic' or None"),
     ({"device": "tpu"}, r"device must be one of \['cpu'.*got 'tpu'"),
     ({"device": "cuda:9"}, r"device must be one of .*got 'cuda:9'"),
   ],

@@ -14,7 +14,9 @@ from wdodge.feudal import FeudalCollector, FeudalPolicy, FrozenLowLevel, subgoal
 from wdodge.sac import SAC, FrozenPolicy, ReplayBuffer, SACConfig
 from wdodge.sac import checkpoint as ckpt
 
-OBS_SIZE = wdodge.SO_SIZE + 6
+SO_SIZE = 27  # the ant's s_o: qpos without the torso's x, y (13), then qvel (14)
+
+OBS_SIZE = SO_SIZE + 6
 
 
 def test_subgoal_is_a_unit_direction():
@@ -33,8 +35,8 @@ def test_zero_subgoal_maps_to_default_direction():
 def low_level_checkpoint(path, normalize: bool = True, seed: int = 0) -> SAC:
   """Writes a checkpoint of an (untrained) low-level SAC with moved normaliser statistics."""
   torch.manual_seed(seed)
-  agent = SAC(wdodge.SO_SIZE + 2, 8, SACConfig(hidden_sizes=(32, 32), normalize_obs=normalize), "cpu")
-  agent.observe(torch.randn(100, wdodge.SO_SIZE + 2) * 3 + 1)
+  agent = SAC(SO_SIZE + 2, 8, SACConfig(hidden_sizes=(32, 32), normalize_obs=normalize), "cpu")
+  agent.observe(torch.randn(100, SO_SIZE + 2) * 3 + 1)
   ckpt.save_atomic({"agent": agent.state_dict()}, path)
   return agent
 
@@ -42,7 +44,7 @@ def low_level_checkpoint(path, normalize: bool = True, seed: int = 0) -> SAC:
 def test_frozen_low_level_loads_weights_and_normaliser(tmp_path):
   agent = low_level_checkpoint(tmp_path / "low.pt")
   low = FrozenLowLevel.from_checkpoint(tmp_path / "low.pt", "cpu")
-  s_o, goal = torch.randn(7, wdodge.SO_SIZE), subgoal(torch.randn(7, 2))
+  s_o, goal = torch.randn(7, SO_SIZE), subgoal(torch.randn(7, 2))
   expected = agent.act(torch.cat([s_o, goal], dim=-1), deterministic=True)
   torch.testing.assert_close(low(s_o, goal), expected)
   assert all(not p.requires_grad for p in low.parameters())
@@ -58,7 +60,7 @@ def test_policy_file_drives_the_same_low_level(tmp_path):
   assert (tmp_path / "policy.pt").stat().st_size < (tmp_path / "low.pt").stat().st_size / 2
   full = FrozenLowLevel.from_checkpoint(tmp_path / "low.pt", "cpu")
   slim = FrozenLowLevel.from_checkpoint(tmp_path / "policy.pt", "cpu")
-  s_o, goal = torch.randn(7, wdodge.SO_SIZE), subgoal(torch.randn(7, 2))
+  s_o, goal = torch.randn(7, SO_SIZE), subgoal(torch.randn(7, 2))
   torch.testing.assert_close(slim(s_o, goal), full(s_o, goal), rtol=0, atol=0)
 
 
@@ -75,7 +77,7 @@ def test_feudal_policy_holds_each_subgoal_for_k_steps(tmp_path):
     if t % 3 == 0:
       decided = subgoal(high_agent.act(obs, deterministic=True))
     goals.append(policy.goal.clone())
-    expected = low_agent.act(torch.cat([obs[:, : wdodge.SO_SIZE], decided], dim=-1), deterministic=True)
+    expected = low_agent.act(torch.cat([obs[:, : SO_SIZE], decided], dim=-1), deterministic=True)
     torch.testing.assert_close(motor, expected)
   assert torch.equal(goals[0], goals[2]) and not torch.equal(goals[2], goals[3])
   assert torch.equal(goals[3], goals[5]) and not torch.equal(goals[5], goals[6])
@@ -84,7 +86,7 @@ def test_feudal_policy_holds_each_subgoal_for_k_steps(tmp_path):
 def test_frozen_low_level_samples_when_asked(tmp_path):
   low_level_checkpoint(tmp_path / "low.pt", normalize=False)
   low = FrozenLowLevel.from_checkpoint(tmp_path / "low.pt", "cpu", deterministic=False)
-  s_o, goal = torch.randn(5, wdodge.SO_SIZE), subgoal(torch.randn(5, 2))
+  s_o, goal = torch.randn(5, SO_SIZE), subgoal(torch.randn(5, 2))
   assert low.obs_norm is None
   assert not torch.equal(low(s_o, goal), low(s_o, goal))
 
@@ -93,7 +95,7 @@ def test_frozen_low_level_rejects_a_non_low_level_checkpoint(tmp_path):
   agent = SAC(OBS_SIZE, 8, SACConfig(hidden_sizes=(8,)), "cpu")
   ckpt.save_atomic({"agent": agent.state_dict()}, tmp_path / "e2e.pt")
   with pytest.raises(ValueError, match="obs of size 29"):
-    FrozenLowLevel.from_checkpoint(tmp_path / "e2e.pt", "cpu")
+    FrozenLowLevel.from_checkpoint(tmp_path / "e2e.pt", "cpu", state_size=SO_SIZE)
 
 
 class ScriptedEnv:
@@ -182,7 +184,7 @@ def test_subgoal_is_held_for_the_window_and_drives_the_low_level(scripted_run):
   collector, env, _, low, actions, goals, obs_seen = scripted_run
   for t in range(6):
     torch.testing.assert_close(goals[t], subgoal(actions[t]))
-    torch.testing.assert_close(env.motor[t], low(obs_seen[t][:, : wdodge.SO_SIZE], goals[t]))
+    torch.testing.assert_close(env.motor[t], low(obs_seen[t][:, : SO_SIZE], goals[t]))
   # World 0 decides before t = 1, 4 and 6 (after the NaN reset): held in between.
   world0 = [a[0] for a in actions]
   assert torch.equal(world0[0], world0[1]) and torch.equal(world0[1], world0[2])

@@ -10,13 +10,17 @@ _DEVICE = "cpu"
 _NU = 8
 
 
+def _f(x) -> wp.array:
+  return wp.array(np.asarray(x, dtype=np.float32), dtype=float, device=_DEVICE)
+
+
 def _ctrlrange(nrow: int, r: np.random.Generator) -> np.ndarray:
   lo = r.uniform(-2.0, -0.1, (nrow, _NU))
   hi = r.uniform(0.1, 2.0, (nrow, _NU))
   return np.stack([lo, hi], axis=-1).astype(np.float32)
 
 
-@pytest.mark.parametrize("per_world", [False, True], ids=["shared", "per_world"])
+@pytest.mark.parametrize("per_world", [False, True], ids=["shared_motors", "per_world_servos"])
 def test_apply_action_matches_reference(per_world):
   nworld = 21
   r = np.random.default_rng(int(per_world))
@@ -36,12 +40,15 @@ def test_apply_action_matches_reference(per_world):
   prior = np.zeros(nworld, bool)
   prior[7] = True  # set by the caller's earlier launch: kept
   bad = wp.array(prior, dtype=wp.bool, device=_DEVICE)
+  offset = r.uniform(-0.5, 0.5, _NU).astype(np.float32) if per_world else np.zeros(_NU, np.float32)
+  scale = r.uniform(0.2, 2.0, _NU).astype(np.float32) if per_world else np.ones(_NU, np.float32)
   action.apply_action(
-    wp.array(ctrlrange, dtype=wp.vec2, device=_DEVICE), wp.array(act, dtype=float, device=_DEVICE), ctrl, bad
+    wp.array(ctrlrange, dtype=wp.vec2, device=_DEVICE), _f(offset), _f(scale), _f(act), ctrl, bad
   )
   finite = np.isfinite(act)
-  expected = np.clip(np.where(finite, act, 0.0), rows[..., 0], rows[..., 1])
-  assert (expected != act).any() and (expected == act).any()
+  target = offset + scale * np.where(finite, act, np.float32(0.0))
+  expected = np.clip(target, rows[..., 0], rows[..., 1])
+  assert (expected != target).any() and (expected == target).any()
   np.testing.assert_array_equal(ctrl.numpy(), expected)
   np.testing.assert_array_equal(bad.numpy(), prior | ~finite.all(axis=1))
 
@@ -56,7 +63,7 @@ def test_per_world_ranges_are_not_shared():
   ctrl = wp.array(np.full((nworld, _NU), np.nan, dtype=np.float32), dtype=float, device=_DEVICE)
   bad = wp.zeros(nworld, dtype=wp.bool, device=_DEVICE)
   action.apply_action(
-    wp.array(ctrlrange, dtype=wp.vec2, device=_DEVICE), wp.array(act, dtype=float, device=_DEVICE), ctrl, bad
+    wp.array(ctrlrange, dtype=wp.vec2, device=_DEVICE), _f(np.zeros(_NU)), _f(np.ones(_NU)), _f(act), ctrl, bad
   )
   np.testing.assert_array_equal(ctrl.numpy(), np.where(act > 0.0, lo + 0.5, lo))
   assert not bad.numpy().any()

@@ -1,9 +1,10 @@
-"""Tests for kernels/direction.py: goal sampling, progress reward, observation."""
+"""Tests for kernels/direction/: goal sampling, progress reward, observation."""
 
 import numpy as np
 import warp as wp
 
-from wdodge.kernels import direction, rng
+from wdodge.kernels import rng
+from wdodge.kernels.direction import goals, observe, reward as reward_kernels
 
 _DEVICE = "cpu"
 _NQ, _NV, _NU = 15, 14, 8  # the ant alone
@@ -29,7 +30,7 @@ def _seeded(seed: int, nworld: int) -> wp.array:
 
 def _sample(period, step, states, goal0):
   goal = _v(goal0)
-  direction.sample_goals(_i(period), _i(step), states, goal)
+  goals.sample_goals(_i(period), _i(step), states, goal)
   return goal.numpy()
 
 
@@ -74,7 +75,7 @@ def test_sample_goals_uniform_and_reproducible():
   assert (_sample(period, step, _seeded(10, nworld), goal0) != goal).any(axis=1).all()
 
 
-def test_direction_reward_matches_reference():
+def test_direction_reward_matches_reference(robot_layout):
   nworld = 31
   r = np.random.default_rng(1)
   qpos = r.uniform(-3.0, 3.0, (nworld, _NQ)).astype(np.float32)
@@ -88,8 +89,8 @@ def test_direction_reward_matches_reference():
   ctrl_cost_weight = r.choice([0.0, 0.5], nworld).astype(np.float32)
 
   reward = wp.array(np.full(nworld, np.nan, dtype=np.float32), dtype=float, device=_DEVICE)
-  direction.direction_reward(
-    _NU, _f(dt), _f(progress_weight), _f(healthy_reward), _f(ctrl_cost_weight),
+  reward_kernels.direction_reward(
+    robot_layout(), _NU, _f(dt), _f(progress_weight), _f(healthy_reward), _f(ctrl_cost_weight),
     _f(qpos), _f(ctrl), _v(torso_xy), _v(goal), reward,
   )  # fmt: skip
 
@@ -99,20 +100,21 @@ def test_direction_reward_matches_reference():
   np.testing.assert_allclose(reward.numpy(), expected, rtol=1e-4, atol=1e-4, err_msg="mismatch: reward")
 
 
-def test_observe_direction_matches_reference():
+def test_observe_direction_matches_reference(robot_layout):
   nworld = 13
   r = np.random.default_rng(2)
   qpos = r.normal(size=(nworld, _NQ)).astype(np.float32)
   qvel = r.normal(size=(nworld, _NV)).astype(np.float32)
   goal = r.normal(size=(nworld, 2)).astype(np.float32)
   obs = wp.array(np.full((nworld, 29), np.nan, dtype=np.float32), dtype=float, device=_DEVICE)
-  direction.observe_direction(_f(qpos), _f(qvel), _v(goal), obs)
+  observe.observe_direction(robot_layout(), _f(qpos), _f(qvel), _v(goal), obs)
   np.testing.assert_array_equal(obs.numpy(), np.concatenate([qpos[:, 2:15], qvel, goal], axis=1))
 
 
-def test_save_torso_xy():
+def test_save_torso_xy(robot_layout):
   nworld = 11
-  qpos = np.random.default_rng(3).normal(size=(nworld, _NQ)).astype(np.float32)
-  torso_xy = wp.array(np.full((nworld, 2), np.nan, dtype=np.float32), dtype=wp.vec2, device=_DEVICE)
-  direction.save_torso_xy(_f(qpos), torso_xy)
-  np.testing.assert_array_equal(torso_xy.numpy(), qpos[:, 0:2])
+  qpos = np.random.default_rng(3).normal(size=(nworld, _NQ + 7)).astype(np.float32)
+  for root in (0, 7):  # the robot first, or after another free body
+    torso_xy = wp.array(np.full((nworld, 2), np.nan, dtype=np.float32), dtype=wp.vec2, device=_DEVICE)
+    reward_kernels.save_torso_xy(robot_layout(root_qposadr=root), _f(qpos), torso_xy)
+    np.testing.assert_array_equal(torso_xy.numpy(), qpos[:, root : root + 2])

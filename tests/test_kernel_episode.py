@@ -224,7 +224,7 @@ def test_finish_step_without_ends():
 # ---- begin_episode -------------------------------------------------------------------------
 
 
-def test_begin_episode(warp_rng):
+def test_begin_episode(warp_rng, robot_layout):
   nworld, seed = 2048, 6
   r = np.random.default_rng(5)
   reset = r.random(nworld) < 0.5
@@ -240,7 +240,7 @@ def test_begin_episode(warp_rng):
   states = wp.zeros(nworld, dtype=wp.uint32, device=_DEVICE)
   rng.seed_worlds(states, seed)
   qpos, qvel, step_count, episode_return = _f(qpos0), _f(qvel0), _i(step0), _f(return0)
-  episode.begin_episode(_ANT_NQ, _ANT_NV, _f(scale), _b(reset), states, qpos, qvel, step_count, episode_return)
+  episode.begin_episode(robot_layout(), _f(scale), _b(reset), states, qpos, qvel, step_count, episode_return)
   qpos, qvel, step_count, episode_return = qpos.numpy(), qvel.numpy(), step_count.numpy(), episode_return.numpy()
 
   # Worlds not reset keep everything; reset worlds keep the ball's coordinates.
@@ -275,3 +275,26 @@ def test_begin_episode(warp_rng):
   assert abs((np.abs(n) < 1.0).mean() - 0.6827) < 0.02 and abs((np.abs(n) < 2.0).mean() - 0.9545) < 0.01
   # Coordinates are drawn independently of each other.
   assert abs(np.corrcoef(n[:, 0], n[:, 1])[0, 1]) < 0.1 and abs(np.corrcoef(u[:, 0], n[:, 0])[0, 1]) < 0.1
+
+
+def test_begin_episode_noises_the_joints_alone_when_asked(warp_rng, robot_layout):
+  """A robot whose noise skips its root (the Go1): the root's pose stays qpos0 exactly,
+  the joints get the stream's first draws, every qvel a normal."""
+  nworld, seed = 64, 2
+  r = np.random.default_rng(7)
+  qpos0 = r.uniform(-1.0, 1.0, (nworld, _NQ)).astype(np.float32)
+  reset = np.ones(nworld, bool)
+  states = wp.zeros(nworld, dtype=wp.uint32, device=_DEVICE)
+  rng.seed_worlds(states, seed)
+  qpos, qvel = _f(qpos0), _f(np.full((nworld, _NV), np.nan, np.float32))
+  layout = robot_layout(noise_root=False)
+  episode.begin_episode(layout, _f(np.full(nworld, 0.5, np.float32)), _b(reset), states, qpos, qvel,
+                        _i(np.ones(nworld, np.int32)), _f(np.ones(nworld, np.float32)))  # fmt: skip
+  qpos = qpos.numpy()
+  np.testing.assert_array_equal(qpos[:, :7], qpos0[:, :7])
+  ref_rng = warp_rng.seeded(seed, nworld)
+  expected = qpos0[:, 7:_ANT_NQ] + np.stack(
+    [np.float32(0.5) * (np.float32(2.0) * ref_rng.randf() - np.float32(1.0)) for _ in range(_ANT_NQ - 7)], axis=1
+  )
+  np.testing.assert_allclose(qpos[:, 7:_ANT_NQ], expected, rtol=1e-6, atol=1e-6)
+  assert np.isfinite(qvel.numpy()[:, :_ANT_NV]).all() and np.isnan(qvel.numpy()[:, _ANT_NV:]).all()

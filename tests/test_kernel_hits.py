@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from wdodge.kernels import hits
+from wdodge.kernels.dodgeball import hits
 
 _DEVICE = "cpu"
 _SENTINEL = -12345

@@ -3,7 +3,8 @@
 import numpy as np
 import warp as wp
 
-from wdodge.kernels import observe
+from wdodge.kernels.dodgeball import observe
+from wdodge.kernels.robot import RobotLayout
 
 _DEVICE = "cpu"
 _BALL_QPOSADR, _BALL_DOFADR = 15, 14
@@ -18,10 +19,16 @@ def _reference(qpos, qvel, radius):
   return np.concatenate([qpos[:, 2:15], qvel[:, 0:14], ball], axis=1), visible
 
 
-def _observe(qpos, qvel, radius):
+def _ant() -> RobotLayout:
+  layout = RobotLayout()
+  layout.root_qposadr, layout.root_dofadr, layout.nq, layout.nv = 0, 0, 15, 14
+  return layout
+
+
+def _observe(qpos, qvel, radius, robot=None, ball=(_BALL_QPOSADR, _BALL_DOFADR)):
   obs = wp.array(np.full((len(qpos), _OBS_SIZE), np.nan, dtype=np.float32), dtype=float, device=_DEVICE)
   observe.observe_dodgeball(
-    _BALL_QPOSADR, _BALL_DOFADR, wp.array(radius, dtype=float, device=_DEVICE),
+    robot or _ant(), *ball, wp.array(radius, dtype=float, device=_DEVICE),
     wp.array(qpos, dtype=float, device=_DEVICE), wp.array(qvel, dtype=float, device=_DEVICE), obs,
   )  # fmt: skip
   return obs.numpy()
@@ -74,3 +81,20 @@ def test_observe_reads_only_its_inputs():
   qpos[:, 0:2] += 3.0
   qpos[:, 15:17] += 3.0
   np.testing.assert_allclose(_observe(qpos, qvel, radius), base, rtol=1e-5, atol=1e-5)
+
+
+def test_observe_follows_the_robot_layout():
+  """A robot placed after the ball in qpos and qvel (root at qpos 7, dof 6): the same obs as
+  the ant first in the model, with every slot read through the layout."""
+  nworld = 12
+  r = np.random.default_rng(2)
+  qpos = r.uniform(-2.0, 2.0, (nworld, _NQ)).astype(np.float32)
+  qvel = r.normal(size=(nworld, _NV)).astype(np.float32)
+  radius = r.uniform(0.0, 6.0, nworld).astype(np.float32)
+  expected = _observe(qpos, qvel, radius)
+  # Move the ball's 7 qpos and 6 dofs in front of the robot's.
+  shifted_qpos = np.concatenate([qpos[:, 15:22], qpos[:, 0:15]], axis=1)
+  shifted_qvel = np.concatenate([qvel[:, 14:20], qvel[:, 0:14]], axis=1)
+  robot = _ant()
+  robot.root_qposadr, robot.root_dofadr = 7, 6
+  np.testing.assert_array_equal(_observe(shifted_qpos, shifted_qvel, radius, robot, ball=(0, 0)), expected)

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 import warp as wp
 
-from wdodge.kernels import respawn, rng
+from wdodge.kernels import rng
+from wdodge.kernels.dodgeball import respawn
 
 _DEVICE = "cpu"
 _TOL = 1e-5

@@ -24,9 +24,12 @@ def wheel(tmp_path_factory) -> pathlib.Path:
 
 def test_wheel_contains_kernels_mjcf_and_train(wheel):
   names = set(zipfile.ZipFile(wheel).namelist())
-  for kernel in ("respawn", "hits", "observe", "episode", "direction", "action", "rng"):
+  kernels = ("action", "episode", "rng", "robot", "dodgeball/respawn", "dodgeball/hits", "dodgeball/observe",
+             "direction/goals", "direction/reward", "direction/observe")  # fmt: skip
+  for kernel in kernels:
     assert f"wdodge/kernels/{kernel}.py" in names
-  assert {"wdodge/mjcf/ant.xml", "wdodge/mjcf/dodgeball.xml", "wdodge/train/__init__.py"} <= names
+  assert {"wdodge/mjcf/ant.xml", "wdodge/mjcf/go1/go1.xml", "wdodge/mjcf/go1/LICENSE", "wdodge/robots/go1.py"} <= names
+  assert "wdodge/train/__init__.py" in names and any(n.startswith("wdodge/mjcf/go1/assets/") for n in names)
 
 
 def test_installed_wheel_loads_models_outside_the_repo(wheel, tmp_path):
@@ -34,9 +37,10 @@ def test_installed_wheel_loads_models_outside_the_repo(wheel, tmp_path):
   with zipfile.ZipFile(wheel) as archive:
     archive.extractall(target)  # a wheel is a zip of the installed tree
   script = (
-    "import wdodge, wdodge.models as m, wdodge.kernels.respawn;"
+    "import wdodge, wdodge.models as m, wdodge.robots as r, wdodge.kernels.dodgeball.respawn;"
     "assert wdodge.__file__.startswith(%r), wdodge.__file__;"
-    "print(m.dodgeball_model(0.2).ngeom, m.ant_model().nq)" % str(target)
+    "print(m.scene(r.get('ant'), ball_radius=0.2).ngeom, m.scene(r.get('ant')).nq, m.scene(r.get('go1')).nq)"
+    % str(target)
   )
   result = subprocess.run(
     [sys.executable, "-c", script],
@@ -46,4 +50,4 @@ def test_installed_wheel_loads_models_outside_the_repo(wheel, tmp_path):
     text=True,
     check=True,
   )
-  assert result.stdout.split() == ["15", "15"]
+  assert result.stdout.split() == ["15", "15", "19"]

@@ -59,7 +59,9 @@ PRESETS = {
 
 def feudal_learner(config: Config) -> common.Learner:
   env = wdodge.make("DodgeBall-v0", config.num_worlds, config.device, config.seed, **dataclasses.asdict(config.env))
-  low = FrozenLowLevel.from_checkpoint(config.feudal.low_checkpoint, env.device, config.feudal.low_deterministic)
+  low = FrozenLowLevel.from_checkpoint(
+    config.feudal.low_checkpoint, env.device, config.feudal.low_deterministic, state_size=env.state_size
+  )
   high = SAC(env.obs_size, GOAL_SIZE, config.sac, env.device)
   replay = ReplayBuffer(config.sac.buffer_size, env.obs_size, GOAL_SIZE, env.device)
   collector = FeudalCollector(env, high, low, replay, config.feudal.k)

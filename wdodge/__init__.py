@@ -1,4 +1,4 @@
-"""wdodge: batched dodge-ball and direction tasks for the MuJoCo ant on mujoco-warp."""
+"""wdodge: batched dodge-ball and direction tasks for MuJoCo robots (the ant, the Go1) on mujoco-warp."""
 
 import gymnasium
 
@@ -8,9 +8,7 @@ from wdodge.envs import DirectionEnv as DirectionEnv
 from wdodge.envs import DodgeBallConfig as DodgeBallConfig
 from wdodge.envs import DodgeBallEnv as DodgeBallEnv
 from wdodge.envs import make as make
-from wdodge.kernels import observe as _observe
-
-SO_SIZE = _observe.AGENT_STATE_SIZE  # width of s_o, the ant's own state, in every task's obs
+from wdodge.robots import ROBOTS as ROBOTS
 
 # Registration only records entry-point strings: nothing is built or compiled here.
 for _task in TASKS:

@@ -1,7 +1,7 @@
 """Feudal agent: a high-level SAC picks a walking direction, a frozen low level walks it.
 
-The low level is a SAC policy pretrained on Direction-v0 (obs [s_o (27), g (2)] -> 8 motor
-commands). The high level is a SAC policy on DodgeBall-v0 whose 2-D action a is turned
+The low level is a SAC policy pretrained on Direction-v0 (obs [s_o, g (2)] -> motor
+commands: 27 and 8 for the ant). The high level is a SAC policy on DodgeBall-v0 whose 2-D action a is turned
 into the subgoal g = a / |a| (world frame, as in Direction-v0), held for k env steps.
 
 High-level transitions are per world and asynchronous: a window opens with a decision,
@@ -17,7 +17,6 @@ import os
 
 import torch
 
-from wdodge import SO_SIZE
 from wdodge.sac import SAC, ReplayBuffer
 from wdodge.sac.policy import FrozenPolicy
 from wdodge.sac.collect import (
@@ -50,19 +49,26 @@ def subgoal(action: torch.Tensor) -> torch.Tensor:
 class FrozenLowLevel(FrozenPolicy):
   """A pretrained low-level policy that never trains: eval mode, no gradients.
 
-  Maps (s_o (B, 27), g (B, 2)) to motor commands (B, 8) through the saved observation
-  normaliser; the mean action by default, a sample when deterministic is False.
+  Maps (s_o (B, state_size), g (B, 2)) to motor commands (B, action_size) through the saved
+  observation normaliser; the mean action by default, a sample when deterministic is False.
   """
 
   @classmethod
   def from_checkpoint(
-    cls, path: str | os.PathLike, device: torch.device | str, deterministic: bool = True
+    cls, path: str | os.PathLike, device: torch.device | str, deterministic: bool = True, state_size: int | None = None
   ) -> "FrozenLowLevel":
-    """Loads the actor (and normaliser) of a pretrain_low policy.pt or checkpoint.pt onto device."""
+    """Loads the actor (and normaliser) of a pretrain_low policy.pt or checkpoint.pt onto
+    device; ``state_size`` (the robot's s_o width) is checked against it when given."""
     low = super().from_checkpoint(path, device, deterministic)
-    if low.obs_size != SO_SIZE + GOAL_SIZE:
-      raise ValueError(f"a low level takes obs of size {SO_SIZE + GOAL_SIZE} (s_o, g); {path} has {low.obs_size}")
+    if state_size is not None and low.obs_size != state_size + GOAL_SIZE:
+      raise ValueError(
+        f"a low level for this robot takes obs of size {state_size + GOAL_SIZE} (s_o, g); {path} has {low.obs_size}"
+      )
     return low
+
+  @property
+  def state_size(self) -> int:
+    return self.obs_size - GOAL_SIZE
 
   def forward(self, s_o: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
     return super().forward(torch.cat([s_o, goal], dim=-1))
@@ -83,7 +89,7 @@ class FeudalPolicy:
     if self.steps % self.k == 0:
       self.goal = subgoal(self.high(obs))
     self.steps += 1
-    return self.low(obs[:, :SO_SIZE], self.goal)
+    return self.low(obs[:, : self.low.state_size], self.goal)
 
 
 class FeudalCollector:
@@ -104,6 +110,12 @@ class FeudalCollector:
       raise ValueError(f"k must be an int >= 1, got {k!r}")
     if high.action_size != GOAL_SIZE:
       raise ValueError(f"the high level's action is the subgoal (size {GOAL_SIZE}), got {high.action_size}")
+    state_size = getattr(env, "state_size", low.state_size)
+    if low.state_size != state_size or low.action_size != env.action_size:
+      raise ValueError(
+        f"the low level maps s_o ({low.state_size}) to {low.action_size} actions; the env's robot has s_o of "
+        f"{state_size} and {env.action_size} actuators"
+      )
     self.env, self.high, self.low, self.replay, self.k = env, high, low, replay, k
     self.stats = EpisodeStats(env.device)
     n, device = env.num_worlds, env.device
@@ -145,7 +157,7 @@ class FeudalCollector:
   def step(self, random_actions: bool) -> None:
     """One env step of every world; random_actions draws decisions U(-1, 1)^2."""
     self._decide(random_actions)
-    motor = self.low(self.obs[:, :SO_SIZE], self.goal)
+    motor = self.low(self.obs[:, : self.low.state_size], self.goal)
     next_obs, reward, terminated, truncated, info = self.env.step(motor)
     done = terminated | truncated
     self.reward_sum += reward

@@ -1,36 +1,43 @@
-"""The MJCF models, loaded from package data so an installed wheel finds them anywhere."""
+"""The MJCF scenes: a robot's asset from package data, plus what a task adds to it.
 
-import importlib.resources
+Assets load through ``importlib.resources``, so an installed wheel finds them anywhere.
+"""
 
 import mujoco
 
+from wdodge.robots import Robot
+
 _CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
+BALL_MASS = 0.5  # kg
 
 
-def _spec(filename: str) -> mujoco.MjSpec:
-  with importlib.resources.as_file(importlib.resources.files("wdodge.mjcf") / filename) as path:
-    return mujoco.MjSpec.from_file(str(path))
+def add_ball(spec: mujoco.MjSpec, radius: float) -> None:
+  """The dodge-ball's ball: a sphere on an undamped free joint whose gravity is compensated
+  (``gravcomp``), so between contacts it flies in a straight line at constant speed. It has
+  both collision bits, so it collides with every robot geom (contype 1) and the floor."""
+  if not radius > 0.0:
+    raise ValueError(f"ball_radius must be > 0, got {radius!r}")
+  body = spec.worldbody.add_body(name="ball", pos=[0.0, -5.0, 0.75], gravcomp=1.0)
+  body.add_freejoint(name="ball_root")
+  body.add_geom(
+    name="ball_geom", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius, 0.0, 0.0], mass=BALL_MASS,
+    contype=1, conaffinity=1, condim=3, margin=0.0, rgba=[0.9, 0.1, 0.1, 1.0],
+  )  # fmt: skip
 
 
-def _compile(spec: mujoco.MjSpec, cone: str) -> mujoco.MjModel:
-  if cone not in _CONES:
-    raise ValueError(f"cone must be one of {sorted(_CONES)}, got {cone!r}")
-  spec.option.cone = _CONES[cone]
-  return spec.compile()
-
-
-def ant_model(cone: str = "pyramidal") -> mujoco.MjModel:
-  """The Ant-v5 ant on a floor (direction task)."""
-  return _compile(_spec("ant.xml"), cone)
-
-
-def dodgeball_model(ball_radius: float = 0.15, cone: str = "pyramidal") -> mujoco.MjModel:
-  """The ant plus one ball of ``ball_radius`` (m)."""
-  if not ball_radius > 0.0:
-    raise ValueError(f"ball_radius must be > 0, got {ball_radius!r}")
-  spec = _spec("dodgeball.xml")
-  spec.geom("ball_geom").size[0] = ball_radius
-  return _compile(spec, cone)
+def scene(robot: Robot, cone: str | None = None, ball_radius: float | None = None) -> mujoco.MjModel:
+  """``robot`` on its floor, with the ball where ``ball_radius`` is given, compiled; the
+  home keyframe (if any) becomes qpos0. ``cone`` None keeps the asset's friction cone."""
+  spec = robot.spec()
+  if ball_radius is not None:
+    add_ball(spec, ball_radius)
+  if cone is not None:
+    if cone not in _CONES:
+      raise ValueError(f"cone must be one of {sorted(_CONES)} or None, got {cone!r}")
+    spec.option.cone = _CONES[cone]
+  mjm = spec.compile()
+  robot.set_home(mjm)
+  return mjm
 
 
 # The most contacts mujoco-warp's narrow phase writes for one geom pair (its
@@ -64,17 +71,17 @@ def contact_bound(mjm: mujoco.MjModel, geom_pairs) -> int:
   return max(1, sum(pair_contacts(mjm.geom_type[g1], mjm.geom_type[g2]) for g1, g2 in geom_pairs))
 
 
-def constraint_bound(mjm: mujoco.MjModel, geom_pairs, nconmax: int) -> int:
-  """The most constraint rows a world can need: every contact at its pair's largest condim
-  (pyramidal cones take 2 (condim - 1) rows, elliptic condim), every joint limit, equality
-  and friction-loss row active at once."""
-  rows_per_contact = 0
+def constraint_bound(mjm: mujoco.MjModel, geom_pairs) -> int:
+  """The most constraint rows a world can need: every pair at its most contacts, each with
+  its condim's rows (pyramidal cones take 2 (condim - 1), elliptic condim), and every joint
+  limit, tendon limit, friction-loss and equality row active at once."""
+  pyramidal = mjm.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
+  rows = 0
   for g1, g2 in geom_pairs:
-    condim = max(mjm.geom_condim[g1], mjm.geom_condim[g2])
-    pyramidal = mjm.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
-    rows_per_contact = max(rows_per_contact, int(2 * (condim - 1) if pyramidal and condim > 1 else condim))
+    condim = int(max(mjm.geom_condim[g1], mjm.geom_condim[g2]))
+    per_contact = 2 * (condim - 1) if pyramidal and condim > 1 else condim
+    rows += pair_contacts(mjm.geom_type[g1], mjm.geom_type[g2]) * per_contact
   equality_rows = {mujoco.mjtEq.mjEQ_CONNECT: 3, mujoco.mjtEq.mjEQ_WELD: 6}
-  rows = nconmax * rows_per_contact
   rows += int(mjm.jnt_limited.sum()) + int(mjm.tendon_limited.sum()) + int((mjm.dof_frictionloss > 0).sum())
   rows += sum(equality_rows.get(t, 1) for t in mjm.eq_type)
   return max(1, rows)

@@ -98,7 +98,8 @@ def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
     if config.task != "DodgeBall-v0":
       raise ValueError(f"the feudal agent plays DodgeBall-v0, got task {config.task!r}")
     high = FrozenPolicy.from_checkpoint(config.high_checkpoint, env.device)
-    return FeudalPolicy(high, FrozenLowLevel.from_checkpoint(config.low_checkpoint, env.device), config.k)
+    low = FrozenLowLevel.from_checkpoint(config.low_checkpoint, env.device, state_size=env.state_size)
+    return FeudalPolicy(high, low, config.k)
   if config.checkpoint is not None:
     policy = FrozenPolicy.from_checkpoint(config.checkpoint, env.device)
     if policy.obs_size != env.obs_size:

@@ -17,12 +17,12 @@ import numpy as np
 import torch
 import warp as wp
 
-from wdodge import models
+from wdodge import models, robots
 from wdodge.checks import check, is_int
 from wdodge.envs import params as rules
 from wdodge.envs.config import SimConfig
 from wdodge.kernels import action as action_kernels
-from wdodge.kernels import episode, observe, rng
+from wdodge.kernels import episode, rng
 
 FAULTS = ("nan_physics", "overflow", "bad_action")  # info flags of a bad world, in fault_counts order
 _RUNTIME_FIELDS = ("check_actions", "graph")  # config fields that do not change what a state means
@@ -76,6 +76,16 @@ def check_memory(mjm: mujoco.MjModel, num_worlds: int, nconmax: int, njmax: int,
   )
 
 
+def task_config(config_type: type, config, fields: dict):
+  """A task's config from ``config`` (an instance of ``config_type``, or None for its
+  defaults) with ``fields`` (keywords of its fields) replacing what they name."""
+  if config is None:
+    return config_type(**fields)
+  if not isinstance(config, config_type):
+    raise TypeError(f"config must be a {config_type.__name__}, got {type(config).__name__}")
+  return dataclasses.replace(config, **fields)
+
+
 def check_seed(seed) -> None:
   check(is_int(seed) and 0 <= seed < 2**32, "seed", "an int in [0, 2**32)", seed)
 
@@ -99,12 +109,14 @@ def per_world(value, num_worlds: int, dtype) -> wp.array:
 
 
 class BatchedEnv:
-  """Shared machinery of the batched ant tasks; subclasses add the task's kernels.
+  """Shared machinery of the batched tasks, for any robot; subclasses add the task's kernels.
 
   Attributes:
     num_worlds: number of worlds N stepped together.
-    obs_size: observation width.
-    action_size: number of actuators (8).
+    robot: the robot (wdodge.robots.Robot) the task carries.
+    obs_size: observation width: state_size + the task's own entries.
+    state_size: width of s_o, the robot's own state, first in the obs.
+    action_size: number of actuators (8 for the ant, 12 for the Go1).
     device: torch device of every tensor in and out.
     max_episode_steps: env steps per episode.
     params: per-world task parameters, name -> torch view (N,) or (N, 2); write into
@@ -115,8 +127,8 @@ class BatchedEnv:
       (FAULTS order: NaN physics, contact/constraint overflow, non-finite action).
   """
 
-  obs_size: int
   task_id: str
+  task_obs_size: int  # the task's entries after s_o
 
   def __init__(
     self,
@@ -131,13 +143,18 @@ class BatchedEnv:
     check_seed(seed)
     self.config = config
     self.num_worlds = num_worlds
+    self.robot = robots.get(config.robot)
+    self.frame_skip = config.frame_skip or self.robot.frame_skip
+    self.state_size = self.robot.state_size(mjm)
+    self.obs_size = self.state_size + self.task_obs_size
     self.action_size = mjm.nu
     self.max_episode_steps = config.max_episode_steps
     self.seed = seed
     with warp_log(verbose):  # the first Warp call prints Warp's init lines
       self._wp_device = resolve_device(device)
     self.device = torch.device(str(wp.device_to_torch(self._wp_device)))
-    self._torso_qposadr = mjm.jnt_qposadr[mjm.body("torso").jntadr[0]]
+    self._layout = self.robot.layout(mjm)
+    self._root_qposadr = self._layout.root_qposadr
     self._graphs = None
     self._streams = {}
     self._parity = 0
@@ -147,7 +164,7 @@ class BatchedEnv:
       self.model = mjw.put_model(mjm)
       pairs = self.model.nxn_geom_pair_filtered.numpy()
       self.nconmax = config.nconmax or models.contact_bound(mjm, pairs)
-      self.njmax = config.njmax or models.constraint_bound(mjm, pairs, self.nconmax)
+      self.njmax = config.njmax or models.constraint_bound(mjm, pairs)
       check_memory(mjm, num_worlds, self.nconmax, self.njmax, self._wp_device)
       self.data = mjw.make_data(mjm, nworld=num_worlds, nconmax=self.nconmax, njmax=self.njmax)
       self._allocate()
@@ -156,16 +173,19 @@ class BatchedEnv:
   # ---- allocation --------------------------------------------------------------------
 
   def _allocate(self):
-    n = self.num_worlds
-    c = self.config
+    n, c, robot = self.num_worlds, self.config, self.robot
+    z_range = c.healthy_z_range if c.healthy_z_range is not None else robot.healthy_z_range
+    noise = c.reset_noise_scale if c.reset_noise_scale is not None else robot.reset_noise_scale
     self._params = {
       "max_episode_steps": per_world(c.max_episode_steps, n, int),
-      "healthy_z_range": per_world(c.healthy_z_range, n, wp.vec2),
+      "healthy_z_range": per_world(z_range, n, wp.vec2),
       "healthy_min_up": per_world(c.healthy_min_up, n, float),
       "terminate_when_unhealthy": per_world(c.terminate_when_unhealthy, n, wp.bool),
-      "reset_noise_scale": per_world(c.reset_noise_scale, n, float),
+      "reset_noise_scale": per_world(noise, n, float),
       **self._task_params(),
     }
+    offset, scale = robot.action_map(self.mjm)
+    self._action_offset, self._action_scale = wp.array(offset, dtype=float), wp.array(scale, dtype=float)
     self._action = wp.zeros((n, self.action_size), dtype=float)
     self._rng = wp.zeros(n, dtype=wp.uint32)
     self._reward = wp.zeros(n, dtype=float)
@@ -260,9 +280,11 @@ class BatchedEnv:
     self._any_done.zero_()
     self._overflow.zero_()
     self._bad_action.zero_()
-    action_kernels.apply_action(m.actuator_ctrlrange, self._action, d.ctrl, self._bad_action)
+    action_kernels.apply_action(
+      m.actuator_ctrlrange, self._action_offset, self._action_scale, self._action, d.ctrl, self._bad_action
+    )
     self._before_physics()
-    for _ in range(self.config.frame_skip):
+    for _ in range(self.frame_skip):
       mjw.step(m, d)
       # Every substep: an overflow in an early one is gone from nacon by the last.
       episode.check_overflow(d.naconmax, d.njmax, d.nacon, d.ncollision, d.nefc, self._overflow)
@@ -270,7 +292,7 @@ class BatchedEnv:
     self._task_reward()
     p = self._params
     episode.finish_step(
-      m.nq, m.nv, self._torso_qposadr + 2,
+      m.nq, m.nv, self._root_qposadr + 2,
       p["max_episode_steps"], p["healthy_z_range"], p["healthy_min_up"], p["terminate_when_unhealthy"],
       d.qpos, d.qvel, self._overflow, self._bad_action,
       self._reward, self._step_count, self._episode_return,
@@ -287,7 +309,7 @@ class BatchedEnv:
     mjw.reset_data(self.model, self.data, self._done)
     d = self.data
     episode.begin_episode(
-      observe.ANT_NQ, observe.ANT_NV, self._params["reset_noise_scale"], self._done,
+      self._layout, self._params["reset_noise_scale"], self._done,
       self._rng, d.qpos, d.qvel, self._step_count, self._episode_return,
     )  # fmt: skip
 

@@ -2,6 +2,7 @@
 
 Each value here seeds a per-world parameter array of the env (``env.params``), so a
 learner can randomise any of them per world without rebuilding or recapturing the env.
+The robot is apart from the task: ``robot`` names it, and fields left None take its values.
 """
 
 import dataclasses
@@ -12,24 +13,29 @@ from wdodge.checks import check, check_bools, check_counts, check_finite, check_
 
 @dataclasses.dataclass(frozen=True)
 class SimConfig:
-  """What every ant task shares."""
+  """What every task shares. Fields left None take the robot's value (wdodge.robots)."""
 
-  frame_skip: int = 5
-  """Physics steps (dt 0.01 s) per env step."""
-  reset_noise_scale: float = 0.1
-  """Ant-v5's start noise: qpos0 + U(-s, s), qvel = s * N(0, 1)."""
+  robot: str = "ant"
+  """The robot the task carries: one of wdodge.robots.ROBOTS ("ant", "go1")."""
+  frame_skip: int | None = None
+  """Physics steps per env step; None: the robot's (an env step of 0.05 s: 5 for the ant's
+  dt of 0.01 s, 10 for the Go1's 0.005 s)."""
+  reset_noise_scale: float | None = None
+  """Start noise s: qpos0 + U(-s, s) on the robot's noised coordinates, qvel = s * N(0, 1);
+  None: the robot's (the ant's 0.1 is Ant-v5's)."""
   terminate_when_unhealthy: bool = False
-  """End an episode (terminated) when the torso is unhealthy: its height leaves
+  """End an episode (terminated) when the robot is unhealthy: its root's height leaves
   healthy_z_range or its up axis tilts below healthy_min_up."""
-  healthy_z_range: tuple[float, float] = (0.2, 1.0)
-  """Torso heights (m) counted as healthy."""
+  healthy_z_range: tuple[float, float] | None = None
+  """Root heights (m) counted as healthy; None: the robot's (the ant's (0.2, 1.0) is Ant-v5's)."""
   healthy_min_up: float = -1.0
-  """Lowest z component of the torso's up axis counted as healthy: 1 upright, 0 on its side,
+  """Lowest z component of the root's up axis counted as healthy: 1 upright, 0 on its side,
   -1 (any orientation, Ant-v5's rule) upside down. An ant on its back rests at z 0.27,
   inside Ant-v5's height range."""
-  cone: Literal["pyramidal", "elliptic"] = "pyramidal"
-  """Friction cone. Pyramidal is Ant-v5's and the cheaper; elliptic does not depend on the
-  contact's tangent frame, which mujoco-warp and MuJoCo C choose differently."""
+  cone: Literal["pyramidal", "elliptic"] | None = None
+  """Friction cone; None: the asset's (the ant's pyramidal, Ant-v5's and the cheaper; the
+  Go1's elliptic, which its impratio of 100 needs to stay finite). Elliptic does not depend
+  on the contact's tangent frame, which mujoco-warp and MuJoCo C choose differently."""
   nconmax: int | None = None
   """Contacts allocated per world (the buffer is shared by all worlds); None: the most the
   model's collision pairs can make (wdodge.models.contact_bound), so no step can overflow."""
@@ -44,17 +50,24 @@ class SimConfig:
   """Replay the step as a captured graph (CUDA graph, or Warp's CPU graph)."""
 
   def __post_init__(self):
-    check_counts(self, "frame_skip", int32=True)
+    from wdodge import robots  # noqa: PLC0415  (robots import the kernels; configs stay light to import)
+
+    robots.get(self.robot)
+    if self.frame_skip is not None:
+      check_counts(self, "frame_skip", int32=True)
     for name in ("nconmax", "njmax"):
       value = getattr(self, name)
       check(value is None or (is_int(value) and value >= 1), name, "an int >= 1 or None (from the model)", value)
     check_bools(self, "terminate_when_unhealthy", "check_actions", "graph")
-    check_finite(self, "reset_noise_scale")
-    check(self.reset_noise_scale >= 0.0, "reset_noise_scale", ">= 0", self.reset_noise_scale)
-    check_range("healthy_z_range", self.healthy_z_range)
+    if self.reset_noise_scale is not None:
+      check_finite(self, "reset_noise_scale")
+      check(self.reset_noise_scale >= 0.0, "reset_noise_scale", ">= 0", self.reset_noise_scale)
+    if self.healthy_z_range is not None:
+      check_range("healthy_z_range", self.healthy_z_range)
     check_finite(self, "healthy_min_up")
     check(-1.0 <= self.healthy_min_up <= 1.0, "healthy_min_up", "in [-1, 1]", self.healthy_min_up)
-    check(self.cone in ("pyramidal", "elliptic"), "cone", "'pyramidal' or 'elliptic'", self.cone)
+    cone = self.cone
+    check(cone in ("pyramidal", "elliptic", None), "cone", "'pyramidal', 'elliptic' or None (the asset's)", cone)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -3,38 +3,45 @@
 import torch
 import warp as wp
 
-from wdodge import models
+from wdodge import models, robots
 from wdodge.envs import params as rules
-from wdodge.envs.base import BatchedEnv, per_world
+from wdodge.envs.base import BatchedEnv, per_world, task_config
 from wdodge.envs.config import DirectionConfig
-from wdodge.kernels import direction, observe
+from wdodge.kernels.direction import goals, observe, reward
 
 
 class DirectionEnv(BatchedEnv):
   """N worlds of the direction task.
 
-  Obs (N, 29): s_o (27) as in DodgeBall, then the goal direction g (2), a unit vector in
-  the world frame, resampled every ``goal_period`` steps. Reward: ``progress_weight`` x
-  the torso's velocity along g (displacement over the env step / dt), plus the optional
-  Ant-v5 healthy and control terms.
+  Obs (N, state_size + 2): s_o as in DodgeBall (27 for the ant), then the goal direction g
+  (2), a unit vector in the world frame, resampled every ``goal_period`` steps. Reward:
+  ``progress_weight`` x the root's velocity along g (displacement over the env step / dt),
+  plus the optional Ant-v5 healthy and control terms.
 
   Extra info: ``goal`` (N, 2), the current direction.
   """
 
   task_id = "Direction-v0"
-  obs_size = observe.AGENT_STATE_SIZE + 2
+  task_obs_size = 2
 
   def __init__(
-    self, num_worlds: int = 1, device: str | torch.device = "cpu", seed: int = 0, verbose: bool = False, **config
+    self,
+    num_worlds: int = 1,
+    device: str | torch.device = "cpu",
+    seed: int = 0,
+    verbose: bool = False,
+    config: DirectionConfig | None = None,
+    **fields,
   ):
-    self.config = DirectionConfig(**config)
-    super().__init__(models.ant_model(self.config.cone), self.config, num_worlds, device, seed, verbose)
+    config = task_config(DirectionConfig, config, fields)
+    mjm = models.scene(robots.get(config.robot), config.cone)
+    super().__init__(mjm, config, num_worlds, device, seed, verbose)
 
   def _task_params(self):
     n, c = self.num_worlds, self.config
     return {
       "goal_period": per_world(c.goal_period, n, int),
-      "dt": per_world(self.mjm.opt.timestep * c.frame_skip, n, float),
+      "dt": per_world(self.mjm.opt.timestep * self.frame_skip, n, float),
       "progress_weight": per_world(c.progress_weight, n, float),
       "healthy_reward": per_world(c.healthy_reward, n, float),
       "ctrl_cost_weight": per_world(c.ctrl_cost_weight, n, float),
@@ -61,17 +68,17 @@ class DirectionEnv(BatchedEnv):
     return {"goal": self._goal}
 
   def _before_physics(self):
-    direction.save_torso_xy(self.data.qpos, self._torso_xy)
+    reward.save_torso_xy(self._layout, self.data.qpos, self._torso_xy)
 
   def _task_reward(self):
     p, d = self._params, self.data
-    direction.direction_reward(
-      self.mjm.nu, p["dt"], p["progress_weight"], p["healthy_reward"], p["ctrl_cost_weight"],
+    reward.direction_reward(
+      self._layout, self.mjm.nu, p["dt"], p["progress_weight"], p["healthy_reward"], p["ctrl_cost_weight"],
       d.qpos, d.ctrl, self._torso_xy, self._goal, self._reward,
     )  # fmt: skip
 
   def _begin_segments(self):
-    direction.sample_goals(self._params["goal_period"], self._step_count, self._rng, self._goal)
+    goals.sample_goals(self._params["goal_period"], self._step_count, self._rng, self._goal)
 
   def _observe(self, obs):
-    direction.observe_direction(self.data.qpos, self.data.qvel, self._goal, obs)
+    observe.observe_direction(self._layout, self.data.qpos, self.data.qvel, self._goal, obs)

@@ -1,41 +1,48 @@
-"""DodgeBall-v0: the ant must dodge a ball shot at it every ``respawn_period`` steps."""
+"""DodgeBall-v0: the robot must dodge a ball shot at it every ``respawn_period`` steps."""
 
 import torch
 import warp as wp
 
-from wdodge import models
+from wdodge import models, robots
 from wdodge.envs import params as rules
-from wdodge.envs.base import BatchedEnv, per_world
+from wdodge.envs.base import BatchedEnv, per_world, task_config
 from wdodge.envs.config import DodgeBallConfig
-from wdodge.kernels import hits, observe, respawn
+from wdodge.kernels.dodgeball import hits, observe, respawn
 
 
 class DodgeBallEnv(BatchedEnv):
   """N worlds of the dodge-ball task.
 
-  Obs (N, 33): s_o (27) = qpos without the torso's x, y (13) + the ant's qvel (14), then
-  s_h (6) = the ball's position relative to the torso (3) and its world-frame velocity (3),
-  zeros where ``partial`` and the ball is farther than ``visibility_radius``. Reward:
-  ``hit_reward`` the first time each ball touches the ant, else 0.
+  Obs (N, state_size + 6): s_o = the robot's qpos without its root's x, y, then its qvel
+  (27 for the ant: 13 + 14), then s_h (6) = the ball's position relative to the root (3)
+  and its world-frame velocity (3), zeros where ``partial`` and the ball is farther than
+  ``visibility_radius``. Reward: ``hit_reward`` the first time each ball touches the
+  robot, else 0.
 
   Extra info (N,): ``hits`` and ``balls_spawned`` of the current episode;
   ``episode_hits`` and ``episode_balls`` of the episode that ended (valid where done).
   """
 
   task_id = "DodgeBall-v0"
-  obs_size = observe.AGENT_STATE_SIZE + 6
+  task_obs_size = 6
 
   def __init__(
-    self, num_worlds: int = 1, device: str | torch.device = "cpu", seed: int = 0, verbose: bool = False, **config
+    self,
+    num_worlds: int = 1,
+    device: str | torch.device = "cpu",
+    seed: int = 0,
+    verbose: bool = False,
+    config: DodgeBallConfig | None = None,
+    **fields,
   ):
-    self.config = DodgeBallConfig(**config)
-    mjm = models.dodgeball_model(self.config.ball_radius, self.config.cone)
+    config = task_config(DodgeBallConfig, config, fields)
+    mjm = models.scene(robots.get(config.robot), config.cone, ball_radius=config.ball_radius)
     ball = mjm.body("ball")
     self._ball_geom = int(mjm.geom("ball_geom").id)
     self._ball_qposadr = int(mjm.jnt_qposadr[ball.jntadr[0]])
     self._ball_dofadr = int(mjm.jnt_dofadr[ball.jntadr[0]])
-    self._geom_is_ant = [bool(mjm.geom_bodyid[g] != 0 and mjm.geom_bodyid[g] != ball.id) for g in range(mjm.ngeom)]
-    super().__init__(mjm, self.config, num_worlds, device, seed, verbose)
+    self._geom_is_robot = robots.get(config.robot).geoms(mjm).tolist()
+    super().__init__(mjm, config, num_worlds, device, seed, verbose)
 
   def _task_params(self):
     n, c = self.num_worlds, self.config
@@ -61,7 +68,7 @@ class DodgeBallEnv(BatchedEnv):
 
   def _allocate_task(self):
     n = self.num_worlds
-    self._geom_is_ant_wp = wp.array(self._geom_is_ant, dtype=wp.bool)
+    self._geom_is_robot_wp = wp.array(self._geom_is_robot, dtype=wp.bool)
     self._ball_hit = wp.zeros(n, dtype=int)
     self._hits = wp.zeros(n, dtype=int)
     self._balls_spawned = wp.zeros(n, dtype=int)
@@ -83,7 +90,7 @@ class DodgeBallEnv(BatchedEnv):
   def _after_substep(self):
     d = self.data
     hits.detect_hits(
-      self._ball_geom, self._geom_is_ant_wp, self._params["hit_reward"],
+      self._ball_geom, self._geom_is_robot_wp, self._params["hit_reward"],
       d.naconmax, d.nacon, d.contact.dist, d.contact.includemargin, d.contact.geom, d.contact.worldid,
       self._ball_hit, self._hits, self._reward,
     )  # fmt: skip
@@ -94,11 +101,13 @@ class DodgeBallEnv(BatchedEnv):
   def _begin_segments(self):
     p, d = self._params, self.data
     respawn.respawn_ball(
-      self._torso_qposadr, self._ball_qposadr, self._ball_dofadr,
+      self._root_qposadr, self._ball_qposadr, self._ball_dofadr,
       p["respawn_period"], p["spawn_distance"], p["spawn_height"], p["ball_speed"], self._step_count,
       self._rng, d.qpos, d.qvel, self._ball_hit, self._balls_spawned, self._hits,
     )  # fmt: skip
 
   def _observe(self, obs):
     d = self.data
-    observe.observe_dodgeball(self._ball_qposadr, self._ball_dofadr, self._params["visibility_radius"], d.qpos, d.qvel, obs)
+    observe.observe_dodgeball(
+      self._layout, self._ball_qposadr, self._ball_dofadr, self._params["visibility_radius"], d.qpos, d.qvel, obs
+    )

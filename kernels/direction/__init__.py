@@ -1,0 +1,1 @@
+"""The direction task's own kernels: goal sampling, the progress reward, the observation."""

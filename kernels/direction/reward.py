@@ -1,0 +1,71 @@
+"""The direction reward: the root's velocity along g, plus Ant-v5's optional healthy and control terms."""
+
+import warp as wp
+
+from wdodge.kernels.robot import RobotLayout, root_xy
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def _save_torso_xy(robot: RobotLayout, qpos_in: wp.array2d(dtype=float), torso_xy_out: wp.array(dtype=wp.vec2)):
+  worldid = wp.tid()
+  torso_xy_out[worldid] = root_xy(robot, qpos_in, worldid)
+
+
+def save_torso_xy(robot: RobotLayout, qpos: wp.array, torso_xy: wp.array):
+  """Keeps the robot root's x, y before the physics steps, for the progress reward."""
+  wp.launch(_save_torso_xy, dim=qpos.shape[0], inputs=[robot, qpos], outputs=[torso_xy], device=qpos.device)
+
+
+@wp.kernel
+def _direction_reward(
+  # Model:
+  robot: RobotLayout,
+  nu: int,
+  # Params (per world):
+  dt: wp.array(dtype=float),
+  progress_weight: wp.array(dtype=float),
+  healthy_reward: wp.array(dtype=float),
+  ctrl_cost_weight: wp.array(dtype=float),
+  # Data in:
+  qpos_in: wp.array2d(dtype=float),
+  ctrl_in: wp.array2d(dtype=float),
+  # In:
+  torso_xy_in: wp.array(dtype=wp.vec2),
+  goal_in: wp.array(dtype=wp.vec2),
+  # Out:
+  reward_out: wp.array(dtype=float),
+):
+  worldid = wp.tid()
+  moved = root_xy(robot, qpos_in, worldid) - torso_xy_in[worldid]
+  ctrl_sq = float(0.0)
+  for i in range(nu):
+    ctrl_sq += ctrl_in[worldid, i] * ctrl_in[worldid, i]
+  velocity_along_goal = wp.dot(moved, goal_in[worldid]) / dt[worldid]
+  reward_out[worldid] = (
+    progress_weight[worldid] * velocity_along_goal + healthy_reward[worldid] - ctrl_cost_weight[worldid] * ctrl_sq
+  )
+
+
+def direction_reward(
+  robot: RobotLayout,
+  nu: int,
+  dt: wp.array,
+  progress_weight: wp.array,
+  healthy_reward: wp.array,
+  ctrl_cost_weight: wp.array,
+  qpos: wp.array,
+  ctrl: wp.array,
+  torso_xy: wp.array,
+  goal: wp.array,
+  reward: wp.array,
+):
+  """reward = w * (torso displacement along g) / dt + healthy_reward - c * |ctrl|^2."""
+  wp.launch(
+    _direction_reward,
+    dim=qpos.shape[0],
+    inputs=[robot, nu, dt, progress_weight, healthy_reward, ctrl_cost_weight, qpos, ctrl, torso_xy, goal],
+    outputs=[reward],
+    device=qpos.device,
+  )

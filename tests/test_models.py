@@ -1,0 +1,68 @@
+"""Tests for wdodge.models and wdodge.robots: scenes built from a robot's asset, and what
+tasks read from them."""
+
+import importlib.resources
+
+import mujoco
+import numpy as np
+import pytest
+
+from wdodge import models, robots
+
+# The dodge-ball scene as it was written by hand before the robot was apart from the task.
+_HAND_WRITTEN = """
+<mujoco model="dodgeball">
+  <include file="ant.xml"/>
+  <worldbody>
+    <body name="ball" pos="0 -5 0.75" gravcomp="1">
+      <freejoint name="ball_root"/>
+      <geom name="ball_geom" type="sphere" size="0.15" mass="0.5" contype="1" conaffinity="1"
+            margin="0" rgba="0.9 0.1 0.1 1"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_ant_scene_is_the_hand_written_one():
+  """Adding the ball to any robot's spec gives, for the ant, the model of the old XML: every
+  physics array equal (names aside), so the ant's behaviour is unchanged."""
+  ant_xml = (importlib.resources.files("wdodge.mjcf") / "ant.xml").read_bytes()
+  old = mujoco.MjModel.from_xml_string(_HAND_WRITTEN, assets={"ant.xml": ant_xml})
+  new = models.scene(robots.get("ant"), "pyramidal", ball_radius=0.15)
+  compared = 0
+  for name in dir(old):
+    value = getattr(old, name)
+    if name.startswith(("_", "name_")) or not isinstance(value, np.ndarray):
+      continue
+    np.testing.assert_array_equal(getattr(new, name), value, err_msg=name)
+    compared += 1
+  assert compared > 100
+
+
+@pytest.mark.parametrize("name", sorted(robots.ROBOTS))
+def test_robot_layout_is_read_from_the_model(name):
+  robot = robots.get(name)
+  mjm = models.scene(robot, ball_radius=0.15)
+  layout = robot.layout(mjm)
+  ball = mjm.body("ball")
+  assert layout.root_qposadr == 0 and layout.nq + 7 == mjm.nq and layout.nv + 6 == mjm.nv
+  assert mjm.jnt_qposadr[ball.jntadr[0]] == layout.nq  # the ball comes after the robot
+  geoms = robot.geoms(mjm)
+  assert not geoms[mjm.geom("ball_geom").id] and not geoms[mjm.geom_bodyid == 0].any() and geoms.sum() >= 9
+  offset, scale = robot.action_map(mjm)
+  assert offset.shape == scale.shape == (mjm.nu,)
+
+
+def test_go1_servos_centre_on_the_home_pose():
+  robot = robots.get("go1")
+  mjm = models.scene(robot)
+  np.testing.assert_array_equal(mjm.qpos0, mjm.key("home").qpos)
+  offset, scale = robot.action_map(mjm)
+  np.testing.assert_allclose(offset, mjm.key("home").qpos[7:], rtol=1e-6)
+  assert (scale == robot.action_scale).all()
+
+
+def test_unknown_robot_is_refused():
+  with pytest.raises(ValueError, match=r"robot must be one of \['ant', 'go1'\], got 'spot'"):
+    robots.get("spot")

@@ -1,0 +1,95 @@
+"""What a task needs to know of a robot, and the addresses it reads from the compiled model."""
+
+import dataclasses
+import importlib.resources
+
+import mujoco
+import numpy as np
+
+from wdodge.kernels.robot import RobotLayout
+
+
+@dataclasses.dataclass(frozen=True)
+class Robot:
+  """A robot: its asset and its task-independent rules."""
+
+  name: str
+  """Registry name, as ``make(..., robot=name)`` takes it."""
+  asset: str
+  """MJCF path inside ``wdodge.mjcf``: the robot on a floor, nothing of any task."""
+  root_body: str
+  """The body of the robot's free joint: its position is the robot's, the ball aims at it."""
+  frame_skip: int
+  """Physics steps per env step: every robot's env step lasts 0.05 s."""
+  healthy_z_range: tuple[float, float]
+  """Root heights (m) counted as healthy, the tasks' default."""
+  reset_noise_scale: float
+  """Start noise s: qpos + U(-s, s) on the noised coordinates, qvel = s * N(0, 1)."""
+  noise_root: bool
+  """Noise the root's pose too (Ant-v5 does), or the joints alone."""
+  action_scale: float | None = None
+  """None: actuators take the action as their control (torque motors, ctrl = a). A float:
+  position servos, ctrl = home + action_scale * a (rad), clamped to the control range."""
+  home_key: str | None = None
+  """Keyframe whose qpos episodes start from (and position servos centre on); None: qpos0."""
+
+  def spec(self) -> mujoco.MjSpec:
+    with importlib.resources.as_file(importlib.resources.files("wdodge.mjcf") / self.asset) as path:
+      return mujoco.MjSpec.from_file(str(path))
+
+  def root(self, mjm: mujoco.MjModel) -> tuple[int, int]:
+    """(qpos address, dof address) of the root's free joint."""
+    body = mjm.body(self.root_body)
+    if body.jntnum[0] < 1 or mjm.jnt_type[body.jntadr[0]] != mujoco.mjtJoint.mjJNT_FREE:
+      raise ValueError(f"{self.name}: root body {self.root_body!r} must carry a free joint")
+    joint = body.jntadr[0]
+    return int(mjm.jnt_qposadr[joint]), int(mjm.jnt_dofadr[joint])
+
+  def bodies(self, mjm: mujoco.MjModel) -> np.ndarray:
+    """Mask (nbody,) of the robot's bodies: the root's subtree."""
+    return mjm.body_rootid == mjm.body(self.root_body).id
+
+  def layout(self, mjm: mujoco.MjModel) -> RobotLayout:
+    """The robot's slots in qpos and qvel, as the kernels take them."""
+    qposadr, dofadr = self.root(mjm)
+    joints = np.flatnonzero(self.bodies(mjm)[mjm.jnt_bodyid])
+    nq = sum(_joint_width(mjm.jnt_type[j], qpos=True) for j in joints)
+    nv = sum(_joint_width(mjm.jnt_type[j], qpos=False) for j in joints)
+    if not (joints == np.arange(joints[0], joints[0] + len(joints))).all() or mjm.jnt_qposadr[joints[0]] != qposadr:
+      raise ValueError(f"{self.name}: the robot's joints must be contiguous in qpos, root first")
+    layout = RobotLayout()
+    layout.root_qposadr, layout.root_dofadr, layout.nq, layout.nv = qposadr, dofadr, nq, nv
+    layout.noise_qposadr = qposadr if self.noise_root else qposadr + 7
+    layout.noise_nq = nq if self.noise_root else nq - 7
+    return layout
+
+  def state_size(self, mjm: mujoco.MjModel) -> int:
+    """Width of s_o, the robot's own state in every task's obs: qpos without the root's x, y, then qvel."""
+    layout = self.layout(mjm)
+    return layout.nq - 2 + layout.nv
+
+  def geoms(self, mjm: mujoco.MjModel) -> np.ndarray:
+    """Mask (ngeom,) of the robot's geoms."""
+    return self.bodies(mjm)[mjm.geom_bodyid]
+
+  def set_home(self, mjm: mujoco.MjModel) -> None:
+    """Makes the home keyframe the model's qpos0, which ``mujoco_warp.reset_data`` restores."""
+    if self.home_key is not None:
+      mjm.qpos0[:] = mjm.key(self.home_key).qpos
+
+  def action_map(self, mjm: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """(offset, scale), each (nu,): ctrl = clamp(offset + scale * action, ctrlrange)."""
+    if self.action_scale is None:
+      return np.zeros(mjm.nu, np.float32), np.ones(mjm.nu, np.float32)
+    joints = mjm.actuator_trnid[:, 0]
+    offset = mjm.qpos0[mjm.jnt_qposadr[joints]]
+    return offset.astype(np.float32), np.full(mjm.nu, self.action_scale, np.float32)
+
+
+def _joint_width(joint_type: int, qpos: bool) -> int:
+  free, ball = mujoco.mjtJoint.mjJNT_FREE, mujoco.mjtJoint.mjJNT_BALL
+  if joint_type == free:
+    return 7 if qpos else 6
+  if joint_type == ball:
+    return 4 if qpos else 3
+  return 1
