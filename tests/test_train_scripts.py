@@ -1,15 +1,17 @@
 """Each training script end to end on a tiny CPU budget (CleanRL-style), its --help, its
-config checks, and a resume after the run was killed with SIGKILL."""
+config checks, its run-directory flags, and a resume after the run was killed with SIGKILL."""
 
 import dataclasses
 import json
+import shutil
 import signal
 import subprocess
 import sys
 
 import pytest
 
-from wdodge.train import common, logs, pretrain_low, train_e2e, train_high
+from wdodge.sac import checkpoint as ckpt
+from wdodge.train import common, logs, pretrain_low, rundir, train_e2e, train_high
 
 
 def tiny_args(run_dir, epochs: int = 2) -> list[str]:
@@ -65,6 +67,30 @@ def test_train_e2e_partial_end_to_end(tmp_path):
   check_run_dir(tmp_path, epochs=2)
   assert json.loads((tmp_path / "config.json").read_text())["env"]["partial"] is True
   assert 0 <= summary["dodged"] <= summary["balls"]
+
+
+def test_a_second_run_into_a_run_directory_is_refused(low_run):
+  run_dir, _ = low_run
+  before = (run_dir / logs.CSV_NAME).read_bytes()
+  with pytest.raises(rundir.RunDirError, match="is not empty .* pass --run.resume to continue its run"):
+    pretrain_low.main(tiny_args(run_dir))
+  assert (run_dir / logs.CSV_NAME).read_bytes() == before
+
+
+def test_resume_applies_the_changes_allowed_on_the_command_line(low_run, tmp_path):
+  shutil.copytree(low_run[0], tmp_path, dirs_exist_ok=True)
+  args = tiny_args(tmp_path, epochs=3) + ["--run.resume", "--sac.actor-lr", "0.001", "--env.ctrl-cost-weight", "0.5"]
+  with pytest.raises(rundir.RunDirError) as error:
+    pretrain_low.main(args + ["--sac.no-normalize-obs"])
+  assert "pass --run.allow-change env.ctrl_cost_weight sac.actor_lr to apply" in str(error.value)
+  assert "sac.normalize_obs: True -> False (the obs normaliser's statistics are part of" in str(error.value)
+  pretrain_low.main(args + ["--run.allow-change", "sac.actor-lr", "env.ctrl_cost_weight"])
+  state = ckpt.load(tmp_path / common.CHECKPOINT)
+  assert state["counters"]["epoch"] == 3
+  assert state["agent"]["actor_opt"]["param_groups"][0]["lr"] == 0.001
+  assert state["collector"]["env"]["ctrl_cost_weight"].tolist() == [0.5] * 4
+  ran = json.loads((tmp_path / "config.json").read_text())
+  assert ran["sac"]["actor_lr"] == 0.001 and ran["run"]["allow_change"] == ["sac.actor-lr", "env.ctrl_cost_weight"]
 
 
 KILL_AT_EPOCH_3 = """

@@ -5,12 +5,16 @@ gradient updates owed at the learner's update-to-data ratio. Checkpoints hold th
 learner, its replay buffer, torch's RNG states, the counters and the collector's open
 episodes (a wdodge env's snapshot, and the feudal windows), so a resumed run goes on as if
 it never stopped; with an env that has no snapshot (a Gymnasium wrapper) it restarts the
-episodes, seeded from (seed, epoch).
+episodes, seeded from (seed, epoch). The previous checkpoint is kept beside the latest
+(checkpoint.prev.pt), and a resume falls back to it when the latest cannot be read.
+wdodge.train.rundir says when a run may start in a directory and what a resume may change.
 """
 
 import dataclasses
 import json
 import math
+import os
+import sys
 import time
 from pathlib import Path
 
@@ -21,7 +25,7 @@ from wdodge.checks import check, check_counts
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule, UpdateStep
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.collect import BatchedEnv, Collector, FlatCollector
-from wdodge.train import logs
+from wdodge.train import logs, rundir
 
 CHECKPOINT = "checkpoint.pt"
 POLICY = "policy.pt"  # the actor and normaliser alone, written beside every checkpoint
@@ -41,7 +45,17 @@ class RunConfig:
   dir: str | None = None
   """Run directory for the checkpoint, CSV, tensorboard events and plot; None: runs/<name>-seed<seed>."""
   resume: bool = False
-  """Continue from the run directory's checkpoint, if there is one."""
+  """Continue the run in the run directory from its checkpoint (from the previous one if the
+  latest cannot be read); the config must be the checkpoint's but for the budget and logging
+  fields and those named in allow_change. An empty or missing directory starts a fresh run."""
+  overwrite: bool = False
+  """Start a fresh run in a run directory that is not empty: first delete the files a run
+  writes there (checkpoints, policies, progress.csv, config.json, resumes.jsonl, summary.json,
+  return.png, tb/), naming them; other files are kept."""
+  allow_change: tuple[str, ...] = ()
+  """Config fields (dotted: sac.actor_lr env.ctrl_cost_weight) that --run.resume may change
+  from the checkpoint's; they are applied to the restored learner and env. Fields fixed by
+  the run (num_worlds, seed, sizes, the obs normaliser...) are refused even when named."""
   progress: bool = True
   """Show a progress bar (env samples/s, updates/s, return)."""
   max_minutes: float | None = None
@@ -57,10 +71,11 @@ class RunConfig:
     check(threads is None or threads >= 1, "torch_threads", "an int >= 1 or None", threads)
     minutes = self.max_minutes
     check(minutes is None or (math.isfinite(minutes) and minutes > 0), "max_minutes", "a float > 0 or None", minutes)
+    check(not (self.resume and self.overwrite), "overwrite", "False when resume is True (one or the other)", True)
 
 
 # The gpu presets skip the env's per-step action check (its one host sync): a policy's
-# tanh output is finite, and were it ever NaN the worlds would show up in bad_resets.
+# tanh output is finite, and were it ever NaN the worlds would show up in bad_actions and bad_resets.
 # Large-batch learner for thousands of worlds on one GPU: 8 updates of 8,192 per 4,096-world
 # step, each replayed as a CUDA graph.
 GPU_SAC = SACConfig(
@@ -149,6 +164,7 @@ class Learner:
 
 
 def save_checkpoint(path: Path, learner: Learner, counters: Counters, config: dict) -> None:
+  """Writes the checkpoint and policy.pt beside it, each keeping its previous file (.prev.pt)."""
   state = {
     "counters": dataclasses.asdict(counters),
     "agent": learner.agent.state_dict(),
@@ -157,14 +173,43 @@ def save_checkpoint(path: Path, learner: Learner, counters: Counters, config: di
     "collector": learner.collector.state_dict(),
     "config": config,
   }
-  ckpt.save_atomic(state, path)
-  ckpt.save_atomic({"agent": learner.agent.policy_state_dict(), "config": config}, path.with_name(POLICY))
+  ckpt.save_atomic(state, path, keep_previous=True)
+  policy = {"agent": learner.agent.policy_state_dict(), "config": config}
+  ckpt.save_atomic(policy, path.with_name(POLICY), keep_previous=True)
 
 
 def load_checkpoint(path: Path, learner: Learner) -> tuple[Counters, bool]:
   """Restores the learner; returns the counters and whether the open episodes came back
   too (checkpoints of envs without snapshots restart their episodes)."""
-  state = ckpt.load(path)
+  return restore(ckpt.load(path), learner)
+
+
+def load_latest(path: Path) -> tuple[dict, Path]:
+  """The checkpoint at path or, if that one is missing or unreadable, the previous one (with a
+  warning; the unreadable file is renamed *.bad so that the next save cannot rotate it into
+  the previous one's place); returns the state and the file it came from."""
+  try:
+    return ckpt.load(path), path
+  except (FileNotFoundError, ckpt.CheckpointError) as error:
+    latest_error = f"checkpoint {path} is missing" if isinstance(error, FileNotFoundError) else str(error)
+  prev = ckpt.previous(path)
+  try:
+    state = ckpt.load(prev)
+  except (FileNotFoundError, ckpt.CheckpointError) as error:
+    prev_error = f"the previous one, {prev}, is missing" if isinstance(error, FileNotFoundError) else str(error)
+    raise ckpt.CheckpointError(f"cannot resume: {latest_error}, and {prev_error}") from None
+  note = ""
+  if path.exists():
+    bad = path.with_name(path.name + ".bad")
+    os.replace(path, bad)
+    note = f" ({path.name} moved to {bad.name})"
+  epoch = state["counters"]["epoch"]
+  print(f"warning: {latest_error}; resuming from the previous checkpoint, {prev} (epoch {epoch}){note}",
+        file=sys.stderr, flush=True)  # fmt: skip
+  return state, prev
+
+
+def restore(state: dict, learner: Learner) -> tuple[Counters, bool]:
   learner.agent.load_state_dict(state["agent"])
   learner.replay.load_state_dict(state["replay"])
   ckpt.set_rng_state(state["rng"])
@@ -197,6 +242,31 @@ def run_epoch(learner: Learner, schedule: UpdateSchedule, counters: Counters, st
   return row
 
 
+def live_env_params(learner: Learner) -> dict[str, torch.Tensor]:
+  """The env's per-world parameters (env.params views; none for a Gymnasium wrapper)."""
+  return getattr(getattr(learner.collector, "env", None), "params", {})
+
+
+def resume(directory: Path, learner: Learner, config: dict, allow_change: tuple[str, ...]) -> tuple[Counters, bool]:
+  """load_checkpoint from the run directory, after checking the config against the
+  checkpoint's, then applies the allowed changes that the restored state overwrote: the
+  optimisers' learning rates and the env's per-world parameters."""
+  state, path = load_latest(directory / CHECKPOINT)
+  params = live_env_params(learner)
+  changes = rundir.config_changes(state["config"], config, allow_change, set(params))
+  fresh = {name: view.clone() for name, view in params.items()}  # as the new config built them
+  counters, episodes_restored = restore(state, learner)
+  agent = learner.agent
+  for opt, name in ((agent.actor_opt, "actor_lr"), (agent.critic_opt, "critic_lr"), (agent.alpha_opt, "alpha_lr")):
+    for group in opt.param_groups:
+      group["lr"] = getattr(agent.config, name)
+  for name in changes:
+    if name.startswith("env.") and name.removeprefix("env.") in params:
+      params[name.removeprefix("env.")].copy_(fresh[name.removeprefix("env.")])
+  rundir.record_resume(directory, counters.epoch, path, changes)
+  return counters, episodes_restored
+
+
 def train(
   learner: Learner,
   run: RunConfig,
@@ -206,12 +276,28 @@ def train(
   title: str,
   dodge: bool,
 ) -> dict[str, float]:
-  """The epoch loop with checkpoints, logs, the final plot and summary; returns the summary."""
+  """The epoch loop with checkpoints, logs, the final plot and summary, holding the run
+  directory's lock; returns the summary."""
+  with rundir.RunLock(directory):
+    resuming = rundir.prepare(directory, run.resume, run.overwrite)
+    counters, restored = resume(directory, learner, config, run.allow_change) if resuming else (Counters(), False)
+    return run_epochs(learner, run, directory, seed, config, counters, restored, title, dodge)
+
+
+def run_epochs(
+  learner: Learner,
+  run: RunConfig,
+  directory: Path,
+  seed: int,
+  config: dict,
+  counters: Counters,
+  episodes_restored: bool,
+  title: str,
+  dodge: bool,
+) -> dict[str, float]:
   from tqdm import tqdm
 
-  directory.mkdir(parents=True, exist_ok=True)
   path = directory / CHECKPOINT
-  counters, episodes_restored = load_checkpoint(path, learner) if run.resume and path.exists() else (Counters(), False)
   (directory / "config.json").write_text(json.dumps(config, indent=2, default=str))
   log = logs.EpochLog(directory, counters.epoch, counters.env_samples)
   schedule = UpdateSchedule(learner.agent.config.utd_ratio, learner.agent.config.learning_starts, counters.updates)
@@ -227,7 +313,9 @@ def train(
       row.update(epoch=epoch, env_samples=counters.env_samples, updates=counters.updates)
       log.add(row)
       bar.update(1)
-      bar.set_postfix(sps=f"{row['env_sps']:.0f}", ups=f"{row['ups']:.1f}", ret=f"{row['return']:.2f}")
+      bar.set_postfix(
+        sps=f"{row['env_sps']:.0f}", ups=f"{row['ups']:.1f}", ret=f"{row['return']:.2f}", bad=f"{row['bad_resets']:.0f}"
+      )
       out_of_time = run.max_minutes is not None and time.perf_counter() - start > 60.0 * run.max_minutes
       if counters.epoch % run.checkpoint_every == 0 or counters.epoch == run.epochs or out_of_time:
         save_checkpoint(path, learner, counters, config)
@@ -241,7 +329,7 @@ def train(
   rows = logs.read_csv(directory / logs.CSV_NAME)
   logs.plot_returns(rows, directory / "return.png", title)
   summary = logs.summarize(rows)
-  (directory / "summary.json").write_text(json.dumps(summary, indent=2))
+  logs.write_json(summary, directory / "summary.json")
   print(logs.summary_line(summary, dodge), flush=True)
   return summary
 

@@ -2,6 +2,7 @@
 the final summary."""
 
 import csv
+import json
 import math
 import os
 import warnings
@@ -10,9 +11,11 @@ from pathlib import Path
 CSV_NAME = "progress.csv"
 CSV_FIELDS = (
   "epoch", "env_samples", "updates", "episodes", "return", "length", "hits", "balls", "dodged",
-  "nan_resets", "critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q", "env_sps", "ups", "wall_s",
+  "bad_resets", "nan_physics", "overflows", "bad_actions",
+  "critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q", "env_sps", "ups", "wall_s",
 )  # fmt: skip
-EPISODE_SCALARS = ("return", "length", "hits", "dodged", "episodes", "nan_resets")
+EPISODE_SCALARS = ("return", "length", "hits", "dodged", "episodes")
+FAULT_SCALARS = ("bad_resets", "nan_physics", "overflows", "bad_actions")  # world-steps flagged (EpisodeStats)
 TRAIN_SCALARS = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q")  # SAC.update's metrics
 
 
@@ -35,7 +38,7 @@ class EpochLog:
   def _write_rows(self, rows: list[dict]) -> None:
     tmp = self.path.with_name(self.path.name + ".tmp")
     with open(tmp, "w", newline="") as f:
-      writer = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+      writer = csv.DictWriter(f, fieldnames=CSV_FIELDS, extrasaction="ignore")  # rows of older versions too
       writer.writeheader()
       writer.writerows(rows)
     os.replace(tmp, self.path)
@@ -52,6 +55,8 @@ class EpochLog:
     for name in TRAIN_SCALARS:
       if math.isfinite(row[name]):
         self.writer.add_scalar(f"train/{name}", row[name], step)
+    for name in FAULT_SCALARS:
+      self.writer.add_scalar(f"faults/{name}", row[name], step)
     self.writer.add_scalar("perf/env_sps", row["env_sps"], step)
     self.writer.add_scalar("perf/ups", row["ups"], step)
 
@@ -102,6 +107,7 @@ def summarize(rows: list[dict], last: int = 10) -> dict[str, float]:
 
   wall = sum(float(r["wall_s"]) for r in rows)  # the epochs' own time: no checkpoint writes
   last_row = rows[-1] if rows else {"env_samples": 0, "updates": 0}
+  faults = {name: sum(float(r.get(name) or 0) for r in rows) for name in FAULT_SCALARS}  # every epoch, not the tail
   return {
     "epochs": len(rows),
     "wall_s": wall,
@@ -113,7 +119,27 @@ def summarize(rows: list[dict], last: int = 10) -> dict[str, float]:
     "hits": mean("hits"),
     "balls": mean("balls"),
     "dodged": mean("dodged"),
+    **faults,
   }
+
+
+def write_json(obj: dict, path: Path) -> None:
+  """Strict JSON (what every parser reads): NaN and infinities become null."""
+
+  def strict(value):
+    if isinstance(value, dict):
+      return {key: strict(v) for key, v in value.items()}
+    if isinstance(value, (list, tuple)):
+      return [strict(v) for v in value]
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+  path.write_text(json.dumps(strict(obj), indent=2, allow_nan=False))
+
+
+def fault_line(counts: dict) -> str:
+  """The faults of an epoch or a run in one line: worlds reset for a fault, and why."""
+  bad, nan, overflows, actions = (f"{float(counts[name]):,.0f}" for name in FAULT_SCALARS)
+  return f"bad worlds {bad} (NaN physics {nan}, overflows {overflows}, non-finite actions {actions})"
 
 
 def summary_line(summary: dict[str, float], dodge: bool) -> str:
@@ -123,12 +149,13 @@ def summary_line(summary: dict[str, float], dodge: bool) -> str:
     dodged, balls, hits = summary["dodged"], summary["balls"], summary["hits"]
     line += f"; balls dodged per episode: {dodged:.2f} of {balls:.2f} (hits {hits:.2f})"
   rates = f"{summary['wall_s'] / 60:.1f} min, {summary['env_sps']:,.0f} env samples/s, {summary['ups']:.1f} updates/s"
-  return line + f"\n{summary['epochs']} epochs in {rates}"
+  return line + f"\n{summary['epochs']} epochs in {rates}\nfaults over the run: {fault_line(summary)}"
 
 
 def progress_line(row: dict, epochs: int) -> str:
   """One line per checkpoint when the progress bar is off (e.g. in a batch job's log)."""
   return (
     f"epoch {row['epoch'] + 1}/{epochs}  env samples {row['env_samples']:,}  updates {row['updates']:,}  "
-    f"return {row['return']:.3f}  env samples/s {row['env_sps']:.0f}  updates/s {row['ups']:.1f}"
+    f"return {row['return']:.3f}  env samples/s {row['env_sps']:.0f}  updates/s {row['ups']:.1f}  "
+    f"faults: {fault_line(row)}"
   )

@@ -1,16 +1,31 @@
-"""Atomic checkpoint files and the RNG state that goes in them."""
+"""Atomic checkpoint files, the previous one kept beside the latest, and the RNG state that
+goes in them."""
 
 import os
+import pickle
 from pathlib import Path
 
 import torch
 
 
-def save_atomic(state: dict, path: str | os.PathLike) -> None:
+class CheckpointError(RuntimeError):
+  """A checkpoint file that cannot be read (missing, empty, truncated or corrupt)."""
+
+
+def previous(path: str | os.PathLike) -> Path:
+  """Where save_atomic(..., keep_previous=True) keeps the file path held before:
+  checkpoint.pt -> checkpoint.prev.pt."""
+  path = Path(path)
+  return path.with_suffix(".prev" + path.suffix)
+
+
+def save_atomic(state: dict, path: str | os.PathLike, keep_previous: bool = False) -> None:
   """Writes state to path so that a reader (or a run killed mid-write) never sees a torn file.
 
   The state goes to a temporary file in the same directory, is flushed to disk, and then
-  replaces path in one rename.
+  replaces path in one rename. With keep_previous, the file path held before becomes
+  previous(path), also in one rename, through a hard link: at every moment path and
+  previous(path) are each a complete checkpoint (or absent).
   """
   path = Path(path)
   path.parent.mkdir(parents=True, exist_ok=True)
@@ -19,15 +34,30 @@ def save_atomic(state: dict, path: str | os.PathLike) -> None:
     torch.save(state, f)
     f.flush()
     os.fsync(f.fileno())
+  if keep_previous and path.exists():
+    prev = previous(path)
+    prev_tmp = prev.with_name(prev.name + ".tmp")
+    prev_tmp.unlink(missing_ok=True)
+    os.link(path, prev_tmp)
+    os.replace(prev_tmp, prev)
   os.replace(tmp, path)
 
 
 def load(path: str | os.PathLike) -> dict:
   """Reads a checkpoint onto the CPU; tensors are moved where they are loaded into.
 
-  mmap keeps a large replay buffer out of memory until it is copied.
+  mmap keeps a large replay buffer out of memory until it is copied. A file that torch
+  cannot read raises CheckpointError naming it (FileNotFoundError if there is none).
   """
-  return torch.load(path, map_location="cpu", weights_only=True, mmap=True)
+  path = Path(path)
+  size = path.stat().st_size
+  if size == 0:
+    raise CheckpointError(f"checkpoint {path} is empty (0 bytes)")
+  try:
+    return torch.load(path, map_location="cpu", weights_only=True, mmap=True)
+  except (RuntimeError, OSError, ValueError, EOFError, pickle.UnpicklingError):  # zip reader, mmap, unpickler
+    message = f"checkpoint {path} ({size:,} bytes) is truncated or corrupt: torch.load cannot read it"
+    raise CheckpointError(message) from None
 
 
 def rng_state() -> dict[str, object]:

@@ -3,8 +3,10 @@
 A collector owns the current observation of every world and the per-epoch episode
 statistics. Envs follow the wdodge batched API: step(action) returns
 (obs, reward, terminated, truncated, info) with same-step autoreset, info["final_obs"]
-holding the last obs of every episode that ended and info["nan_reset"] marking worlds
-reset because their physics went bad.
+holding the last obs of every episode that ended and per-world (N,) bool flags of the
+faults seen this step: info["bad_reset"] (the world was reset for any fault; older envs
+call it "nan_reset"), info["nan_physics"], info["overflow"] (contacts or constraint rows
+past their buffers) and info["bad_action"] (a non-finite action). Absent flags count zero.
 """
 
 from typing import Protocol
@@ -15,6 +17,10 @@ from wdodge.sac.agent import SAC
 from wdodge.sac.replay import ReplayBuffer
 
 EPISODE_KEYS = ("episode_return", "episode_length", "episode_hits", "episode_balls")
+# Fault counts of an epoch (world-steps flagged) and the info flag each one sums.
+FAULT_KEYS = {
+  "bad_resets": "bad_reset", "nan_physics": "nan_physics", "overflows": "overflow", "bad_actions": "bad_action",
+}  # fmt: skip
 
 
 class BatchedEnv(Protocol):
@@ -40,10 +46,17 @@ class Collector(Protocol):
   def step(self, random_actions: bool) -> None: ...
 
 
-class EpisodeStats:
-  """Device-side sums over the episodes that ended, read (one host sync) once per epoch.
+def fault_flag(info: dict, name: str) -> torch.Tensor | None:
+  """info's (N,) bool flag of a fault (a FAULT_KEYS value), or None if the env has none."""
+  flag = info.get(name)
+  return info.get("nan_reset") if flag is None and name == "bad_reset" else flag
 
-  Episodes ended by a NaN reset are counted apart and left out of the means.
+
+class EpisodeStats:
+  """Device-side sums over the episodes that ended and over the faults seen, read (one
+  host sync) once per epoch.
+
+  Episodes ended by a bad reset are counted apart (bad_resets) and left out of the means.
   """
 
   def __init__(self, device: torch.device):
@@ -54,24 +67,28 @@ class EpisodeStats:
   def _zero(self) -> None:
     self.sums = torch.zeros(len(EPISODE_KEYS), device=self.device)
     self.episodes = torch.zeros((), device=self.device)
-    self.nan_resets = torch.zeros((), device=self.device)
+    self.faults = torch.zeros(len(FAULT_KEYS), device=self.device)
 
   def add(self, info: dict, done: torch.Tensor) -> None:
-    """Adds the episodes that ended this step; done (N,) is terminated | truncated."""
-    bad = info.get("nan_reset")
+    """Adds the episodes that ended and the faults flagged this step; done (N,) is
+    terminated | truncated."""
+    bad = fault_flag(info, "bad_reset")
     ended = done if bad is None else done & ~bad
     zeros = torch.zeros(done.shape, device=self.device)
     values = torch.stack([info.get(key, zeros).float() for key in EPISODE_KEYS], dim=1)
     self.keys_seen.update(key for key in EPISODE_KEYS if key in info)
     self.sums += (values * ended[:, None]).sum(0)
     self.episodes += ended.sum()
-    if bad is not None:
-      self.nan_resets += bad.sum()
+    flags = [fault_flag(info, name) for name in FAULT_KEYS.values()]
+    if any(flag is not None for flag in flags):
+      self.faults += torch.stack([(zeros if flag is None else flag).sum() for flag in flags])
 
   def read(self) -> dict[str, float]:
-    """Means per ended episode (NaN when none ended or the env has no such key); resets."""
-    *sums, episodes, nan_resets = torch.cat([self.sums, self.episodes[None], self.nan_resets[None]]).tolist()
-    out = {"episodes": episodes, "nan_resets": nan_resets}
+    """Means per ended episode (NaN when none ended or the env has no such key) and the
+    fault counts (world-steps flagged); resets."""
+    values = torch.cat([self.sums, self.episodes[None], self.faults]).tolist()
+    sums, episodes, faults = values[: len(EPISODE_KEYS)], values[len(EPISODE_KEYS)], values[len(EPISODE_KEYS) + 1 :]
+    out = {"episodes": episodes, **dict(zip(FAULT_KEYS, faults))}
     for key, total in zip(EPISODE_KEYS, sums):
       present = key in self.keys_seen and episodes > 0
       out[key.removeprefix("episode_")] = total / episodes if present else float("nan")
@@ -85,8 +102,8 @@ def final_next_obs(next_obs: torch.Tensor, done: torch.Tensor, info: dict) -> to
 
 
 def valid_rows(info: dict, like: torch.Tensor) -> torch.Tensor:
-  """Rows to keep: all but the worlds reset for bad physics this step."""
-  bad = info.get("nan_reset")
+  """Rows to keep: all but the worlds reset for a fault this step."""
+  bad = fault_flag(info, "bad_reset")
   return torch.ones(like.shape, dtype=torch.bool, device=like.device) if bad is None else ~bad
 
 

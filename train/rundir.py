@@ -1,0 +1,192 @@
+"""The run directory: one run per directory, held under a lock, never truncated implicitly,
+and resumed only with the config it ran with (or with changes the user names).
+
+Whether a run may start in a directory:
+  empty or missing             start (with --run.resume too, saying so)
+  holds a checkpoint           --run.resume continues it; --run.overwrite deletes its run files first
+  holds files, no checkpoint   --run.overwrite deletes its run files first; otherwise refused
+"""
+
+import datetime
+import fcntl
+import json
+import os
+import shutil
+import socket
+import sys
+from pathlib import Path
+
+LOCK = "run.lock"
+CHECKPOINTS = ("checkpoint.pt", "checkpoint.prev.pt")
+# What a run writes; --run.overwrite deletes these (and nothing else).
+RUN_FILES = (
+  *CHECKPOINTS, "policy.pt", "policy.prev.pt", "progress.csv", "config.json", "resumes.jsonl", "summary.json",
+  "return.png", "tb",
+)  # fmt: skip
+
+# Fields a resume may change freely: the budget and the logging, not what is learned.
+FREE = {
+  "run.epochs", "run.max_minutes", "run.progress", "run.resume", "run.overwrite", "run.allow_change",
+  "run.torch_threads", "run.checkpoint_every", "run.dir",
+}  # fmt: skip
+# Fields a resume changes when named in --run.allow-change: the learner is built from the new
+# config and reads them on every update (sac.*_lr are written into the restored optimisers),
+# the collector is built with the new feudal and epoch settings; env.<name> for every name in
+# env.params is written into the restored env (see changeable_env).
+NAMED = {
+  "sac.actor_lr", "sac.critic_lr", "sac.alpha_lr", "sac.discount", "sac.tau", "sac.batch_size",
+  "sac.target_entropy", "sac.compile", "run.samples_per_epoch", "feudal.k", "feudal.low_deterministic",
+}  # fmt: skip
+# Why a live run cannot take a new value of these, even when named.
+FIXED = {
+  "seed": "the run's env and torch random streams were drawn from it",
+  "num_worlds": "the env, its snapshot, the replay buffer and the windows are sized by it",
+  "device": "the run's tensors and random streams live there",
+  "sac.hidden_sizes": "the networks' shapes",
+  "sac.buffer_size": "the replay buffer's capacity",
+  "sac.normalize_obs": "the obs normaliser's statistics are part of the learned policy",
+  "sac.init_alpha": "alpha is learned: the checkpoint's value is restored",
+  "sac.utd_ratio": "the update schedule counts the updates owed since the run's first sample at one ratio",
+  "sac.learning_starts": "the update schedule counts the updates owed since the run's first sample",
+  "sac.cuda_graph": "the optimisers' capturable state is set when they are built",
+  "feudal.low_checkpoint": "the high level was trained over that low level",
+}
+ENV_FIXED = "it is built into the model or the captured step; only per-world env.params change live"
+
+
+class RunDirError(RuntimeError):
+  """A run directory that this run may not use as asked."""
+
+
+class RunLock:
+  """An exclusive lock (flock) on directory/run.lock, which names its holder: pid, host and
+  start time. The kernel drops it when the holder exits, killed or not."""
+
+  def __init__(self, directory: Path):
+    self.path = Path(directory) / LOCK
+    self.fd: int | None = None
+
+  def __enter__(self) -> "RunLock":
+    self.path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+      fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+      holder = os.read(fd, 4096).decode(errors="replace")
+      os.close(fd)
+      raise RunDirError(f"run directory {self.path.parent} is in use by {describe_holder(holder)} "
+                        f"(lock file {self.path}); wait for it or use another --run.dir") from None  # fmt: skip
+    os.ftruncate(fd, 0)
+    started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    os.write(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "started": started}).encode())
+    self.fd = fd
+    return self
+
+  def __exit__(self, *exc) -> None:
+    fcntl.flock(self.fd, fcntl.LOCK_UN)
+    os.close(self.fd)
+    self.fd = None
+
+
+def describe_holder(text: str) -> str:
+  try:
+    holder = json.loads(text)
+    return f"pid {holder['pid']} on host {holder['host']}, running since {holder['started']}"
+  except (ValueError, KeyError, TypeError):
+    return "another process (its lock file names no holder yet)"
+
+
+def prepare(directory: Path, resume: bool, overwrite: bool) -> bool:
+  """Applies the table of the module docstring to directory (held under RunLock); returns
+  whether to resume from its checkpoint."""
+  entries = sorted(p.name for p in directory.iterdir() if p.name != LOCK)
+  if overwrite:
+    delete_run_files(directory, entries)
+    return False
+  has_checkpoint = any(name in entries for name in CHECKPOINTS)
+  if resume and has_checkpoint:
+    return True
+  if not entries:
+    if resume:
+      print(f"--run.resume: {directory} holds no run yet; starting a fresh run", file=sys.stderr, flush=True)
+    return False
+  listing = ", ".join(entries[:8]) + (f" and {len(entries) - 8} more" if len(entries) > 8 else "")
+  if resume:
+    raise RunDirError(f"--run.resume: run directory {directory} holds no checkpoint ({CHECKPOINTS[0]}) but is not "
+                      f"empty ({listing}); pass --run.overwrite to delete its run files and start afresh, "
+                      "or use another --run.dir")  # fmt: skip
+  raise RunDirError(f"run directory {directory} is not empty ({listing}); pass --run.resume to continue its run, "
+                    "--run.overwrite to delete its run files and start afresh, or use another --run.dir")  # fmt: skip
+
+
+def delete_run_files(directory: Path, entries: list[str]) -> None:
+  """--run.overwrite: deletes what a run writes (RUN_FILES, *.tmp), naming each; keeps the rest."""
+  doomed = [name for name in entries if name in RUN_FILES or name.endswith(".tmp")]
+  for name in doomed:
+    path = directory / name
+    if path.is_dir():
+      shutil.rmtree(path)
+    else:
+      path.unlink()
+  kept = [name for name in entries if name not in doomed]
+  print(f"--run.overwrite: deleted {', '.join(doomed) or 'nothing'} in {directory}"
+        + (f"; kept {', '.join(kept)}" if kept else ""), file=sys.stderr, flush=True)  # fmt: skip
+
+
+def flatten(config: dict, prefix: str = "") -> dict[str, object]:
+  """Nested config dict -> {dotted name: value}, values as JSON has them (tuples as lists)."""
+  out = {}
+  for key, value in config.items():
+    if isinstance(value, dict):
+      out.update(flatten(value, f"{prefix}{key}."))
+    else:
+      out[prefix + key] = json.loads(json.dumps(value, default=str))
+  return out
+
+
+def config_changes(saved: dict, new: dict, allowed: tuple[str, ...], env_params: set[str]) -> dict[str, list]:
+  """The fields new changes from saved, {dotted name: [old, new]}, if a resume may take them:
+  FREE ones always, the others when named in allowed (and changeable). Raises RunDirError
+  with a field-by-field diff otherwise. env_params: names of the env's live parameters."""
+  old_flat, new_flat = flatten(saved), flatten(new)
+  allowed = {name.replace("-", "_") for name in allowed}
+  unknown = sorted(allowed - set(new_flat))
+  if unknown:
+    raise RunDirError(f"run.allow_change names {', '.join(unknown)}, which is no field of this script's config "
+                      "(dotted names such as sac.actor_lr or env.ctrl_cost_weight)")  # fmt: skip
+  names = old_flat.keys() | new_flat.keys()
+  pairs = {name: [old_flat.get(name, "<absent>"), new_flat.get(name, "<absent>")] for name in names}
+  changes = {name: pair for name, pair in sorted(pairs.items()) if pair[0] != pair[1]}
+  fixed = {name: why for name in changes if (why := fixed_reason(name, env_params)) is not None}
+  unnamed = [name for name in changes if name not in fixed and name not in FREE and name not in allowed]
+  if not fixed and not unnamed:
+    return changes
+  lines = ["--run.resume: this config differs from the checkpoint's (old -> new):"]
+  lines += [f"  {name}: {changes[name][0]!r} -> {changes[name][1]!r}" for name in unnamed]
+  if unnamed:
+    lines.append(f"pass --run.allow-change {' '.join(unnamed)} to apply these to the resumed run, "
+                 "or resume with the checkpoint's values")  # fmt: skip
+  if fixed:
+    lines.append("not changeable on a live run (start a new run to change them):")
+    lines += [f"  {name}: {changes[name][0]!r} -> {changes[name][1]!r} ({why})" for name, why in fixed.items()]
+  raise RunDirError("\n".join(lines))
+
+
+def fixed_reason(name: str, env_params: set[str]) -> str | None:
+  """Why a resume cannot change a field, or None if it can (FREE, NAMED or a live env param)."""
+  if name in FREE or name in NAMED:
+    return None
+  if name in FIXED:
+    return FIXED[name]
+  if name.startswith("env."):
+    return None if name.removeprefix("env.") in env_params else ENV_FIXED
+  return "a live run cannot take a new value of it"
+
+
+def record_resume(directory: Path, epoch: int, checkpoint: Path, changes: dict[str, list]) -> None:
+  """Appends one line per resume to resumes.jsonl: when, from which checkpoint and epoch,
+  and the config changes it applied (config.json holds the config as it runs now)."""
+  resumed = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+  line = {"resumed": resumed, "epoch": epoch, "checkpoint": checkpoint.name, "changes": changes}
+  with open(directory / "resumes.jsonl", "a") as f:
+    f.write(json.dumps(line) + "\n")
