@@ -182,7 +182,8 @@ def test_checkpoints_rotate_and_a_truncated_latest_falls_back_to_the_previous(tm
 
   pendulum_run(tmp_path, dataclasses.replace(RUN, epochs=4, resume=True))
   err = capsys.readouterr().err
-  assert f"resuming from the previous checkpoint, {prev} (epoch 2) (checkpoint.pt moved to checkpoint.pt.bad)" in err
+  assert f"resuming from the previous checkpoint, {prev} (epoch 2)" in err
+  assert "checkpoint.pt moved to checkpoint.pt.bad" in err and (tmp_path / "checkpoint.pt.bad").stat().st_size > 0
   assert epochs_logged(tmp_path) == [0, 1, 2, 3]  # epoch 2 is run again from the previous checkpoint
   assert ckpt.load(latest)["counters"]["epoch"] == 4 and ckpt.load(prev)["counters"]["epoch"] == 3
 

@@ -186,8 +186,7 @@ def load_checkpoint(path: Path, learner: Learner) -> tuple[Counters, bool]:
 
 def load_latest(path: Path) -> tuple[dict, Path]:
   """The checkpoint at path or, if that one is missing or unreadable, the previous one (with a
-  warning; the unreadable file is renamed *.bad so that the next save cannot rotate it into
-  the previous one's place); returns the state and the file it came from."""
+  warning); returns the state and the file it came from."""
   try:
     return ckpt.load(path), path
   except (FileNotFoundError, ckpt.CheckpointError) as error:
@@ -198,15 +197,19 @@ def load_latest(path: Path) -> tuple[dict, Path]:
   except (FileNotFoundError, ckpt.CheckpointError) as error:
     prev_error = f"the previous one, {prev}, is missing" if isinstance(error, FileNotFoundError) else str(error)
     raise ckpt.CheckpointError(f"cannot resume: {latest_error}, and {prev_error}") from None
-  note = ""
+  epoch = state["counters"]["epoch"]
+  print(f"warning: {latest_error}; resuming from the previous checkpoint, {prev} (epoch {epoch})",
+        file=sys.stderr, flush=True)  # fmt: skip
+  return state, prev
+
+
+def set_aside(path: Path) -> None:
+  """Renames an unreadable latest checkpoint to *.bad, so that the next save does not rotate
+  it into the place of the previous one, which the run resumed from."""
   if path.exists():
     bad = path.with_name(path.name + ".bad")
     os.replace(path, bad)
-    note = f" ({path.name} moved to {bad.name})"
-  epoch = state["counters"]["epoch"]
-  print(f"warning: {latest_error}; resuming from the previous checkpoint, {prev} (epoch {epoch}){note}",
-        file=sys.stderr, flush=True)  # fmt: skip
-  return state, prev
+    print(f"warning: {path.name} moved to {bad.name}", file=sys.stderr, flush=True)
 
 
 def restore(state: dict, learner: Learner) -> tuple[Counters, bool]:
@@ -251,7 +254,8 @@ def resume(directory: Path, learner: Learner, config: dict, allow_change: tuple[
   """load_checkpoint from the run directory, after checking the config against the
   checkpoint's, then applies the allowed changes that the restored state overwrote: the
   optimisers' learning rates and the env's per-world parameters."""
-  state, path = load_latest(directory / CHECKPOINT)
+  latest = directory / CHECKPOINT
+  state, path = load_latest(latest)
   params = live_env_params(learner)
   changes = rundir.config_changes(state["config"], config, allow_change, set(params))
   fresh = {name: view.clone() for name, view in params.items()}  # as the new config built them
@@ -261,8 +265,11 @@ def resume(directory: Path, learner: Learner, config: dict, allow_change: tuple[
     for group in opt.param_groups:
       group["lr"] = getattr(agent.config, name)
   for name in changes:
-    if name.startswith("env.") and name.removeprefix("env.") in params:
-      params[name.removeprefix("env.")].copy_(fresh[name.removeprefix("env.")])
+    param = name.removeprefix("env.")
+    if name.startswith("env.") and param in params:
+      params[param].copy_(fresh[param])
+  if path != latest:
+    set_aside(latest)
   rundir.record_resume(directory, counters.epoch, path, changes)
   return counters, episodes_restored
 
@@ -295,6 +302,7 @@ def run_epochs(
   title: str,
   dodge: bool,
 ) -> dict[str, float]:
+  """train's epochs, from counters on, in a directory train has locked and prepared."""
   from tqdm import tqdm
 
   path = directory / CHECKPOINT

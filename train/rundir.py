@@ -1,10 +1,10 @@
 """The run directory: one run per directory, held under a lock, never truncated implicitly,
 and resumed only with the config it ran with (or with changes the user names).
 
-Whether a run may start in a directory:
-  empty or missing             start (with --run.resume too, saying so)
-  holds a checkpoint           --run.resume continues it; --run.overwrite deletes its run files first
-  holds files, no checkpoint   --run.overwrite deletes its run files first; otherwise refused
+What a run does in its directory (the lock file aside):
+  empty or missing             starts (with --run.resume too, saying so)
+  holds a checkpoint           --run.resume continues it, --run.overwrite deletes the run files first; else refused
+  holds files, no checkpoint   --run.overwrite deletes the run files first; else refused, --run.resume too
 """
 
 import datetime
@@ -20,8 +20,8 @@ LOCK = "run.lock"
 CHECKPOINTS = ("checkpoint.pt", "checkpoint.prev.pt")
 # What a run writes; --run.overwrite deletes these (and nothing else).
 RUN_FILES = (
-  *CHECKPOINTS, "policy.pt", "policy.prev.pt", "progress.csv", "config.json", "resumes.jsonl", "summary.json",
-  "return.png", "tb",
+  *CHECKPOINTS, "checkpoint.pt.bad", "policy.pt", "policy.prev.pt", "progress.csv", "config.json", "resumes.jsonl",
+  "summary.json", "return.png", "tb",
 )  # fmt: skip
 
 # Fields a resume may change freely: the budget and the logging, not what is learned.
