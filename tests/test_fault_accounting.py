@@ -83,7 +83,7 @@ def test_an_older_env_flag_counts_as_bad_resets_and_absent_flags_as_zero():
 def faulty_run(tmp_path, capsys):
   sac = SACConfig(hidden_sizes=(8,), batch_size=8, buffer_size=100, learning_starts=10)
   learner = common.flat_learner(FaultyWorlds(), sac)
-  run = common.RunConfig(epochs=2, samples_per_epoch=3 * STEPS, checkpoint_every=1, progress=False)
+  run = common.RunConfig(epochs=2, samples_per_epoch=3 * STEPS, checkpoint_every=2, progress=False)
   summary = common.train(learner, run, tmp_path, seed=0, config={}, title="t", dodge=True)
   return tmp_path, summary, capsys.readouterr().out
 
@@ -93,9 +93,13 @@ def test_faults_reach_the_csv_the_progress_lines_and_the_summary(faulty_run):
   rows = logs.read_csv(directory / logs.CSV_NAME)
   epochs = [expected_faults(range(1 + STEPS * e, 1 + STEPS * (e + 1))) for e in range(2)]
   assert [{name: float(r[name]) for name in logs.FAULT_SCALARS} for r in rows] == epochs
-  first = epochs[0]
-  line = f"bad worlds {first['bad_resets']} (NaN physics {first['nan_physics']}, overflows {first['overflows']}, "
-  assert "epoch 1/2 " in out and f"faults: {line}non-finite actions {first['bad_actions']})" in out
+  for epoch, faults in enumerate(epochs):
+    line = f"bad worlds {faults['bad_resets']} (NaN physics {faults['nan_physics']}, overflows {faults['overflows']}, "
+    line += f"non-finite actions {faults['bad_actions']})"
+    if epoch == 0:  # not checkpointed: the faulty epoch gets its own line
+      assert f"epoch 1/2  faults: {line}\n" in out
+    else:  # the progress line of the checkpoint
+      assert "epoch 2/2  env samples 60  " in out and f"faults: {line}\n" in out
   total = {name: epochs[0][name] + epochs[1][name] for name in logs.FAULT_SCALARS}
   assert {name: summary[name] for name in logs.FAULT_SCALARS} == total
   assert f"faults over the run: bad worlds {total['bad_resets']} (NaN physics {total['nan_physics']}, " in out

@@ -325,10 +325,13 @@ def run_epochs(
         sps=f"{row['env_sps']:.0f}", ups=f"{row['ups']:.1f}", ret=f"{row['return']:.2f}", bad=f"{row['bad_resets']:.0f}"
       )
       out_of_time = run.max_minutes is not None and time.perf_counter() - start > 60.0 * run.max_minutes
-      if counters.epoch % run.checkpoint_every == 0 or counters.epoch == run.epochs or out_of_time:
+      checkpointed = counters.epoch % run.checkpoint_every == 0 or counters.epoch == run.epochs or out_of_time
+      if checkpointed:
         save_checkpoint(path, learner, counters, config)
-        if not run.progress:
-          print(logs.progress_line(row, run.epochs), flush=True)
+      if checkpointed and not run.progress:
+        print(logs.progress_line(row, run.epochs), flush=True)
+      elif any(row[name] for name in logs.FAULT_SCALARS):  # a faulty epoch is never silent
+        bar.write(f"epoch {epoch + 1}/{run.epochs}  faults: {logs.fault_line(row)}")
       if out_of_time:
         break
   finally:
