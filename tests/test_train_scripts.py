@@ -10,6 +10,7 @@ import sys
 
 import pytest
 
+import wdodge
 from wdodge.sac import checkpoint as ckpt
 from wdodge.train import common, logs, pretrain_low, rundir, train_e2e, train_high
 
@@ -69,11 +70,17 @@ def test_train_e2e_partial_end_to_end(tmp_path):
   assert 0 <= summary["dodged"] <= summary["balls"]
 
 
-def test_a_second_run_into_a_run_directory_is_refused(low_run):
+@pytest.mark.parametrize("script", [pretrain_low, train_high, train_e2e])
+def test_a_second_run_into_a_run_directory_is_refused_before_the_env_is_built(script, low_run, monkeypatch):
   run_dir, _ = low_run
   before = (run_dir / logs.CSV_NAME).read_bytes()
+
+  def no_env(*args, **kwargs):
+    raise AssertionError("the env was built before the run directory was checked")
+
+  monkeypatch.setattr(wdodge, "make", no_env)
   with pytest.raises(rundir.RunDirError, match="is not empty .* pass --run.resume to continue its run"):
-    pretrain_low.main(tiny_args(run_dir))
+    script.main(tiny_args(run_dir))
   assert (run_dir / logs.CSV_NAME).read_bytes() == before
 
 

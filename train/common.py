@@ -16,6 +16,7 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -345,12 +346,14 @@ def run_epochs(
   return summary
 
 
-def train_dodge(learner: Learner, config, script: str, agent: str) -> dict[str, float]:
-  """`train` for a DodgeBall-v0 script's Config: run directory and plot title from its obs and agent."""
+def train_dodge(make_learner: Callable[[], Learner], config, script: str, agent: str) -> dict[str, float]:
+  """`train` for a DodgeBall-v0 script's Config: run directory and plot title from its obs
+  and agent; the run directory is checked before make_learner builds the env."""
   partial = config.env.partial
   directory = run_dir(config.run, f"{script}-partial" if partial else script, config.seed)
+  rundir.precheck(directory, config.run.resume, config.run.overwrite)
   title = f"DodgeBall-v0 ({'partial' if partial else 'full'} obs), {agent}"
-  return train(learner, config.run, directory, config.seed, dataclasses.asdict(config), title, dodge=True)
+  return train(make_learner(), config.run, directory, config.seed, dataclasses.asdict(config), title, dodge=True)
 
 
 def flat_learner(env: BatchedEnv, sac_config: SACConfig) -> Learner:

@@ -31,11 +31,12 @@ FREE = {
 }  # fmt: skip
 # Fields a resume changes when named in --run.allow-change: the learner is built from the new
 # config and reads them on every update (sac.*_lr are written into the restored optimisers),
-# the collector is built with the new feudal and epoch settings; env.<name> for every name in
-# env.params is written into the restored env (see changeable_env).
+# the collector and the env's step are built with the new settings; env.<name> for every name
+# in env.params is written into the restored env (fixed_reason).
 NAMED = {
   "sac.actor_lr", "sac.critic_lr", "sac.alpha_lr", "sac.discount", "sac.tau", "sac.batch_size",
   "sac.target_entropy", "sac.compile", "run.samples_per_epoch", "feudal.k", "feudal.low_deterministic",
+  "env.check_actions", "env.graph",
 }  # fmt: skip
 # Why a live run cannot take a new value of these, even when named.
 FIXED = {
@@ -99,16 +100,35 @@ def describe_holder(text: str) -> str:
 def prepare(directory: Path, resume: bool, overwrite: bool) -> bool:
   """Applies the table of the module docstring to directory (held under RunLock); returns
   whether to resume from its checkpoint."""
-  entries = sorted(p.name for p in directory.iterdir() if p.name != LOCK)
+  resuming = plan(directory, resume, overwrite)
   if overwrite:
-    delete_run_files(directory, entries)
+    delete_run_files(directory, run_entries(directory))
+  elif resume and not resuming:
+    print(f"--run.resume: {directory} holds no run yet; starting a fresh run", file=sys.stderr, flush=True)
+  return resuming
+
+
+def precheck(directory: Path, resume: bool, overwrite: bool) -> None:
+  """Refuses what prepare would refuse, and a directory held by another run, touching
+  nothing: for a script to call before it builds its env."""
+  if directory.exists():
+    with RunLock(directory):
+      plan(directory, resume, overwrite)
+
+
+def run_entries(directory: Path) -> list[str]:
+  return sorted(p.name for p in directory.iterdir() if p.name != LOCK)
+
+
+def plan(directory: Path, resume: bool, overwrite: bool) -> bool:
+  """Whether to resume from directory's checkpoint, or raises RunDirError (the table of the
+  module docstring), without touching it."""
+  entries = run_entries(directory)
+  if overwrite:
     return False
-  has_checkpoint = any(name in entries for name in CHECKPOINTS)
-  if resume and has_checkpoint:
+  if resume and any(name in entries for name in CHECKPOINTS):
     return True
   if not entries:
-    if resume:
-      print(f"--run.resume: {directory} holds no run yet; starting a fresh run", file=sys.stderr, flush=True)
     return False
   listing = ", ".join(entries[:8]) + (f" and {len(entries) - 8} more" if len(entries) > 8 else "")
   if resume:

@@ -69,7 +69,7 @@ def feudal_learner(config: Config) -> common.Learner:
 def run(config: Config) -> dict[str, float]:
   """Trains, writes the run directory and returns the summary of the last epochs."""
   common.setup_torch(config.seed, config.device, config.run)
-  return common.train_dodge(feudal_learner(config), config, "train_high", f"feudal, k={config.feudal.k}")
+  return common.train_dodge(lambda: feudal_learner(config), config, "train_high", f"feudal, k={config.feudal.k}")
 
 
 def main(args: Sequence[str] | None = None) -> dict[str, float]:
