@@ -2,6 +2,9 @@
 states, temperature, normaliser, replay buffer, RNG position, counters) and a resume that
 continues the epoch count without repeating or losing a logged epoch."""
 
+import os
+import re
+
 import pytest
 import torch
 
@@ -55,6 +58,41 @@ def test_save_atomic_leaves_no_partial_file(tmp_path, monkeypatch):
   with pytest.raises(OSError):
     ckpt.save_atomic({"x": torch.zeros(3)}, path)
   assert torch.equal(ckpt.load(path)["x"], torch.arange(3))  # the old checkpoint survives
+
+
+@pytest.mark.parametrize("hard_links", [True, False])
+def test_save_atomic_keeps_the_previous_file(tmp_path, monkeypatch, hard_links):
+  path = tmp_path / "checkpoint.pt"
+  if not hard_links:
+
+    def no_link(src, dst):
+      raise OSError("no hard links on this file system")
+
+    monkeypatch.setattr(os, "link", no_link)
+  for i in range(3):
+    ckpt.save_atomic({"x": torch.tensor(i)}, path, keep_previous=True)
+  assert int(ckpt.load(path)["x"]) == 2 and int(ckpt.load(ckpt.previous(path))["x"]) == 1
+  assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint.prev.pt", "checkpoint.pt"]
+
+  monkeypatch.setattr(torch, "save", lambda obj, f: f.write(b"torn") and 1 / 0)
+  with pytest.raises(ZeroDivisionError):
+    ckpt.save_atomic({"x": torch.tensor(3)}, path, keep_previous=True)
+  assert int(ckpt.load(path)["x"]) == 2 and int(ckpt.load(ckpt.previous(path))["x"]) == 1  # a torn save rotates nothing
+
+
+def test_unreadable_checkpoints_are_named_in_a_clear_error(tmp_path):
+  path = tmp_path / "checkpoint.pt"
+  ckpt.save_atomic({"x": torch.arange(1000)}, path)
+  data = path.read_bytes()
+  for torn in (data[: len(data) // 2], data[:-10], b"not a checkpoint"):
+    path.write_bytes(torn)
+    message = re.escape(f"checkpoint {path} ({len(torn):,} bytes) is truncated or corrupt")
+    with pytest.raises(ckpt.CheckpointError, match=message) as error:
+      ckpt.load(path)
+    assert error.value.__suppress_context__  # no torch traceback behind it
+  path.write_bytes(b"")
+  with pytest.raises(ckpt.CheckpointError, match=r"checkpoint .*checkpoint.pt is empty \(0 bytes\)"):
+    ckpt.load(path)
 
 
 def test_round_trip_restores_everything(tmp_path):

@@ -4,6 +4,7 @@ unreadable latest checkpoint falls back to the previous one."""
 
 import dataclasses
 import json
+import re
 import socket
 import subprocess
 import sys
@@ -156,7 +157,7 @@ def test_a_second_process_is_refused_the_run_directory_naming_the_holder(tmp_pat
                             stdout=subprocess.PIPE, text=True)  # fmt: skip
   try:
     assert holder.stdout.readline() == "locked\n"
-    with pytest.raises(rundir.RunDirError, match=f"in use by pid {holder.pid} on host {socket.gethostname()}, "):
+    with pytest.raises(rundir.RunDirError, match=re.escape(f"in use by pid {holder.pid} on host {socket.gethostname()}, ")):
       pendulum_run(tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == [rundir.LOCK]  # nothing written
   finally:
@@ -176,7 +177,7 @@ def test_checkpoints_rotate_and_a_truncated_latest_falls_back_to_the_previous(tm
 
   data = latest.read_bytes()
   latest.write_bytes(data[: len(data) // 2])
-  with pytest.raises(ckpt.CheckpointError, match=f"checkpoint {latest} .* bytes\\) is truncated or corrupt") as error:
+  with pytest.raises(ckpt.CheckpointError, match=re.escape(f"checkpoint {latest} (") + r".* bytes\) is truncated or corrupt") as error:
     ckpt.load(latest)
   assert "PytorchStreamReader" not in str(error.value) and error.value.__cause__ is None
 

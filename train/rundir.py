@@ -110,7 +110,7 @@ def prepare(directory: Path, resume: bool, overwrite: bool) -> bool:
 
 def precheck(directory: Path, resume: bool, overwrite: bool) -> None:
   """Refuses what prepare would refuse, and a directory held by another run, touching
-  nothing: for a script to call before it builds its env."""
+  nothing but the lock file: for a script to call before it builds its env."""
   if directory.exists():
     with RunLock(directory):
       plan(directory, resume, overwrite)

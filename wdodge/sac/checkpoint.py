@@ -25,7 +25,8 @@ def save_atomic(state: dict, path: str | os.PathLike, keep_previous: bool = Fals
   The state goes to a temporary file in the same directory, is flushed to disk, and then
   replaces path in one rename. With keep_previous, the file path held before becomes
   previous(path), also in one rename, through a hard link: at every moment path and
-  previous(path) are each a complete checkpoint (or absent).
+  previous(path) are each a complete checkpoint (or absent). Where the file system has no
+  hard links, path itself is renamed, and for a moment only previous(path) exists.
   """
   path = Path(path)
   path.parent.mkdir(parents=True, exist_ok=True)
@@ -38,8 +39,11 @@ def save_atomic(state: dict, path: str | os.PathLike, keep_previous: bool = Fals
     prev = previous(path)
     prev_tmp = prev.with_name(prev.name + ".tmp")
     prev_tmp.unlink(missing_ok=True)
-    os.link(path, prev_tmp)
-    os.replace(prev_tmp, prev)
+    try:
+      os.link(path, prev_tmp)
+      os.replace(prev_tmp, prev)
+    except OSError:  # no hard links here (some network and FUSE file systems)
+      os.replace(path, prev)
   os.replace(tmp, path)
 
 
