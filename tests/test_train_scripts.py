@@ -84,6 +84,14 @@ def test_a_second_run_into_a_run_directory_is_refused_before_the_env_is_built(sc
   assert (run_dir / logs.CSV_NAME).read_bytes() == before
 
 
+def test_the_command_line_gets_the_refusal_without_a_traceback(low_run):
+  run_dir, _ = low_run
+  script = [sys.executable, "-m", "wdodge.train.pretrain_low", *tiny_args(run_dir)]
+  refused = subprocess.run(script, capture_output=True, text=True, timeout=300)
+  assert refused.returncode == 1
+  assert refused.stderr.startswith(f"error: run directory {run_dir} is not empty (") and "Traceback" not in refused.stderr
+
+
 def test_resume_applies_the_changes_allowed_on_the_command_line(low_run, tmp_path):
   shutil.copytree(low_run[0], tmp_path, dirs_exist_ok=True)
   args = tiny_args(tmp_path, epochs=3) + ["--run.resume", "--sac.actor-lr", "0.001", "--env.ctrl-cost-weight", "0.5"]

@@ -356,6 +356,15 @@ def train_dodge(make_learner: Callable[[], Learner], config, script: str, agent:
   return train(make_learner(), config.run, directory, config.seed, dataclasses.asdict(config), title, dodge=True)
 
 
+def cli(main: Callable[[], object]) -> None:
+  """Runs a script's main from the command line: a run directory or checkpoint that the run
+  cannot use ends it with the error's message (exit status 1), not a traceback."""
+  try:
+    main()
+  except (rundir.RunDirError, ckpt.CheckpointError) as error:
+    raise SystemExit(f"error: {error}") from None
+
+
 def flat_learner(env: BatchedEnv, sac_config: SACConfig) -> Learner:
   """SAC straight on the env's obs and actions (the low level, the end-to-end baseline)."""
   agent = SAC(env.obs_size, env.action_size, sac_config, env.device)

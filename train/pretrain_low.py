@@ -53,4 +53,4 @@ def main(args: Sequence[str] | None = None) -> dict[str, float]:
 
 
 if __name__ == "__main__":
-  main()
+  common.cli(main)
