@@ -8,6 +8,8 @@ import os
 import warnings
 from pathlib import Path
 
+from wdodge.sac.collect import FAULT_KEYS
+
 CSV_NAME = "progress.csv"
 CSV_FIELDS = (
   "epoch", "env_samples", "updates", "episodes", "return", "length", "hits", "balls", "dodged",
@@ -15,7 +17,7 @@ CSV_FIELDS = (
   "critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q", "env_sps", "ups", "wall_s",
 )  # fmt: skip
 EPISODE_SCALARS = ("return", "length", "hits", "dodged", "episodes")
-FAULT_SCALARS = ("bad_resets", "nan_physics", "overflows", "bad_actions")  # world-steps flagged (EpisodeStats)
+FAULT_SCALARS = tuple(FAULT_KEYS)  # world-steps flagged: bad_resets, nan_physics, overflows, bad_actions
 TRAIN_SCALARS = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q")  # SAC.update's metrics
 
 
@@ -95,7 +97,8 @@ def plot_returns(rows: list[dict], path: Path, title: str) -> None:
 
 
 def summarize(rows: list[dict], last: int = 10) -> dict[str, float]:
-  """Episode-weighted means over the episodes that ended in the last epochs."""
+  """Episode-weighted means over the episodes that ended in the last epochs, and the fault
+  counts summed over every epoch."""
   tail = rows[-last:]
   episodes = sum(float(r["episodes"]) for r in tail)
 
