@@ -7,7 +7,6 @@ import mujoco
 import mujoco_warp as mjw
 import numpy as np
 import pytest
-import warp as wp
 
 _PRIMITIVES = [mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER,
                mujoco.mjtGeom.mjGEOM_BOX]  # fmt: skip
@@ -76,8 +75,8 @@ def test_mujoco_warp_holds_the_home_pose_upright(go1):
   assert np.isfinite(heights).all()
   assert ((heights > 0.24) & (heights < 0.28)).all(), (heights.min(), heights.max())
   assert (up_z > 0.999).all(), up_z.min()
-  # Settled: the last 0.5 s moves the trunk by under a millimetre.
-  assert np.ptp(heights[-100:], axis=0).max() < 1e-3
+  last_half_second = heights[-int(0.5 / go1.opt.timestep) :]
+  assert np.ptp(last_half_second, axis=0).max() < 1e-3  # settled: under a millimetre
 
 
 def test_mujoco_warp_matches_mujoco_c_through_foot_contacts(go1):
@@ -100,7 +99,7 @@ def test_mujoco_warp_matches_mujoco_c_through_foot_contacts(go1):
     np.testing.assert_allclose(qpos[w], x.qpos, atol=1e-4)  # measured: 8e-6
 
 
-def test_a_ball_shot_at_the_trunk_touches_a_go1_geom():
+def test_a_ball_shot_at_the_trunk_touches_its_collision_geoms():
   mjm = _model("dodgeball.xml")
   trunk = mjm.body("trunk").id
   (data,) = _home_data(mjm, mjm.key("home").ctrl[None])
@@ -115,6 +114,6 @@ def test_a_ball_shot_at_the_trunk_touches_a_go1_geom():
     mjw.step(m, d)
     geoms = d.contact.geom.numpy()[: d.nacon.numpy()[0]]
     for pair in geoms[(geoms == ball_geom).any(axis=1)]:
-      other = pair[pair != ball_geom][0]
-      hit_bodies.add(mjm.body_rootid[mjm.geom_bodyid[other]])
-  assert trunk in hit_bodies
+      hit_bodies.add(mjm.geom_bodyid[pair[pair != ball_geom][0]])
+  assert trunk in hit_bodies  # the trunk's own collision geoms, not only a hip's
+  assert all(mjm.body_rootid[b] == trunk for b in hit_bodies)  # and nothing else: it flies 0.12 m above the floor
