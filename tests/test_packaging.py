@@ -27,6 +27,9 @@ def test_wheel_contains_kernels_mjcf_and_train(wheel):
   for kernel in ("respawn", "hits", "observe", "episode", "direction", "action", "rng"):
     assert f"wdodge/kernels/{kernel}.py" in names
   assert {"wdodge/mjcf/ant.xml", "wdodge/mjcf/dodgeball.xml", "wdodge/train/__init__.py"} <= names
+  meshes = {f"assets/{mesh}.stl" for mesh in ("trunk", "hip", "thigh", "thigh_mirror", "calf")}
+  go1 = {"go1.xml", "dodgeball.xml", "LICENSE", "README.md"} | meshes
+  assert {f"wdodge/mjcf/go1/{name}" for name in go1} <= names
 
 
 def test_installed_wheel_loads_models_outside_the_repo(wheel, tmp_path):
@@ -36,7 +39,9 @@ def test_installed_wheel_loads_models_outside_the_repo(wheel, tmp_path):
   script = (
     "import wdodge, wdodge.models as m, wdodge.kernels.respawn;"
     "assert wdodge.__file__.startswith(%r), wdodge.__file__;"
-    "print(m.dodgeball_model(0.2).ngeom, m.ant_model().nq)" % str(target)
+    "import importlib.resources as r, mujoco;"
+    "go1 = r.files('wdodge.mjcf') / 'go1' / 'dodgeball.xml';"
+    "print(m.dodgeball_model(0.2).ngeom, m.ant_model().nq, mujoco.MjModel.from_xml_path(str(go1)).ngeom)" % str(target)
   )
   result = subprocess.run(
     [sys.executable, "-c", script],
@@ -46,4 +51,4 @@ def test_installed_wheel_loads_models_outside_the_repo(wheel, tmp_path):
     text=True,
     check=True,
   )
-  assert result.stdout.split() == ["15", "15"]
+  assert result.stdout.split() == ["15", "15", "57"]
