@@ -183,6 +183,7 @@ def finish_step(
 def _begin_episode(
   # Model:
   robot: RobotLayout,
+  home_qpos: wp.array(dtype=float),
   # Params (per world):
   reset_noise_scale: wp.array(dtype=float),
   # In:
@@ -198,9 +199,12 @@ def _begin_episode(
   worldid = wp.tid()
   if not reset_in[worldid]:
     return
-  # Ant-v5's start: qpos0 + U(-s, s), qvel = s * N(0, 1), over the robot's noised coordinates.
+  # Ant-v5's start: home + U(-s, s) on the robot's noised coordinates, qvel = s * N(0, 1).
   scale = reset_noise_scale[worldid]
   rng = rng_inout[worldid]
+  for i in range(robot.nq):
+    adr = robot.root_qposadr + i
+    qpos_inout[worldid, adr] = home_qpos[adr]
   for i in range(robot.noise_nq):
     adr = robot.noise_qposadr + i
     qpos_inout[worldid, adr] = qpos_inout[worldid, adr] + scale * (2.0 * wp.randf(rng) - 1.0)
@@ -213,6 +217,7 @@ def _begin_episode(
 
 def begin_episode(
   robot: RobotLayout,
+  home_qpos: wp.array,
   reset_noise_scale: wp.array,
   reset: wp.array,
   rng: wp.array,
@@ -221,12 +226,13 @@ def begin_episode(
   step_count: wp.array,
   episode_return: wp.array,
 ):
-  """Adds reset noise to the robot's noised qpos and its qvel in the worlds in ``reset``
-  (after ``mujoco_warp.reset_data``) and zeroes their counters."""
+  """Puts the robot of the worlds in ``reset`` at ``home_qpos`` (nq,) plus reset noise on its
+  noised qpos, draws its qvel (after ``mujoco_warp.reset_data``, which set the rest of the
+  world to qpos0) and zeroes their counters."""
   wp.launch(
     _begin_episode,
     dim=qpos.shape[0],
-    inputs=[robot, reset_noise_scale, reset],
+    inputs=[robot, home_qpos, reset_noise_scale, reset],
     outputs=[rng, qpos, qvel, step_count, episode_return],
     device=qpos.device,
   )

@@ -240,8 +240,13 @@ def test_begin_episode(warp_rng, robot_layout):
   states = wp.zeros(nworld, dtype=wp.uint32, device=_DEVICE)
   rng.seed_worlds(states, seed)
   qpos, qvel, step_count, episode_return = _f(qpos0), _f(qvel0), _i(step0), _f(return0)
-  episode.begin_episode(robot_layout(), _f(scale), _b(reset), states, qpos, qvel, step_count, episode_return)
+  home = r.uniform(-1.0, 1.0, _NQ).astype(np.float32)
+  home[_ANT_NQ:] = np.nan  # the ball's part of home is never read
+  episode.begin_episode(robot_layout(), _f(home), _f(scale), _b(reset), states, qpos, qvel, step_count, episode_return)
   qpos, qvel, step_count, episode_return = qpos.numpy(), qvel.numpy(), step_count.numpy(), episode_return.numpy()
+  # A reset world's robot starts from home; the rest of its qpos is left as reset_data set it.
+  start = qpos0.copy()
+  start[reset, :_ANT_NQ] = home[:_ANT_NQ]
 
   # Worlds not reset keep everything; reset worlds keep the ball's coordinates.
   for name, out, old in [("qpos", qpos, qpos0), ("qvel", qvel, qvel0)]:
@@ -253,7 +258,7 @@ def test_begin_episode(warp_rng, robot_layout):
 
   # qpos noise replays the stream: scale * U(-1, 1) per coordinate, in order.
   ref_rng = warp_rng.seeded(seed, nworld)
-  expected_qpos = qpos0.copy()
+  expected_qpos = start.copy()
   for i in range(_ANT_NQ):
     expected_qpos[:, i] += np.where(reset, scale * (np.float32(2.0) * ref_rng.randf(reset) - np.float32(1.0)), 0.0)
   np.testing.assert_allclose(qpos, expected_qpos, rtol=1e-6, atol=1e-6, err_msg="mismatch: qpos")
@@ -264,9 +269,9 @@ def test_begin_episode(warp_rng, robot_layout):
 
   # Noise statistics over the reset worlds of nonzero scale.
   noisy = reset & (scale > 0.0)
-  np.testing.assert_array_equal(qpos[reset & (scale == 0.0), :_ANT_NQ], qpos0[reset & (scale == 0.0), :_ANT_NQ])
+  np.testing.assert_array_equal(qpos[reset & (scale == 0.0), :_ANT_NQ], start[reset & (scale == 0.0), :_ANT_NQ])
   np.testing.assert_array_equal(qvel[reset & (scale == 0.0), :_ANT_NV], 0.0)
-  u = ((qpos - qpos0)[noisy, :_ANT_NQ] / scale[noisy, None]).astype(np.float64)
+  u = ((qpos - start)[noisy, :_ANT_NQ] / scale[noisy, None]).astype(np.float64)
   assert np.abs(u).max() <= 1.0 + 1e-5
   assert abs(u.mean()) < 0.03 and abs(u.var() - 1.0 / 3.0) < 0.02
   n = (qvel[noisy, :_ANT_NV] / scale[noisy, None]).astype(np.float64)
@@ -278,7 +283,7 @@ def test_begin_episode(warp_rng, robot_layout):
 
 
 def test_begin_episode_noises_the_joints_alone_when_asked(warp_rng, robot_layout):
-  """A robot whose noise skips its root (the Go1): the root's pose stays qpos0 exactly,
+  """A robot whose noise skips its root (the Go1): the root's pose is home's exactly,
   the joints get the stream's first draws, every qvel a normal."""
   nworld, seed = 64, 2
   r = np.random.default_rng(7)
@@ -288,12 +293,12 @@ def test_begin_episode_noises_the_joints_alone_when_asked(warp_rng, robot_layout
   rng.seed_worlds(states, seed)
   qpos, qvel = _f(qpos0), _f(np.full((nworld, _NV), np.nan, np.float32))
   layout = robot_layout(noise_root=False)
-  episode.begin_episode(layout, _f(np.full(nworld, 0.5, np.float32)), _b(reset), states, qpos, qvel,
+  episode.begin_episode(layout, _f(np.zeros(_NQ)), _f(np.full(nworld, 0.5, np.float32)), _b(reset), states, qpos, qvel,
                         _i(np.ones(nworld, np.int32)), _f(np.ones(nworld, np.float32)))  # fmt: skip
   qpos = qpos.numpy()
-  np.testing.assert_array_equal(qpos[:, :7], qpos0[:, :7])
+  np.testing.assert_array_equal(qpos[:, :7], 0.0)  # home's root pose, exactly
   ref_rng = warp_rng.seeded(seed, nworld)
-  expected = qpos0[:, 7:_ANT_NQ] + np.stack(
+  expected = np.stack(
     [np.float32(0.5) * (np.float32(2.0) * ref_rng.randf() - np.float32(1.0)) for _ in range(_ANT_NQ - 7)], axis=1
   )
   np.testing.assert_allclose(qpos[:, 7:_ANT_NQ], expected, rtol=1e-6, atol=1e-6)

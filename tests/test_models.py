@@ -56,10 +56,11 @@ def test_robot_layout_is_read_from_the_model(name):
 
 def test_go1_servos_centre_on_the_home_pose():
   robot = robots.get("go1")
-  mjm = models.scene(robot)
-  np.testing.assert_array_equal(mjm.qpos0, mjm.key("home").qpos)
+  mjm = models.scene(robot, ball_radius=0.15)
+  np.testing.assert_array_equal(robot.home(mjm)[:19], mjm.key("home").qpos[:19].astype(np.float32))
+  assert not np.array_equal(mjm.qpos0[7:19], robot.home(mjm)[7:19])  # qpos0 keeps MuJoCo's joint reference
   offset, scale = robot.action_map(mjm)
-  np.testing.assert_allclose(offset, mjm.key("home").qpos[7:], rtol=1e-6)
+  np.testing.assert_allclose(offset, mjm.key("home").qpos[7:19], rtol=1e-6)
   assert (scale == robot.action_scale).all()
 
 

@@ -29,7 +29,9 @@ def test_wheel_contains_kernels_mjcf_and_train(wheel):
   for kernel in kernels:
     assert f"wdodge/kernels/{kernel}.py" in names
   assert {"wdodge/mjcf/ant.xml", "wdodge/mjcf/go1/go1.xml", "wdodge/mjcf/go1/LICENSE", "wdodge/robots/go1.py"} <= names
-  assert "wdodge/train/__init__.py" in names and any(n.startswith("wdodge/mjcf/go1/assets/") for n in names)
+  assert "wdodge/train/__init__.py" in names
+  meshes = {f"wdodge/mjcf/go1/assets/{mesh}.stl" for mesh in ("trunk", "hip", "thigh", "thigh_mirror", "calf")}
+  assert meshes <= names
 
 
 def test_installed_wheel_loads_models_outside_the_repo(wheel, tmp_path):
@@ -39,7 +41,8 @@ def test_installed_wheel_loads_models_outside_the_repo(wheel, tmp_path):
   script = (
     "import wdodge, wdodge.models as m, wdodge.robots as r, wdodge.kernels.dodgeball.respawn;"
     "assert wdodge.__file__.startswith(%r), wdodge.__file__;"
-    "print(m.scene(r.get('ant'), ball_radius=0.2).ngeom, m.scene(r.get('ant')).nq, m.scene(r.get('go1')).nq)"
+    "print(m.scene(r.get('ant'), ball_radius=0.2).ngeom, m.scene(r.get('ant')).nq,"
+    " m.scene(r.get('go1'), ball_radius=0.2).ngeom)"
     % str(target)
   )
   result = subprocess.run(
@@ -50,4 +53,4 @@ def test_installed_wheel_loads_models_outside_the_repo(wheel, tmp_path):
     text=True,
     check=True,
   )
-  assert result.stdout.split() == ["15", "15", "19"]
+  assert result.stdout.split() == ["15", "15", "57"]

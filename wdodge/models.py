@@ -26,8 +26,8 @@ def add_ball(spec: mujoco.MjSpec, radius: float) -> None:
 
 
 def scene(robot: Robot, cone: str | None = None, ball_radius: float | None = None) -> mujoco.MjModel:
-  """``robot`` on its floor, with the ball where ``ball_radius`` is given, compiled; the
-  home keyframe (if any) becomes qpos0. ``cone`` None keeps the asset's friction cone."""
+  """``robot`` on its floor, with the ball where ``ball_radius`` is given, compiled.
+  ``cone`` None keeps the asset's friction cone."""
   spec = robot.spec()
   if ball_radius is not None:
     add_ball(spec, ball_radius)
@@ -35,9 +35,7 @@ def scene(robot: Robot, cone: str | None = None, ball_radius: float | None = Non
     if cone not in _CONES:
       raise ValueError(f"cone must be one of {sorted(_CONES)} or None, got {cone!r}")
     spec.option.cone = _CONES[cone]
-  mjm = spec.compile()
-  robot.set_home(mjm)
-  return mjm
+  return spec.compile()
 
 
 # The most contacts mujoco-warp's narrow phase writes for one geom pair (its

@@ -184,6 +184,7 @@ class BatchedEnv:
       "reset_noise_scale": per_world(noise, n, float),
       **self._task_params(),
     }
+    self._home_qpos = wp.array(robot.home(self.mjm), dtype=float)
     offset, scale = robot.action_map(self.mjm)
     self._action_offset, self._action_scale = wp.array(offset, dtype=float), wp.array(scale, dtype=float)
     self._action = wp.zeros((n, self.action_size), dtype=float)
@@ -309,7 +310,7 @@ class BatchedEnv:
     mjw.reset_data(self.model, self.data, self._done)
     d = self.data
     episode.begin_episode(
-      self._layout, self._params["reset_noise_scale"], self._done,
+      self._layout, self._home_qpos, self._params["reset_noise_scale"], self._done,
       self._rng, d.qpos, d.qvel, self._step_count, self._episode_return,
     )  # fmt: skip
 

@@ -31,11 +31,13 @@ class Robot:
   """None: actuators take the action as their control (torque motors, ctrl = a). A float:
   position servos, ctrl = home + action_scale * a (rad), clamped to the control range."""
   home_key: str | None = None
-  """Keyframe whose qpos episodes start from (and position servos centre on); None: qpos0."""
+  """Keyframe whose qpos episodes start from (and position servos centre on); None: qpos0.
+  A task adding bodies keeps it valid: MuJoCo fills their part of a keyframe from qpos0."""
 
   def spec(self) -> mujoco.MjSpec:
-    with importlib.resources.as_file(importlib.resources.files("wdodge.mjcf") / self.asset) as path:
-      return mujoco.MjSpec.from_file(str(path))
+    # The whole folder, not the file: an asset finds its meshes beside it, also from a zipped install.
+    with importlib.resources.as_file(importlib.resources.files("wdodge.mjcf")) as folder:
+      return mujoco.MjSpec.from_file(str(folder / self.asset))
 
   def root(self, mjm: mujoco.MjModel) -> tuple[int, int]:
     """(qpos address, dof address) of the root's free joint."""
@@ -72,17 +74,17 @@ class Robot:
     """Mask (ngeom,) of the robot's geoms."""
     return self.bodies(mjm)[mjm.geom_bodyid]
 
-  def set_home(self, mjm: mujoco.MjModel) -> None:
-    """Makes the home keyframe the model's qpos0, which ``mujoco_warp.reset_data`` restores."""
-    if self.home_key is not None:
-      mjm.qpos0[:] = mjm.key(self.home_key).qpos
+  def home(self, mjm: mujoco.MjModel) -> np.ndarray:
+    """qpos (nq,) the episodes start from: the home keyframe's, else qpos0. (qpos0 itself
+    must stay: MuJoCo measures hinge angles from it.)"""
+    return (mjm.key(self.home_key).qpos if self.home_key is not None else mjm.qpos0).astype(np.float32)
 
   def action_map(self, mjm: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     """(offset, scale), each (nu,): ctrl = clamp(offset + scale * action, ctrlrange)."""
     if self.action_scale is None:
       return np.zeros(mjm.nu, np.float32), np.ones(mjm.nu, np.float32)
     joints = mjm.actuator_trnid[:, 0]
-    offset = mjm.qpos0[mjm.jnt_qposadr[joints]]
+    offset = self.home(mjm)[mjm.jnt_qposadr[joints]]
     return offset.astype(np.float32), np.full(mjm.nu, self.action_scale, np.float32)
 
 

@@ -9,8 +9,8 @@ GO1 = Robot(
   root_body="trunk",
   frame_skip=10,
   healthy_z_range=(0.15, 0.6),
-  reset_noise_scale=0.05,
+  reset_noise_scale=0.1,  # joints +-0.1 rad around home, qvel N(0, 0.1): it stays standing
   noise_root=False,
-  action_scale=0.5,
+  action_scale=0.25,  # about forcerange / kp (23.7 / 100): the targets a servo can reach
   home_key="home",
 )
