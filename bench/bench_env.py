@@ -2,6 +2,7 @@
 
     python bench/bench_env.py --device cpu --num-worlds 16 64
     python bench/bench_env.py --device cuda:0 --num-worlds 1024 8192 32768 131072 --out bench/results.json
+    python bench/bench_env.py --device cuda:0 --robot go1 --num-worlds 8192 32768
 
 For each N: bare = a captured graph of ``frame_skip`` x ``mujoco_warp.step`` on the env's
 own model and data; env = ``env.step`` (its captured graph plus the torch-side action
@@ -21,7 +22,7 @@ import tyro
 import warp as wp
 
 import wdodge
-from wdodge import models
+from wdodge import models, robots
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,6 +37,12 @@ class BenchConfig:
   """Interleaved timing rounds per loop; the median is reported."""
   task: str = "DodgeBall-v0"
   """Task to measure."""
+  robot: str = "ant"
+  """Robot the task carries (wdodge.robots)."""
+  nconmax: int | None = None
+  """Contacts allocated per world; None: the env's default, the model's bound."""
+  njmax: int | None = None
+  """Constraint rows allocated per world; None: the env's default, the model's bound."""
   integrators: bool = False
   """Also time bare physics steps of Euler, implicitfast and RK4 at the first world count."""
   out: pathlib.Path | None = None
@@ -64,10 +71,11 @@ def _capture(fn, device: wp.Device):
 
 
 def bench_env(config: BenchConfig, num_worlds: int) -> dict:
-  env = wdodge.make(config.task, num_worlds=num_worlds, device=config.device)
+  sizes = {"nconmax": config.nconmax, "njmax": config.njmax}
+  env = wdodge.make(config.task, num_worlds=num_worlds, device=config.device, robot=config.robot, **sizes)
   env.reset()
   device = wp.get_device(config.device)
-  frame_skip = env.config.frame_skip
+  frame_skip = env.frame_skip
 
   def bare():
     for _ in range(frame_skip):
@@ -95,7 +103,8 @@ def bench_env(config: BenchConfig, num_worlds: int) -> dict:
   for _ in range(config.rounds):
     for key, fn in loops.items():
       rates[key].append(_timed(fn, device, config.seconds / config.rounds) * num_worlds)
-  row = {"task": config.task, "device": config.device, "num_worlds": num_worlds, "frame_skip": frame_skip}
+  row = {"task": config.task, "robot": config.robot, "device": config.device, "num_worlds": num_worlds,
+         "frame_skip": frame_skip, "nconmax": env.nconmax, "njmax": env.njmax}  # fmt: skip
   row.update({key: statistics.median(values) for key, values in rates.items()})
   row["ratio"] = row["env_steps_per_s"] / row["bare_env_steps_per_s"]
   row["ratio_nocheck"] = row["env_steps_per_s_nocheck"] / row["bare_env_steps_per_s"]
@@ -110,7 +119,7 @@ def bench_integrators(config: BenchConfig, num_worlds: int) -> list[dict]:
   rows = []
   device = wp.get_device(config.device)
   for name in ("Euler", "implicitfast", "RK4"):
-    mjm = models.dodgeball_model()
+    mjm = models.scene(robots.get(config.robot), ball_radius=0.15)
     mjm.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{name.upper()}")
     with wp.ScopedDevice(device):
       m = mjw.put_model(mjm)

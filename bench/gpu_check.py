@@ -2,7 +2,8 @@
 
     python bench/gpu_check.py --device cuda:0 --out gpu_check.json
 
-- the step never syncs with the host (torch's sync debug mode set to error, checks off);
+- the step never syncs with the host (torch's sync debug mode set to error, checks off), for
+  each robot, with a NaN action that the graph flags, counts and resets;
 - CUDA matches the CPU device for the same seed at reset (same per-world random streams);
 - the captured graph matches eager stepping on CUDA;
 - the task invariants hold at scale: a motionless ant is hit by most balls, returns lie
@@ -32,18 +33,28 @@ class CheckConfig:
 
 
 def no_host_sync(device: str) -> dict:
-  env = wdodge.make("DodgeBall-v0", num_worlds=256, device=device, check_actions=False)
-  env.reset()
-  action = torch.zeros(256, 8, device=device)
-  torch.cuda.synchronize()
-  torch.cuda.set_sync_debug_mode("error")
-  try:
-    for _ in range(200):
-      obs, reward, *_ = env.step(action)
-      action = torch.tanh(obs[:, :8])  # a policy that reads the obs on the device
-  finally:
-    torch.cuda.set_sync_debug_mode(0)
-  return {"no_host_sync_200_steps": True}
+  report = {}
+  for robot in wdodge.ROBOTS:
+    env = wdodge.make("DodgeBall-v0", num_worlds=256, device=device, check_actions=False, robot=robot)
+    env.reset()
+    action = torch.zeros(256, env.action_size, device=device)
+    nan_world = torch.zeros(256, 1, dtype=torch.bool, device=device)
+    nan_world[3] = True
+    torch.cuda.synchronize()
+    torch.cuda.set_sync_debug_mode("error")
+    try:
+      for step in range(200):
+        obs, reward, *_ = env.step(action)
+        action = torch.tanh(obs[:, : env.action_size])  # a policy that reads the obs on the device
+        if step == 100:
+          action = torch.where(nan_world, float("nan"), action)
+    finally:
+      torch.cuda.set_sync_debug_mode(0)
+    faults = env.faults()
+    assert faults["bad_action"] == 1, faults  # the one NaN action, seen without a sync
+    report[f"{robot}_no_host_sync_200_steps"] = True
+    report[f"{robot}_faults_flagged_in_graph"] = faults
+  return report
 
 
 def cuda_matches_cpu(device: str) -> dict:

@@ -5,6 +5,8 @@
 #   MINUTES=7 bash bench/gpu_session.sh dodge  # feudal (full, partial) and end-to-end side by side
 #   RUNS=high_k5 LOW=runs/low/policy.pt ...   # some of the dodge runs; another low level
 #   bash bench/gpu_session.sh compile          # the update benchmark with torch.compile (cold: minutes)
+#   MINUTES=6 bash bench/gpu_session.sh go1_low   # the Go1: env benchmark, low-level pretraining
+#   MINUTES=4 bash bench/gpu_session.sh go1_high  # the Go1: the feudal agent over runs/go1_low
 # EXTRA="--device cpu ..." adds flags to every training run.
 set -uo pipefail
 STAGE=${1:-check}
@@ -34,6 +36,9 @@ case "$STAGE" in
     nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     python bench/gpu_check.py --out "$OUT/gpu_check.json"
     python bench/bench_env.py --device cuda:0 --num-worlds 1024 8192 32768 131072 --seconds 1.5 --out "$OUT/bench.jsonl"
+    # The contact and constraint buffers of earlier releases (16 and 64 a world), against the model's bound above.
+    python bench/bench_env.py --device cuda:0 --num-worlds 8192 32768 131072 --seconds 1.5 --nconmax 16 --njmax 64 \
+      --out "$OUT/bench.jsonl"
     python -m pytest -q -p no:cacheprovider tests/test_sac_graphed.py 2>&1 | tail -3
     python bench/bench_update.py --device cuda --batch-sizes 256 8192 32768 --modes eager graph --out "$OUT/update.jsonl"
     ;;
@@ -66,11 +71,19 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     done
     wait
     ;;
+  go1_low)
+    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
+    python bench/bench_env.py --device cuda:0 --robot go1 --num-worlds 8192 32768 --seconds 1.5 --out "$OUT/bench_go1.jsonl"
+    train go1_low pretrain_low --env.robot go1
+    ;;
+  go1_high)
+    train go1_high train_high --env.robot go1 --feudal.low-checkpoint "${LOW:-runs/go1_low/policy.pt}"
+    ;;
   compile)
     python bench/bench_update.py --device cuda --batch-sizes 8192 --modes eager compile graph compile+graph \
       --out "$OUT/update.jsonl"
     ;;
-  *) echo "stage must be check, low, dodge or compile, got $STAGE" >&2; exit 2 ;;
+  *) echo "stage must be check, low, dodge, compile, go1_low or go1_high, got $STAGE" >&2; exit 2 ;;
 esac 2>&1 | grep -v "^Module " | tee "$OUT/stage_$STAGE.log"
 tail -n 3 "$OUT"/*.log
 # A device call brings back at most 8 files: the logs and results travel as one archive.
