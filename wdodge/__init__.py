@@ -12,12 +12,16 @@ from wdodge.kernels import observe as _observe
 
 SO_SIZE = _observe.AGENT_STATE_SIZE  # width of s_o, the ant's own state, in every task's obs
 
-# Registration only records entry-point strings: nothing is built or compiled here.
+_EPISODE_STEPS = {"DodgeBall-v0": DodgeBallConfig.max_episode_steps, "Direction-v0": DirectionConfig.max_episode_steps}
+
+# Registration only records entry-point strings: nothing is built or compiled here. The
+# spec's max_episode_steps is the task's; make_vec hands it (or the caller's) to the env.
 for _task in TASKS:
   if f"wdodge/{_task}" not in gymnasium.registry:
     gymnasium.register(
       f"wdodge/{_task}",
       entry_point="wdodge.gym:SingleWorldEnv",
       vector_entry_point="wdodge.gym:VectorEnv",
+      max_episode_steps=_EPISODE_STEPS[_task],
       kwargs={"task": _task},
     )

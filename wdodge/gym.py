@@ -1,23 +1,56 @@
-"""Gymnasium adapters: a VectorEnv over all worlds and a single-world Env.
+"""Gymnasium faces of the batched envs: a VectorEnv over all worlds and a single-world Env.
 
 ``gymnasium.make("wdodge/DodgeBall-v0")`` and ``gymnasium.make_vec("wdodge/DodgeBall-v0",
 num_envs=N, vectorization_mode="vector_entry_point")`` build these (``import wdodge``
 first, or name the module: ``gymnasium.make("wdodge:wdodge/DodgeBall-v0")``).
+
+Unlike the native ``wdodge.make`` env, whose tensors alias env buffers, both faces return
+outputs the caller owns: learners that keep references (replay buffers, TorchRL's
+tensordicts) record what was returned, not what a later step wrote over it.
 """
+
+import dataclasses
 
 import gymnasium
 import numpy as np
 import torch
+import warp as wp
 from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
-from wdodge.envs import make
+from wdodge.checks import check
+from wdodge.envs import BatchedEnv, make
+from wdodge.kernels import rng
+
+# Native info keys that are not per-world values: ``done`` is terminated | truncated (and
+# clashes with the learners' own key); (1,) counters become ``VectorEnv.counters``.
+_NOT_PER_WORLD = ("done",)
+_KNOWN_COUNTERS = ("bad_resets",)
+# Native info keys valid only where an episode ended; Gymnasium marks them with ``_key`` masks.
+_ENDED_PREFIXES = ("final_", "episode_")
 
 
-def _spaces(env) -> tuple[spaces.Box, spaces.Box]:
+def spaces_of(env: BatchedEnv) -> tuple[spaces.Box, spaces.Box]:
+  """The single-world observation and action spaces of ``env``."""
   obs = spaces.Box(-np.inf, np.inf, shape=(env.obs_size,), dtype=np.float32)
   act = spaces.Box(-1.0, 1.0, shape=(env.action_size,), dtype=np.float32)
   return obs, act
+
+
+def _metadata(render_fps: int = 20) -> dict:
+  return {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP, "render_modes": ["rgb_array"], "render_fps": render_fps}
+
+
+def counter_keys(env: BatchedEnv) -> tuple[str, ...]:
+  """Native info keys that count over all worlds, shape (1,), rather than per world (N, ...)."""
+  return tuple(k for k, v in env.info.items() if k in _KNOWN_COUNTERS or v.shape[:1] != (env.num_worlds,))
+
+
+def as_action(actions, device: torch.device) -> torch.Tensor:
+  """NumPy actions as a tensor on ``device``, dtype kept so that the native checks judge it."""
+  if isinstance(actions, np.ndarray):
+    return torch.from_numpy(actions).to(device)
+  return actions
 
 
 class VectorEnv(gymnasium.vector.VectorEnv):
@@ -25,27 +58,179 @@ class VectorEnv(gymnasium.vector.VectorEnv):
 
   Autoreset is same-step: where an episode ended, the returned obs is the next episode's
   first and ``info["final_obs"]`` (masked by ``info["_final_obs"]``) is the last one.
-  Actions may be torch tensors on the env's device or NumPy arrays.
+  Every info value is per world, (num_envs, ...): the native info less ``done``, with a
+  ``_key`` mask (the worlds whose episode ended) for ``final_obs`` and the ``episode_*``
+  keys. Counters over all worlds (``bad_resets``) are ``counters``. All outputs are copies.
+
+  Actions: (num_envs, action_size) float32, a torch tensor on ``device`` or a NumPy array;
+  anything else gets the native env's error.
+
+  Attributes:
+    env: the native batched env (zero-copy API).
+    device: torch device of every tensor in and out.
+    max_episode_steps: env steps per episode; truncation happens inside the env.
   """
 
-  metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP}
+  metadata = _metadata()
 
-  def __init__(self, task: str = "DodgeBall-v0", num_envs: int = 1, device: str = "cpu", seed: int = 0, **config):
+  def __init__(
+    self, task: str = "DodgeBall-v0", num_envs: int = 1, device: str = "cpu", seed: int = 0,
+    render_mode: str | None = None, **config,
+  ):  # fmt: skip
+    check(render_mode in (None, "rgb_array"), "render_mode", "None or 'rgb_array'", render_mode)
     self.env = make(task, num_worlds=num_envs, device=device, seed=seed, **config)
     self.num_envs = num_envs
-    self.single_observation_space, self.single_action_space = _spaces(self.env)
+    self.device = self.env.device
+    self.max_episode_steps = self.env.max_episode_steps
+    self.render_mode = render_mode
+    self.metadata = _metadata(round(1.0 / (self.env.mjm.opt.timestep * self.env.config.frame_skip)))
+    self.single_observation_space, self.single_action_space = spaces_of(self.env)
     self.observation_space = batch_space(self.single_observation_space, num_envs)
     self.action_space = batch_space(self.single_action_space, num_envs)
+    self._counter_keys = counter_keys(self.env)
+    self._was_reset = False
 
-  def reset(self, *, seed: int | None = None, options: dict | None = None):
-    return self.env.reset(seed=seed), {}
+  @property
+  def autoreset_mode(self) -> gymnasium.vector.AutoresetMode:
+    return self.metadata["autoreset_mode"]
+
+  @property
+  def spec(self) -> gymnasium.envs.registration.EnvSpec | None:
+    return self._spec
+
+  @spec.setter
+  def spec(self, value):
+    # gymnasium.make_vec copies the registered spec; the episode length is the env's.
+    self._spec = value if value is None else dataclasses.replace(value, max_episode_steps=self.max_episode_steps)
+
+  _spec = None
+
+  @property
+  def counters(self) -> dict[str, int]:
+    """Counts over all worlds since the last reset, e.g. ``bad_resets``."""
+    return {k: int(self.env.info[k].sum()) for k in self._counter_keys}
+
+  @property
+  def step_count(self) -> torch.Tensor:
+    """(num_envs,) int32, env steps taken in each world's current episode (a copy)."""
+    return self.env.step_count.clone()
+
+  def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+    """Resets the worlds; returns (obs (num_envs, obs_size), {}).
+
+    ``seed``: an int (or np.integer) seeds every world's stream from it, as ``wdodge.make``
+    does; a list gives world i the stream of ``seed[i]`` (None: it continues).
+    ``options={"reset_mask": m}``: only the worlds where ``m`` (num_envs,) bool is set
+    restart; the others keep their state and obs.
+    """
+    seeds = self._check_seed(seed)
+    mask = self._check_reset_mask(options)
+    kept = self.env.get_state() if mask is not None else None
+    if isinstance(seeds, list):
+      self._seed_each(seeds)
+      obs = self.env.reset()
+    else:
+      obs = self.env.reset(seed=seeds)
+    if mask is not None:
+      obs = self._restore_unmasked(kept, mask)
+    self._was_reset = True
+    self._seed_np_random(seeds)
+    return obs.clone(), {}
 
   def step(self, actions):
-    if isinstance(actions, np.ndarray):
-      actions = torch.as_tensor(actions, dtype=torch.float32, device=self.env.device)
-    obs, reward, terminated, truncated, info = self.env.step(actions)
-    info = dict(info, _final_obs=info["done"])
-    return obs, reward, terminated, truncated, info
+    obs, reward, terminated, truncated, info = self.env.step(as_action(actions, self.device))
+    return obs.clone(), reward.clone(), terminated.clone(), truncated.clone(), self._per_world_info(info)
+
+  def _per_world_info(self, info: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    ended = info["done"].clone()
+    out = {}
+    for key, value in info.items():
+      if key in _NOT_PER_WORLD or key in self._counter_keys:
+        continue
+      out[key] = value.clone()
+      if key.startswith(_ENDED_PREFIXES):
+        out[f"_{key}"] = ended
+    return out
+
+  # ---- reset arguments ---------------------------------------------------------------------
+
+  def _check_seed(self, seed) -> int | list[int | None] | None:
+    if seed is None or isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+      return None if seed is None else int(seed)
+    ok = isinstance(seed, (list, tuple, np.ndarray)) and len(seed) == self.num_envs
+    ok = ok and all(s is None or isinstance(s, (int, np.integer)) and not isinstance(s, bool) for s in seed)
+    check(ok, "seed", f"None, an int or a list of {self.num_envs} ints or None", seed)
+    return [None if s is None else int(s) for s in seed]
+
+  def _check_reset_mask(self, options: dict | None) -> torch.Tensor | None:
+    mask = (options or {}).get("reset_mask")
+    if mask is None:
+      return None
+    ok = isinstance(mask, (np.ndarray, torch.Tensor)) and mask.dtype in (np.bool_, torch.bool)
+    ok = ok and tuple(mask.shape) == (self.num_envs,)
+    check(ok, 'options["reset_mask"]', f"a bool array of shape ({self.num_envs},)", mask)
+    check(self._was_reset or bool(mask.all()), 'options["reset_mask"]', "all True before the first reset", mask)
+    mask = torch.as_tensor(mask, device=self.device)
+    return None if bool(mask.all()) else mask
+
+  def _seed_each(self, seeds: list[int | None]):
+    """Puts world i's random stream where ``make(seed=seeds[i])`` starts it."""
+    if not self._was_reset:
+      self.env.reset()
+    state = self.env.get_state()
+    streams = wp.zeros(self.num_envs, dtype=wp.uint32, device=str(self.device))
+    for seed in sorted({s for s in seeds if s is not None}):
+      rng.seed_worlds(streams, seed)
+      worlds = torch.tensor([s == seed for s in seeds], device=self.device)
+      state["rng"] = torch.where(worlds, wp.to_torch(streams), state["rng"])
+    self.env.set_state(state)
+
+  def _restore_unmasked(self, kept: dict[str, torch.Tensor], mask: torch.Tensor) -> torch.Tensor:
+    state = self.env.get_state()
+    for key, value in state.items():
+      state[key] = torch.where(mask.view(-1, *[1] * (value.dim() - 1)), value, kept[key])
+    return self.env.set_state(state)
+
+  def _seed_np_random(self, seeds):
+    if isinstance(seeds, int):
+      self._np_random, self._np_random_seed = gymnasium.utils.seeding.np_random(seeds)
+    elif isinstance(seeds, list) and None not in seeds:
+      self._np_random, self._np_random_seed = np.random.default_rng(seeds), -1
+
+  # ---- gymnasium's introspection -----------------------------------------------------------
+
+  def render(self) -> tuple[np.ndarray, ...] | None:
+    """One RGB frame (height, width, 3) per world where ``render_mode="rgb_array"``, else None."""
+    if self.render_mode is None:
+      return None
+    from wdodge.render import render  # noqa: PLC0415  (needs an OpenGL context)
+
+    return tuple(render(self.env.mjm, self.env.state["qpos"].cpu().numpy()))
+
+  def call(self, name: str, *args, **kwargs) -> tuple:
+    """``name`` of this env (or else of the native one), called with the arguments if
+    callable, once per world; a task parameter gives its value in each world, and
+    ``render`` its tuple of frames."""
+    if name in self.env.params:
+      return tuple(self.env.params[name].tolist())
+    value = getattr(self, name) if hasattr(self, name) else getattr(self.env, name)
+    result = value(*args, **kwargs) if callable(value) else value
+    return result if name == "render" else (result,) * self.num_envs
+
+  def get_attr(self, name: str) -> tuple:
+    """Per-world values of ``name``: a task parameter's value in each world, else the
+    attribute shared by all worlds, once per world."""
+    return self.call(name)
+
+  def set_attr(self, name: str, values):
+    """Writes a task parameter (``env.params``; one value, or one per world), which the
+    captured step reads from then on."""
+    check(name in self.env.params, "name", f"one of the task parameters {sorted(self.env.params)}", name)
+    param = self.env.params[name]
+    if isinstance(values, (list, tuple)):
+      check(len(values) == self.num_envs, "values", f"one value or {self.num_envs} values", values)
+    param.copy_(torch.as_tensor(values, dtype=param.dtype, device=self.device).expand_as(param))
+
 
 
 class SingleWorldEnv(gymnasium.Env):
@@ -55,15 +240,18 @@ class SingleWorldEnv(gymnasium.Env):
   any Gymnasium Env.
   """
 
-  metadata = {"render_modes": []}
+  metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
-  def __init__(self, task: str = "DodgeBall-v0", device: str = "cpu", seed: int = 0, **config):
+  def __init__(self, task: str = "DodgeBall-v0", device: str = "cpu", seed: int = 0, render_mode: str | None = None, **config):
+    check(render_mode in (None, "rgb_array"), "render_mode", "None or 'rgb_array'", render_mode)
     self.env = make(task, num_worlds=1, device=device, seed=seed, **config)
-    self.observation_space, self.action_space = _spaces(self.env)
+    self.render_mode = render_mode
+    self.observation_space, self.action_space = spaces_of(self.env)
+    self._counter_keys = counter_keys(self.env)
 
   def reset(self, *, seed: int | None = None, options: dict | None = None):
     super().reset(seed=seed)
-    return self.env.reset(seed=seed)[0].cpu().numpy().copy(), {}
+    return self.env.reset(seed=None if seed is None else int(seed))[0].cpu().numpy().copy(), {}
 
   def step(self, action):
     action = np.asarray(action, dtype=np.float32).reshape(1, -1)
@@ -72,7 +260,8 @@ class SingleWorldEnv(gymnasium.Env):
     obs, reward, terminated, truncated, info = self.env.step(torch.from_numpy(action).to(self.env.device))
     if bool(info["done"][0]):
       obs = info["final_obs"]
-    step_info = {k: v[0].cpu().numpy().copy() for k, v in info.items() if k not in ("final_obs", "bad_resets")}
+    skip = ("final_obs", *self._counter_keys)
+    step_info = {k: v[0].cpu().numpy().copy() for k, v in info.items() if k not in skip}
     return (
       obs[0].cpu().numpy().copy(),
       float(reward[0]),
@@ -80,3 +269,10 @@ class SingleWorldEnv(gymnasium.Env):
       bool(truncated[0]),
       step_info,
     )
+
+  def render(self) -> np.ndarray | None:
+    if self.render_mode is None:
+      return None
+    from wdodge.render import render  # noqa: PLC0415  (needs an OpenGL context)
+
+    return render(self.env.mjm, self.env.state["qpos"].cpu().numpy())[0]

@@ -1,0 +1,191 @@
+"""Real learner libraries over wdodge, each through its adapter (``pytest -m learners``;
+needs ``pip install -e '.[learners]'``): their own collectors and trainers for a few
+hundred env steps, their env checkers, recorded data against a reference stepping of the
+native env, and bad actions getting the native env's errors."""
+
+import numpy as np
+import pytest
+import torch
+
+import wdodge
+
+pytestmark = [pytest.mark.learners, pytest.mark.filterwarnings("ignore::DeprecationWarning")]
+
+NUM_ENVS = 4
+EPISODE = 7  # short episodes, so every run crosses truncations
+
+
+def reference_steps(task: str, actions: torch.Tensor, seed: int = 0, state: dict | None = None):
+  """The native env, reset with ``seed`` (or set to ``state``), stepped with ``actions``
+  (T, N, action_size): its first obs and, per step, clones of obs, final_obs, reward,
+  terminated, truncated."""
+  env = wdodge.make(task, num_worlds=actions.shape[1], seed=seed, max_episode_steps=EPISODE)
+  first = (env.reset() if state is None else env.set_state(state)).clone()
+  steps = []
+  for action in actions:
+    obs, reward, terminated, truncated, info = env.step(action.contiguous())
+    steps.append({"obs": obs.clone(), "final_obs": info["final_obs"].clone(), "reward": reward.clone(),
+                  "terminated": terminated.clone(), "truncated": truncated.clone()})  # fmt: skip
+  return first, steps
+
+
+# ---- TorchRL ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("task", ["DodgeBall-v0", "Direction-v0"])
+def test_torchrl_rollout_records_each_steps_next_obs(task):
+  from torchrl.envs.utils import check_env_specs
+
+  from wdodge.learners.torchrl import make_env
+
+  env = make_env(task, num_envs=NUM_ENVS, max_episode_steps=EPISODE)
+  check_env_specs(env)
+  start = env.reset()
+  # Staggered episodes: where every world ends in the same step, TorchRL resets them all
+  # again (a fresh first obs, valid, but not the one the same-step reset gave).
+  native = env.base_env._env.env
+  state = native.get_state()
+  state["step_count"] = torch.arange(NUM_ENVS, dtype=torch.int32) * 2
+  native.set_state(state)
+  rollout = env.rollout(3 * EPISODE + 2, auto_reset=False, tensordict=start, break_when_any_done=False)  # (N, T)
+  first, ref = reference_steps(task, rollout["action"].transpose(0, 1), state=state)
+  assert torch.equal(rollout["observation"][:, 0], first)
+  for t, step in enumerate(ref):
+    # The step's own last obs, also where the episode ended; the next step starts from the reset obs.
+    torch.testing.assert_close(rollout["next", "observation"][:, t], step["final_obs"], rtol=0, atol=0)
+    torch.testing.assert_close(rollout["next", "reward"][:, t, 0], step["reward"], rtol=0, atol=0)
+    assert torch.equal(rollout["next", "truncated"][:, t, 0], step["truncated"])
+    if t + 1 < len(ref):
+      assert torch.equal(rollout["observation"][:, t + 1], step["obs"])
+  assert rollout["next", "truncated"].sum() >= 3 * NUM_ENVS
+
+
+# ---- Stable-Baselines3 -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("task", ["DodgeBall-v0", "Direction-v0"])
+def test_sb3_sac_trains_on_all_worlds(task, tmp_path):
+  from stable_baselines3 import SAC
+  from stable_baselines3.common.vec_env import VecCheckNan
+
+  from wdodge.learners.sb3 import SB3VecEnv
+
+  env = VecCheckNan(SB3VecEnv(task, num_envs=NUM_ENVS, max_episode_steps=EPISODE), raise_exception=True)
+  model = SAC("MlpPolicy", env, learning_starts=16, batch_size=32, train_freq=4, policy_kwargs={"net_arch": [32]}, seed=0)
+  model.learn(total_timesteps=224)  # 56 steps of the 4 worlds
+  assert model.num_timesteps == 224 and model.replay_buffer.pos == 56
+  assert len(model.ep_info_buffer) == NUM_ENVS * (56 // EPISODE)
+  assert all(info["l"] == EPISODE for info in model.ep_info_buffer)
+  # Truncated transitions (timeouts: SB3 bootstraps them) keep the episode's last obs as
+  # next obs; every other transition's next obs is the obs of the step after.
+  buffer = model.replay_buffer
+  obs, next_obs = buffer.observations[:56], buffer.next_observations[:56]
+  ended = buffer.timeouts[:56].astype(bool)
+  assert ended.sum() == NUM_ENVS * (56 // EPISODE)
+  np.testing.assert_array_equal(next_obs[:-1][~ended[:-1]], obs[1:][~ended[:-1]])
+  assert not (next_obs[:-1] == obs[1:]).all(axis=-1)[ended[:-1]].any()
+
+
+def test_sb3_step_matches_native_and_infos_carry_terminal_obs():
+  from wdodge.learners.sb3 import SB3VecEnv
+
+  env = SB3VecEnv("DodgeBall-v0", num_envs=NUM_ENVS, max_episode_steps=EPISODE)
+  env.seed(0)
+  actions = torch.rand(EPISODE + 1, NUM_ENVS, 8) * 2 - 1
+  first, ref = reference_steps("DodgeBall-v0", actions, seed=0)
+  np.testing.assert_array_equal(env.reset(), first.numpy())
+  kept = []
+  for action, step in zip(actions, ref):
+    obs, reward, done, infos = env.step(action.numpy())
+    kept.append((obs, reward))
+    np.testing.assert_array_equal(done, (step["terminated"] | step["truncated"]).numpy())
+    for i in np.flatnonzero(done):
+      np.testing.assert_array_equal(infos[i]["terminal_observation"], step["final_obs"][i].numpy())
+      assert infos[i]["TimeLimit.truncated"] and infos[i]["episode"]["l"] == EPISODE
+  for (obs, reward), step in zip(kept, ref):  # still what was returned: nothing aliases
+    np.testing.assert_array_equal(obs, step["obs"].numpy())
+    np.testing.assert_array_equal(reward, step["reward"].numpy())
+
+
+# ---- rsl_rl ----------------------------------------------------------------------------------
+
+
+def rsl_rl_cfg() -> dict:
+  mlp = {"class_name": "MLPModel", "hidden_dims": [32, 32], "activation": "elu"}
+  return {
+    "num_steps_per_env": 16,
+    "save_interval": 100,
+    "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
+    "algorithm": {"class_name": "PPO", "num_learning_epochs": 1, "num_mini_batches": 2},
+    "actor": {**mlp, "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 1.0}},
+    "critic": mlp,
+  }
+
+
+@pytest.mark.parametrize("task", ["DodgeBall-v0", "Direction-v0"])
+def test_rsl_rl_ppo_iterations(task, tmp_path):
+  from rsl_rl.runners import OnPolicyRunner
+
+  from wdodge.learners.rsl_rl import RslRlVecEnv
+
+  env = RslRlVecEnv(task, num_envs=NUM_ENVS, max_episode_steps=EPISODE)
+  runner = OnPolicyRunner(env, rsl_rl_cfg(), log_dir=str(tmp_path), device="cpu")
+  runner.learn(num_learning_iterations=3, init_at_random_ep_len=True)
+  assert runner.current_learning_iteration == 2
+  assert len(runner.logger.lenbuffer) > 0 and max(runner.logger.lenbuffer) <= EPISODE
+  assert list(tmp_path.glob("model_*.pt"))
+
+
+def test_rsl_rl_extras_time_outs_log_and_episode_length_buf():
+  from wdodge.learners.rsl_rl import RslRlVecEnv
+
+  env = RslRlVecEnv("DodgeBall-v0", num_envs=NUM_ENVS, max_episode_steps=EPISODE)
+  assert env.get_observations()["policy"].shape == (NUM_ENVS, 33)
+  env.episode_length_buf = torch.tensor([0, 2, 4, 6])  # what init_at_random_ep_len writes
+  for t in range(1, EPISODE + 1):
+    obs, reward, dones, extras = env.step(torch.zeros(NUM_ENVS, 8))
+    first_end = torch.tensor([t + s == EPISODE for s in (0, 2, 4, 6)])
+    assert torch.equal(dones.bool(), first_end) and torch.equal(extras["time_outs"], first_end)
+    if first_end.any():
+      assert torch.equal(extras["log"]["Episode/length"], torch.full((int(first_end.sum()),), float(EPISODE)))
+      assert set(extras["log"]) >= {"Episode/return", "Episode/length", "Episode/hits", "Episode/balls"}
+    else:
+      assert extras["log"] == {}
+    assert torch.equal(env.episode_length_buf, (torch.tensor([0, 2, 4, 6]) + t) % EPISODE)
+
+
+# ---- skrl ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("task", ["DodgeBall-v0", "Direction-v0"])
+def test_skrl_sac_trainer_records_final_obs(task):
+  from skrl.agents.torch.sac import SAC
+  from skrl.memories.torch import RandomMemory
+  from skrl.trainers.torch import SequentialTrainer
+  from skrl.utils.model_instantiators.torch import deterministic_model, gaussian_model
+
+  from wdodge.learners.skrl import SkrlEnv, with_final_obs
+
+  env = SkrlEnv(task, num_envs=NUM_ENVS, max_episode_steps=EPISODE)
+  obs_space, act_space = env.observation_space, env.action_space
+  layers = {"network": [{"name": "net", "input": "OBSERVATIONS", "layers": [32], "activations": "elu"}]}
+  critic = lambda: deterministic_model(observation_space=obs_space, action_space=act_space, device=env.device,  # noqa: E731
+    network=[{"name": "net", "input": "concatenate([OBSERVATIONS, ACTIONS])", "layers": [32], "activations": "elu"}],
+    output="ONE")  # fmt: skip
+  models = {
+    "policy": gaussian_model(observation_space=obs_space, action_space=act_space, device=env.device, output="ACTIONS", **layers),
+    "critic_1": critic(), "critic_2": critic(), "target_critic_1": critic(), "target_critic_2": critic(),
+  }  # fmt: skip
+  memory = RandomMemory(memory_size=64, num_envs=NUM_ENVS, device=env.device)
+  agent = with_final_obs(SAC)(models=models, memory=memory, observation_space=obs_space, action_space=act_space,
+    device=env.device, cfg={"batch_size": 16, "learning_starts": 8, "experiment": {"write_interval": 0, "checkpoint_interval": 0}})  # fmt: skip
+  steps = []  # what the env returned, to check what skrl stored against
+  step = env.step
+  env.step = lambda actions: steps.append(step(actions)) or steps[-1]
+  SequentialTrainer(env=env, agents=agent, cfg={"timesteps": 3 * EPISODE, "disable_progressbar": True}).train()
+  stored_next = memory.get_tensor_by_name("next_observations")[: 3 * EPISODE]  # (T, N, obs)
+  ended = torch.stack([info["_final_obs"] for *_, info in steps])
+  assert ended.sum() >= 2 * NUM_ENVS
+  # Where the episode ended, its own last obs; elsewhere, the obs the step returned.
+  expected = torch.stack([torch.where(info["_final_obs"][:, None], info["final_obs"], obs) for obs, *_, info in steps])
+  assert torch.equal(stored_next, expected)
