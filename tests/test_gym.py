@@ -1,12 +1,15 @@
 """The Gymnasium adapters: registered ids, env_checker, vector spaces and autoreset."""
 
+import pathlib
+import re
+
 import gymnasium
 import numpy as np
 import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
 
-import wdodge  # noqa: F401  (registers the ids)
+import wdodge  # registers the ids
 from wdodge.gym import SingleWorldEnv
 
 
@@ -45,3 +48,121 @@ def test_vector_env_spaces_and_same_step_autoreset():
   assert truncated.all() and info["_final_obs"].all()
   assert not torch.equal(info["final_obs"], obs)
   assert isinstance(reward, torch.Tensor) and reward.shape == (3,)
+
+
+# ---- VectorEnv conformance ------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def vec():
+  mode = "vector_entry_point"
+  return gymnasium.make_vec("wdodge/DodgeBall-v0", num_envs=4, vectorization_mode=mode, max_episode_steps=5)
+
+
+def test_vector_env_declares_what_gymnasium_and_learners_read(vec):
+  assert vec.autoreset_mode == vec.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.SAME_STEP
+  assert vec.metadata["render_modes"] == ["rgb_array"] and vec.render_mode is None and vec.render() is None
+  assert vec.device == torch.device("cpu")
+  # max_episode_steps reaches the env (it truncates there) and the spec.
+  assert vec.spec.max_episode_steps == vec.max_episode_steps == vec.env.max_episode_steps == 5
+  assert gymnasium.spec("wdodge/Direction-v0").max_episode_steps == 300
+
+
+def test_vector_env_info_is_per_world_with_masks_and_no_done(vec):
+  vec.reset(seed=0)
+  for step in range(5):
+    *_, truncated, info = vec.step(torch.zeros(4, 8))
+  assert truncated.all()
+  assert "done" not in info and "bad_resets" not in info and vec.counters == {"bad_resets": 0}
+  for key, value in info.items():
+    assert value.shape[0] == 4, key
+  assert {"_final_obs", "_episode_return", "_episode_length", "_episode_hits"} <= set(info)
+  assert info["_final_obs"].all() and (info["episode_length"] == 5).all()
+
+
+def test_vector_env_outputs_are_the_callers_not_env_buffers(vec):
+  # Reference: clones of the native env's outputs, stepped with the same actions from the same state.
+  vec.reset(seed=3)
+  ref = wdodge.make("DodgeBall-v0", num_worlds=4, max_episode_steps=5)
+  ref.set_state(vec.env.get_state())
+  actions = torch.rand(7, 4, 8) * 2 - 1
+  kept, expected = [], []
+  for action in actions:
+    kept.append(vec.step(action))
+    obs, reward, terminated, truncated, info = ref.step(action)
+    expected.append((obs.clone(), reward.clone(), truncated.clone(), info["final_obs"].clone()))
+  for (obs, reward, _, truncated, info), (obs_ref, reward_ref, truncated_ref, final_ref) in zip(kept, expected):
+    assert torch.equal(obs, obs_ref) and torch.equal(reward, reward_ref) and torch.equal(truncated, truncated_ref)
+    assert torch.equal(info["final_obs"], final_ref)
+  assert not torch.equal(kept[0][0], kept[1][0])
+
+
+def test_vector_env_seeds_int_numpy_int_and_list(vec):
+  by_int, _ = vec.reset(seed=3)
+  by_np, _ = vec.reset(seed=np.int64(3))
+  by_list, _ = vec.reset(seed=[3, 3, 3, 3])  # world i of seed 3 is world i of [3, ..., 3]
+  assert torch.equal(by_int, by_np) and torch.equal(by_int, by_list)
+  mixed, _ = vec.reset(seed=[3, 4, 3, 4])
+  by_4, _ = vec.reset(seed=4)
+  assert torch.equal(mixed[[0, 2]], by_int[[0, 2]]) and torch.equal(mixed[[1, 3]], by_4[[1, 3]])
+  assert not torch.equal(by_int, by_4)
+  vec.reset(seed=7)
+  draw = vec.np_random.random()
+  vec.reset(seed=7)
+  assert vec.np_random.random() == draw and vec.np_random_seed == 7
+  with pytest.raises(ValueError, match=r"seed must be None, an int or a list of 4 ints or None, got \[1, 2\]"):
+    vec.reset(seed=[1, 2])
+
+
+def test_vector_env_reset_mask_restarts_only_masked_worlds(vec):
+  vec.reset(seed=0)
+  for _ in range(3):
+    obs, *_ = vec.step(torch.zeros(4, 8))
+  mask = np.array([True, False, True, False])
+  after, _ = vec.reset(options={"reset_mask": mask})
+  assert vec.step_count.tolist() == [0, 3, 0, 3]
+  assert torch.equal(after[~torch.from_numpy(mask)], obs[~torch.from_numpy(mask)])
+  assert not torch.equal(after[0], obs[0])
+  with pytest.raises(ValueError, match=r'options\["reset_mask"\] must be a bool array of shape \(4,\)'):
+    vec.reset(options={"reset_mask": np.ones(3, dtype=bool)})
+
+
+def test_vector_env_call_get_attr_set_attr(vec):
+  assert vec.get_attr("num_envs") == (4, 4, 4, 4)
+  assert vec.call("max_episode_steps") == (5,) * 4
+  vec.set_attr("ball_speed", [1.0, 2.0, 3.0, 4.0])
+  assert vec.get_attr("ball_speed") == (1.0, 2.0, 3.0, 4.0)
+  assert torch.equal(vec.env.params["ball_speed"], torch.tensor([1.0, 2.0, 3.0, 4.0]))
+  vec.set_attr("ball_speed", 2.0)
+  assert vec.get_attr("ball_speed") == (2.0,) * 4
+  with pytest.raises(ValueError, match=r"name must be one of the task parameters"):
+    vec.set_attr("num_envs", 5)
+
+
+@pytest.mark.parametrize(
+  "action, error, match",
+  [
+    (np.zeros((3, 8), dtype=np.float32), ValueError, r"action must have shape \(4, 8\)"),
+    (np.zeros((4, 8), dtype=np.float64), TypeError, r"action must have dtype torch.float32"),
+    (torch.zeros(4, 8, device="meta"), ValueError, r"action must be on the env's device cpu"),
+    (np.full((4, 8), np.nan, dtype=np.float32), ValueError, r"action must be finite.*worlds \[0, 1, 2, 3\]"),
+  ],
+  ids=["shape", "float64", "device", "nan"],
+)
+def test_vector_env_bad_action_gets_the_native_error(vec, action, error, match):
+  vec.reset(seed=0)
+  with pytest.raises(error, match=match):
+    vec.step(action)
+
+
+def readme_learner_snippets() -> list[str]:
+  """The Python blocks of README's "Use wdodge from your learner", in order."""
+  text = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
+  section = text.split("## Use wdodge from your learner", 1)[1].split("\n## ", 1)[0]
+  return re.findall(r"```python\n(.*?)```", section, flags=re.DOTALL)
+
+
+def test_readme_final_obs_example_runs():
+  (snippet, *_) = readme_learner_snippets()
+  assert "final_obs" in snippet
+  exec(compile(snippet, "README.md", "exec"), {})

@@ -71,7 +71,8 @@ def test_sb3_sac_trains_on_all_worlds(task, tmp_path):
   from wdodge.learners.sb3 import SB3VecEnv
 
   env = VecCheckNan(SB3VecEnv(task, num_envs=NUM_ENVS, max_episode_steps=EPISODE), raise_exception=True)
-  model = SAC("MlpPolicy", env, learning_starts=16, batch_size=32, train_freq=4, policy_kwargs={"net_arch": [32]}, seed=0)
+  net = {"net_arch": [32]}
+  model = SAC("MlpPolicy", env, learning_starts=16, batch_size=32, train_freq=4, policy_kwargs=net, seed=0)
   model.learn(total_timesteps=224)  # 56 steps of the 4 worlds
   assert model.num_timesteps == 224 and model.replay_buffer.pos == 56
   assert len(model.ep_info_buffer) == NUM_ENVS * (56 // EPISODE)
@@ -167,18 +168,20 @@ def test_skrl_sac_trainer_records_final_obs(task):
   from wdodge.learners.skrl import SkrlEnv, with_final_obs
 
   env = SkrlEnv(task, num_envs=NUM_ENVS, max_episode_steps=EPISODE)
-  obs_space, act_space = env.observation_space, env.action_space
-  layers = {"network": [{"name": "net", "input": "OBSERVATIONS", "layers": [32], "activations": "elu"}]}
-  critic = lambda: deterministic_model(observation_space=obs_space, action_space=act_space, device=env.device,  # noqa: E731
-    network=[{"name": "net", "input": "concatenate([OBSERVATIONS, ACTIONS])", "layers": [32], "activations": "elu"}],
-    output="ONE")  # fmt: skip
-  models = {
-    "policy": gaussian_model(observation_space=obs_space, action_space=act_space, device=env.device, output="ACTIONS", **layers),
-    "critic_1": critic(), "critic_2": critic(), "target_critic_1": critic(), "target_critic_2": critic(),
-  }  # fmt: skip
+  spaces = {"observation_space": env.observation_space, "action_space": env.action_space, "device": env.device}
+
+  def net(inputs: str) -> list[dict]:
+    return [{"name": "net", "input": inputs, "layers": [32], "activations": "elu"}]
+
+  def critic():
+    return deterministic_model(**spaces, network=net("concatenate([OBSERVATIONS, ACTIONS])"), output="ONE")
+
+  models = {"policy": gaussian_model(**spaces, network=net("OBSERVATIONS"), output="ACTIONS")}
+  models.update({name: critic() for name in ("critic_1", "critic_2", "target_critic_1", "target_critic_2")})
   memory = RandomMemory(memory_size=64, num_envs=NUM_ENVS, device=env.device)
-  agent = with_final_obs(SAC)(models=models, memory=memory, observation_space=obs_space, action_space=act_space,
-    device=env.device, cfg={"batch_size": 16, "learning_starts": 8, "experiment": {"write_interval": 0, "checkpoint_interval": 0}})  # fmt: skip
+  experiment = {"write_interval": 0, "checkpoint_interval": 0}
+  cfg = {"batch_size": 16, "learning_starts": 8, "experiment": experiment}
+  agent = with_final_obs(SAC)(models=models, memory=memory, cfg=cfg, **spaces)
   steps = []  # what the env returned, to check what skrl stored against
   step = env.step
   env.step = lambda actions: steps.append(step(actions)) or steps[-1]
@@ -189,3 +192,100 @@ def test_skrl_sac_trainer_records_final_obs(task):
   # Where the episode ended, its own last obs; elsewhere, the obs the step returned.
   expected = torch.stack([torch.where(info["_final_obs"][:, None], info["final_obs"], obs) for obs, *_, info in steps])
   assert torch.equal(stored_next, expected)
+
+
+# ---- Gymnasium's vector wrappers, SB3's checker, and bad actions through every adapter ---------
+
+
+def test_gymnasium_record_episode_statistics_through_array_conversion():
+  from gymnasium.wrappers.vector import RecordEpisodeStatistics
+  from gymnasium.wrappers.vector.array_conversion import ArrayConversion
+
+  from wdodge.gym import VectorEnv
+
+  base = VectorEnv("Direction-v0", num_envs=NUM_ENVS, max_episode_steps=EPISODE)
+  env = RecordEpisodeStatistics(ArrayConversion(base, env_xp=torch, target_xp=np))
+  env.reset(seed=0)
+  returns = np.zeros(NUM_ENVS)
+  for t in range(1, 2 * EPISODE + 1):
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    returns += reward
+    assert isinstance(obs, np.ndarray) and isinstance(reward, np.ndarray)
+    if t % EPISODE == 0:
+      assert info["_episode"].all() and (info["episode"]["l"] == EPISODE).all()
+      np.testing.assert_allclose(info["episode"]["r"], returns, rtol=1e-5)
+      np.testing.assert_allclose(info["episode_return"], returns, rtol=1e-5)  # the env's own count
+      returns[:] = 0.0
+  assert len(env.return_queue) == 2 * NUM_ENVS
+
+
+@pytest.mark.filterwarnings("ignore:.*infinity:UserWarning")
+def test_sb3_env_checker_passes_on_the_single_world_env():
+  from stable_baselines3.common.env_checker import check_env
+
+  from wdodge.gym import SingleWorldEnv
+
+  check_env(SingleWorldEnv("Direction-v0"), warn=True)
+
+
+def adapter_step(name: str):
+  """A step function of the named adapter over 2 DodgeBall-v0 worlds, reset."""
+  if name == "vector":
+    from wdodge.gym import VectorEnv
+
+    env = VectorEnv("DodgeBall-v0", num_envs=2)
+    env.reset()
+    return env.step
+  if name == "sb3":
+    from wdodge.learners.sb3 import SB3VecEnv
+
+    env = SB3VecEnv("DodgeBall-v0", num_envs=2)
+    env.reset()
+    return env.step
+  if name == "rsl_rl":
+    from wdodge.learners.rsl_rl import RslRlVecEnv
+
+    return RslRlVecEnv("DodgeBall-v0", num_envs=2).step
+  if name == "skrl":
+    from wdodge.learners.skrl import SkrlEnv
+
+    env = SkrlEnv("DodgeBall-v0", num_envs=2)
+    env.reset()
+    return env.step
+  from wdodge.learners.torchrl import make_env
+
+  env = make_env("DodgeBall-v0", num_envs=2)
+  start = env.reset()
+  return lambda action: env.step(start.set("action", action))
+
+
+BAD_ACTIONS = {
+  "shape": (lambda: torch.zeros(3, 8), ValueError, r"action must have shape \(2, 8\) \(num_worlds, action_size\)"),
+  "float64": (lambda: torch.zeros(2, 8, dtype=torch.float64), TypeError, r"action must have dtype torch.float32"),
+  "device": (lambda: torch.zeros(2, 8, device="meta"), ValueError, r"action must be on the env's device cpu"),
+  "nan": (lambda: torch.full((2, 8), float("nan")), ValueError, r"action must be finite.*worlds \[0, 1\]"),
+}
+
+
+@pytest.mark.parametrize("adapter", ["vector", "sb3", "rsl_rl", "skrl", "torchrl"])
+def test_bad_actions_through_each_adapter_get_the_native_errors(adapter):
+  step = adapter_step(adapter)
+  for make_action, error, match in BAD_ACTIONS.values():
+    action = make_action()
+    if adapter == "sb3" and action.device.type == "cpu":
+      action = action.numpy()  # SB3 hands NumPy actions on
+    if adapter == "torchrl" and (action.shape[0] != 2 or action.device.type == "meta"):
+      continue  # a TensorDict of batch size (2,) on the env's device cannot hold it: TensorDict refuses or moves it
+    with pytest.raises(error, match=match):
+      step(action)
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_readme_snippets_run(monkeypatch, tmp_path):
+  from test_gym import readme_learner_snippets
+
+  monkeypatch.chdir(tmp_path)  # their runs/ folders
+  snippets = readme_learner_snippets()[1:]
+  assert len(snippets) == 5  # gymnasium, rsl_rl, SB3, TorchRL, skrl
+  for snippet in snippets:
+    exec(compile(snippet, "README.md", "exec"), {})

@@ -38,7 +38,8 @@ def spaces_of(env: BatchedEnv) -> tuple[spaces.Box, spaces.Box]:
 
 
 def _metadata(render_fps: int = 20) -> dict:
-  return {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP, "render_modes": ["rgb_array"], "render_fps": render_fps}
+  autoreset = gymnasium.vector.AutoresetMode.SAME_STEP
+  return {"autoreset_mode": autoreset, "render_modes": ["rgb_array"], "render_fps": render_fps}
 
 
 def counter_keys(env: BatchedEnv) -> tuple[str, ...]:
@@ -72,6 +73,7 @@ class VectorEnv(gymnasium.vector.VectorEnv):
   """
 
   metadata = _metadata()
+  _spec = None
 
   def __init__(
     self, task: str = "DodgeBall-v0", num_envs: int = 1, device: str = "cpu", seed: int = 0,
@@ -103,8 +105,6 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     # gymnasium.make_vec copies the registered spec; the episode length is the env's.
     self._spec = value if value is None else dataclasses.replace(value, max_episode_steps=self.max_episode_steps)
 
-  _spec = None
-
   @property
   def counters(self) -> dict[str, int]:
     """Counts over all worlds since the last reset, e.g. ``bad_resets``."""
@@ -121,7 +121,7 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     ``seed``: an int (or np.integer) seeds every world's stream from it, as ``wdodge.make``
     does; a list gives world i the stream of ``seed[i]`` (None: it continues).
     ``options={"reset_mask": m}``: only the worlds where ``m`` (num_envs,) bool is set
-    restart; the others keep their state and obs.
+    restart; the others keep their state and obs (``counters`` restart from 0).
     """
     seeds = self._check_seed(seed)
     mask = self._check_reset_mask(options)
@@ -242,7 +242,9 @@ class SingleWorldEnv(gymnasium.Env):
 
   metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
-  def __init__(self, task: str = "DodgeBall-v0", device: str = "cpu", seed: int = 0, render_mode: str | None = None, **config):
+  def __init__(
+    self, task: str = "DodgeBall-v0", device: str = "cpu", seed: int = 0, render_mode: str | None = None, **config
+  ):
     check(render_mode in (None, "rgb_array"), "render_mode", "None or 'rgb_array'", render_mode)
     self.env = make(task, num_worlds=1, device=device, seed=seed, **config)
     self.render_mode = render_mode

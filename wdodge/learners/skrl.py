@@ -72,4 +72,5 @@ def with_final_obs(agent_class: type) -> type:
       next_observations = torch.where(ended, infos["final_obs"], next_observations)
     agent_class.record_transition(self, next_observations=next_observations, infos=infos, **kwargs)
 
-  return type(agent_class.__name__, (agent_class,), {"record_transition": record_transition, "__doc__": agent_class.__doc__})
+  namespace = {"record_transition": record_transition, "__doc__": agent_class.__doc__}
+  return type(agent_class.__name__, (agent_class,), namespace)
