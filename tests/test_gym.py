@@ -1,5 +1,6 @@
 """The Gymnasium adapters: registered ids, env_checker, vector spaces and autoreset."""
 
+import os
 import pathlib
 import re
 
@@ -10,6 +11,7 @@ import torch
 from gymnasium.utils.env_checker import check_env
 
 import wdodge  # registers the ids
+import wdodge.gym
 from wdodge.gym import SingleWorldEnv
 
 
@@ -166,3 +168,15 @@ def test_readme_final_obs_example_runs():
   (snippet, *_) = readme_learner_snippets()
   assert "final_obs" in snippet
   exec(compile(snippet, "README.md", "exec"), {})
+
+
+@pytest.mark.skipif(not os.environ.get("MUJOCO_GL"), reason="needs an OpenGL backend: set MUJOCO_GL (egl, osmesa)")
+def test_vector_env_renders_one_frame_per_world():
+  vec = wdodge.gym.VectorEnv("DodgeBall-v0", num_envs=2, render_mode="rgb_array")
+  vec.reset(seed=0)
+  for _ in range(20):
+    vec.step(torch.tensor([[1.0] * 8, [-1.0] * 8]))
+  frames = vec.render()
+  assert len(frames) == 2 and frames[0].shape == (360, 480, 3) and frames[0].dtype == np.uint8
+  assert not np.array_equal(frames[0], frames[1])  # two worlds, two poses
+  assert vec.call("render")[1].shape == (360, 480, 3)

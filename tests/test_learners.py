@@ -185,7 +185,8 @@ def test_skrl_sac_trainer_records_final_obs(task):
   steps = []  # what the env returned, to check what skrl stored against
   step = env.step
   env.step = lambda actions: steps.append(step(actions)) or steps[-1]
-  SequentialTrainer(env=env, agents=agent, cfg={"timesteps": 3 * EPISODE, "disable_progressbar": True}).train()
+  trainer_cfg = {"timesteps": 3 * EPISODE, "disable_progressbar": True, "close_environment_at_exit": False}
+  SequentialTrainer(env=env, agents=agent, cfg=trainer_cfg).train()
   stored_next = memory.get_tensor_by_name("next_observations")[: 3 * EPISODE]  # (T, N, obs)
   ended = torch.stack([info["_final_obs"] for *_, info in steps])
   assert ended.sum() >= 2 * NUM_ENVS
@@ -289,3 +290,17 @@ def test_readme_snippets_run(monkeypatch, tmp_path):
   assert len(snippets) == 5  # gymnasium, rsl_rl, SB3, TorchRL, skrl
   for snippet in snippets:
     exec(compile(snippet, "README.md", "exec"), {})
+
+
+def test_skrl_own_gymnasium_wrapper_takes_the_vector_env():
+  from skrl.envs.wrappers.torch import wrap_env
+
+  from wdodge.gym import VectorEnv
+
+  env = wrap_env(VectorEnv("DodgeBall-v0", num_envs=NUM_ENVS, max_episode_steps=EPISODE), wrapper="gymnasium")
+  obs, _ = env.reset()
+  assert env.num_envs == NUM_ENVS and obs.shape == (NUM_ENVS, 33)
+  for _ in range(EPISODE):
+    obs, reward, terminated, truncated, info = env.step(torch.zeros(NUM_ENVS, 8))
+  assert truncated.all() and reward.shape == (NUM_ENVS, 1)
+  assert env.render() is None  # skrl's trainers call it unless headless: no render_mode, no frames
