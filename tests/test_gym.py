@@ -1,8 +1,11 @@
 """The Gymnasium adapters: registered ids, env_checker, vector spaces and autoreset."""
 
+import importlib
 import os
 import pathlib
 import re
+import subprocess
+import sys
 
 import gymnasium
 import numpy as np
@@ -180,3 +183,19 @@ def test_vector_env_renders_one_frame_per_world():
   assert len(frames) == 2 and frames[0].shape == (360, 480, 3) and frames[0].dtype == np.uint8
   assert not np.array_equal(frames[0], frames[1])  # two worlds, two poses
   assert vec.call("render")[1].shape == (360, 480, 3)
+
+
+def test_wdodge_imports_no_learner_library():
+  script = "import sys, wdodge, wdodge.gym, wdodge.learners; print(sorted(m for m in sys.modules if m.split('.')[0] in %r))"
+  names = ("rsl_rl", "stable_baselines3", "skrl", "torchrl", "tensordict")
+  out = subprocess.run([sys.executable, "-c", script % (names,)], capture_output=True, text=True, check=True).stdout
+  assert out.strip() == "[]"
+
+
+@pytest.mark.parametrize("adapter, library, extra", [("sb3", "stable_baselines3", "sb3"), ("rsl_rl", "rsl_rl", "rsl_rl"),
+                                                      ("torchrl", "torchrl", "torchrl"), ("skrl", "skrl", "skrl")])  # fmt: skip
+def test_adapter_without_its_library_names_the_extra(monkeypatch, adapter, library, extra):
+  monkeypatch.setitem(sys.modules, library, None)  # as if not installed
+  monkeypatch.delitem(sys.modules, f"wdodge.learners.{adapter}", raising=False)
+  with pytest.raises(ImportError, match=rf"pip install 'wdodge\[{extra}\]'"):
+    importlib.import_module(f"wdodge.learners.{adapter}")
