@@ -292,6 +292,7 @@ def test_readme_snippets_run(monkeypatch, tmp_path):
     exec(compile(snippet, "README.md", "exec"), {})
 
 
+@pytest.mark.filterwarnings("ignore:To copy construct from a tensor:UserWarning")  # skrl's torch.tensor(tensor)
 def test_skrl_own_gymnasium_wrapper_takes_the_vector_env():
   from skrl.envs.wrappers.torch import wrap_env
 
