@@ -6,7 +6,7 @@ import torch
 
 from wdodge.envs import make
 from wdodge.gym import spaces_of, as_action
-from wdodge.learners import require
+from wdodge.learners import ended_metrics, require
 
 _vec_env = require("stable_baselines3.common.vec_env", "sb3")
 
@@ -52,7 +52,7 @@ class SB3VecEnv(_vec_env.VecEnv):
     index = torch.as_tensor(ended, device=self.env.device)
     final_obs = info["final_obs"][index].cpu().numpy()
     time_outs = time_outs[index].cpu().numpy()
-    episode = {k.removeprefix("episode_"): v[index].cpu().numpy() for k, v in info.items() if k.startswith("episode_")}
+    episode = {k: v.cpu().numpy() for k, v in ended_metrics(info, index).items()}
     for j, i in enumerate(ended):
       stats = {k: v[j].item() for k, v in episode.items()}
       infos[i] = {"terminal_observation": final_obs[j], "TimeLimit.truncated": bool(time_outs[j]),
