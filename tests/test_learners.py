@@ -3,6 +3,8 @@ needs ``pip install -e '.[learners]'``): their own collectors and trainers for a
 hundred env steps, their env checkers, recorded data against a reference stepping of the
 native env, and bad actions getting the native env's errors."""
 
+import atexit
+
 import numpy as np
 import pytest
 import torch
@@ -286,10 +288,14 @@ def test_readme_snippets_run(monkeypatch, tmp_path):
   from test_gym import readme_learner_snippets
 
   monkeypatch.chdir(tmp_path)  # their runs/ folders
+  at_exit = []  # skrl's trainer closes its env at exit: here, while the test's streams are open
+  monkeypatch.setattr(atexit, "register", at_exit.append)
   snippets = readme_learner_snippets()[1:]
   assert len(snippets) == 5  # gymnasium, rsl_rl, SB3, TorchRL, skrl
   for snippet in snippets:
     exec(compile(snippet, "README.md", "exec"), {})
+  for close in at_exit:
+    close()
 
 
 @pytest.mark.filterwarnings("ignore:To copy construct from a tensor:UserWarning")  # skrl's torch.tensor(tensor)
