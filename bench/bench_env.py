@@ -108,7 +108,7 @@ def bench_env(config: BenchConfig, num_worlds: int) -> dict:
   row.update({key: statistics.median(values) for key, values in rates.items()})
   row["ratio"] = row["env_steps_per_s"] / row["bare_env_steps_per_s"]
   row["ratio_nocheck"] = row["env_steps_per_s_nocheck"] / row["bare_env_steps_per_s"]
-  row["bad_resets"] = int(env.info["bad_resets"][0])
+  row["bad_resets"] = int(env.counters["bad_resets"][0])
   if device.is_cuda:
     row["gpu"] = torch.cuda.get_device_name(env.device)
     row["warp_mem_gib"] = torch.cuda.max_memory_allocated(env.device) / 2**30 + wp.get_mempool_used_mem_current(device) / 2**30

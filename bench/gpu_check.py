@@ -95,7 +95,7 @@ def episode_at_scale(device: str, num_worlds: int) -> dict:
     "still_episode_worlds": num_worlds,
     "still_hits_per_episode_mean": hits.mean().item(),
     "still_return_mean": ret.mean().item(),
-    "still_bad_resets": int(info["bad_resets"][0]),
+    "still_bad_resets": int(env.counters["bad_resets"][0]),
     "still_episode_env_steps_per_s": num_worlds * env.max_episode_steps / elapsed,
   }
 

@@ -171,7 +171,7 @@ def test_nan_world_is_reset_and_counted():
   assert truncated.tolist() == [False, True, False]
   assert not terminated.any()
   assert reward[1] == 0.0
-  assert int(info["bad_resets"][0]) == 1 and env.faults() == {"nan_physics": 1, "overflow": 0, "bad_action": 0}
+  assert int(env.counters["bad_resets"][0]) == 1 and env.faults() == {"nan_physics": 1, "overflow": 0, "bad_action": 0}
   assert torch.isfinite(obs).all() and torch.isfinite(env.state["qpos"]).all()
   obs, *_ = env.step(action)
   assert torch.isfinite(obs).all() and not info["bad_reset"].any()

@@ -99,7 +99,7 @@ def test_nan_action_unchecked_is_flagged_and_isolated():
   assert truncated[1] and not terminated[1] and reward[1] == 0.0
   np.testing.assert_array_equal(obs[[0, 2]], ref_obs[[0, 2]])
   assert env.faults() == {"nan_physics": 0, "overflow": 0, "bad_action": 1}
-  assert int(info["bad_resets"][0]) == 1
+  assert int(env.counters["bad_resets"][0]) == 1 and all(v.shape[0] == _N for v in info.values())
 
 
 def test_action_that_requires_grad_leaves_no_graph_in_the_env(dodge):

@@ -71,7 +71,7 @@ def rollout(config: RolloutConfig) -> dict[str, float]:
     "balls_spawned": balls,
     "balls_hit": hit,
     "balls_dodged": balls - hit,
-    "nan_resets": float(info["bad_resets"][0]),
+    "bad_resets": float(env.counters["bad_resets"][0]),
     "env_steps_per_s": config.steps * env.num_worlds / elapsed,
   }
 

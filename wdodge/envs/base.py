@@ -125,6 +125,8 @@ class BatchedEnv:
       (0 right after a reset); read-only for callers.
     fault_counts: view (3,) int32 of the bad worlds reset since the last reset(), by fault
       (FAULTS order: NaN physics, contact/constraint overflow, non-finite action).
+    counters: the views that count over all worlds (``bad_resets`` (1,), ``fault_counts``
+      (3,)); ``info`` holds per-world values only, shaped (N, ...).
   """
 
   task_id: str
@@ -214,6 +216,7 @@ class BatchedEnv:
     self._action_t = t(self._action)
     self.step_count = t(self._step_count)
     self.fault_counts = t(self._fault_counts)
+    self.counters = {"bad_resets": t(self._bad_resets), "fault_counts": self.fault_counts}
     self._obs_t = [t(o) for o in self._obs]
     self._reward_t = t(self._reward)
     self._terminated_t = t(self._terminated)
@@ -227,7 +230,6 @@ class BatchedEnv:
       "nan_physics": t(self._nan_physics),
       "overflow": t(self._overflow),
       "bad_action": t(self._bad_action),
-      "bad_resets": t(self._bad_resets),
       **self._task_info(),
     }
 
