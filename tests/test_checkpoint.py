@@ -10,7 +10,7 @@ import torch
 
 from wdodge.sac import SACConfig, UpdateSchedule
 from wdodge.sac import checkpoint as ckpt
-from wdodge.sac.gym_worlds import GymWorlds
+from gym_worlds import GymWorlds
 from wdodge.train import common, logs
 
 CONFIG = SACConfig(hidden_sizes=(16, 16), batch_size=32, buffer_size=2_000, utd_ratio=0.5, learning_starts=40)
@@ -127,12 +127,12 @@ def test_restored_learner_continues_identically(tmp_path):
 
 def test_resume_continues_epochs_and_logs(tmp_path):
   run = common.RunConfig(epochs=2, samples_per_epoch=100, checkpoint_every=1, progress=False)
-  common.train(pendulum_learner(0), run, tmp_path, seed=0, config={}, title="t", dodge=False)
+  common.train(pendulum_learner(0), run, tmp_path, seed=0, config={}, title="t")
   first = ckpt.load(tmp_path / common.CHECKPOINT)
   assert first["counters"] == {"epoch": 2, "env_samples": 200, "updates": 80}
 
   longer = common.RunConfig(epochs=4, samples_per_epoch=100, checkpoint_every=1, progress=False, resume=True)
-  common.train(pendulum_learner(1), longer, tmp_path, seed=0, config={}, title="t", dodge=False)
+  common.train(pendulum_learner(1), longer, tmp_path, seed=0, config={}, title="t")
   last = ckpt.load(tmp_path / common.CHECKPOINT)
   assert last["counters"] == {"epoch": 4, "env_samples": 400, "updates": 180}
   assert int(last["replay"]["size"]) == 400
@@ -164,7 +164,7 @@ def test_resumed_run_of_a_wdodge_task_matches_the_uninterrupted_one(tmp_path):
 
   def run(directory, epochs, resume=False):
     run_config = common.RunConfig(epochs=epochs, samples_per_epoch=80, checkpoint_every=1, progress=False, resume=resume)
-    common.train(learner(), run_config, directory, seed=0, config={}, title="t", dodge=False)
+    common.train(learner(), run_config, directory, seed=0, config={}, title="t")
     return logs.read_csv(directory / logs.CSV_NAME)
 
   straight = run(tmp_path / "straight", epochs=4)

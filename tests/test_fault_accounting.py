@@ -21,6 +21,7 @@ class FaultyWorlds:
   (bad_reset). only_bad_reset: the env flags bad worlds but not why (a third-party env)."""
 
   num_worlds, obs_size, action_size, device = 3, 2, 1, torch.device("cpu")
+  episode_metrics = ("return", "length", "hits")  # hits declared but never reported: NaN in the summary
 
   def __init__(self, only_bad_reset: bool = False):
     self.only_bad_reset = only_bad_reset
@@ -84,7 +85,7 @@ def faulty_run(tmp_path, capsys):
   sac = SACConfig(hidden_sizes=(8,), batch_size=8, buffer_size=100, learning_starts=10)
   learner = common.flat_learner(FaultyWorlds(), sac)
   run = common.RunConfig(epochs=2, samples_per_epoch=3 * STEPS, checkpoint_every=2, progress=False)
-  summary = common.train(learner, run, tmp_path, seed=0, config={}, title="t", dodge=True)
+  summary = common.train(learner, run, tmp_path, seed=0, config={}, title="t")
   return tmp_path, summary, capsys.readouterr().out
 
 
@@ -107,11 +108,11 @@ def test_faults_reach_the_csv_the_progress_lines_and_the_summary(faulty_run):
 
 def test_summary_json_is_strict_json_with_null_for_nan(faulty_run):
   directory, summary, _ = faulty_run
-  assert summary["hits"] != summary["hits"]  # NaN: this env has no balls
+  assert summary["hits"] != summary["hits"]  # NaN: this env never reports its hits
 
   def refuse(constant):
     raise ValueError(f"not strict JSON: {constant}")
 
   saved = json.loads((directory / "summary.json").read_text(), parse_constant=refuse)
-  assert saved["hits"] is None and saved["balls"] is None
+  assert saved["hits"] is None
   assert saved["bad_resets"] == summary["bad_resets"] and saved["episodes"] == summary["episodes"]

@@ -8,16 +8,22 @@ from wdodge.train import logs
 
 
 def row(epoch: int, episodes: float, ret: float, wall: float) -> dict[str, str]:
-  values = {"epoch": epoch, "episodes": episodes, "return": ret, "hits": 1.0, "balls": 4.0, "dodged": 3.0,
+  values = {"epoch": epoch, "episodes": episodes, "return": ret, "length": 9.0, "dodged": 3.0,
             "env_samples": 100 * (epoch + 1), "updates": 10 * (epoch + 1), "wall_s": wall}  # fmt: skip
   return {name: str(value) for name, value in values.items()}  # as read back from the CSV
 
 
 def test_summary_weights_epochs_by_episodes_and_rates_cover_the_run():
   rows = [row(0, 5, -100.0, 1.0), row(1, 1, -10.0, 2.0), row(2, 3, -20.0, 1.0), row(3, 0, math.nan, 1.0)]
-  summary = logs.summarize(rows, last=3)
+  summary = logs.summarize(rows, ("return", "length", "dodged"), last=3)
   assert summary["return"] == pytest.approx((1 * -10.0 + 3 * -20.0) / 4)  # epoch 0 is not in the last 3
   assert summary["episodes"] == 4 and summary["last_epochs"] == 3 and summary["epochs"] == 4
   assert summary["wall_s"] == 5.0
   assert summary["env_sps"] == pytest.approx(400 / 5.0) and summary["ups"] == pytest.approx(40 / 5.0)
-  assert summary["dodged"] == pytest.approx(3.0)
+  assert summary["dodged"] == pytest.approx(3.0) and "hits" not in summary  # what the env declared, nothing else
+
+
+def test_progress_csv_columns_are_the_envs_metrics():
+  fields = logs.csv_fields(("return", "length", "hits"))
+  assert fields[:7] == ("epoch", "env_samples", "updates", "episodes", "return", "length", "hits")
+  assert "balls" not in logs.csv_fields(("return", "length"))

@@ -15,7 +15,7 @@ import torch
 import wdodge
 from wdodge.sac import SACConfig
 from wdodge.sac import checkpoint as ckpt
-from wdodge.sac.gym_worlds import GymWorlds
+from gym_worlds import GymWorlds
 from wdodge.train import common, logs, rundir
 
 SAC = SACConfig(hidden_sizes=(16, 16), batch_size=32, buffer_size=2_000, utd_ratio=0.5, learning_starts=40)
@@ -27,7 +27,7 @@ def pendulum_run(directory, run=RUN, sac=SAC) -> common.Learner:
   torch.manual_seed(0)
   learner = common.flat_learner(GymWorlds("Pendulum-v1", 2, seed=0), sac)
   config = {"seed": 0, "sac": dataclasses.asdict(sac), "run": dataclasses.asdict(run)}
-  common.train(learner, run, directory, seed=0, config=config, title="t", dodge=False)
+  common.train(learner, run, directory, seed=0, config=config, title="t")
   return learner
 
 
@@ -126,7 +126,7 @@ def test_an_allowed_env_parameter_is_written_over_the_restored_snapshot(tmp_path
     env = wdodge.make("Direction-v0", 4, seed=0, **dataclasses.asdict(env_config))
     learner = common.flat_learner(env, sac)
     config = {"seed": 0, "env": dataclasses.asdict(env_config), "run": dataclasses.asdict(run)}
-    common.train(learner, run, tmp_path, seed=0, config=config, title="t", dodge=False)
+    common.train(learner, run, tmp_path, seed=0, config=config, title="t")
     return env
 
   base = wdodge.DirectionConfig(max_episode_steps=30)

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from wdodge.sac import SAC, SACConfig, UpdateSchedule
-from wdodge.sac.gym_worlds import GymWorlds
+from gym_worlds import GymWorlds
 from wdodge.train import common
 
 PENDULUM_SOLVED = -400.0

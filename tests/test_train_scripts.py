@@ -58,7 +58,7 @@ def test_train_high_end_to_end_and_resumed(low_run, tmp_path, capsys):
   summary = train_high.main(tiny_args(tmp_path, epochs=2) + feudal + ["--run.resume"])
   check_run_dir(tmp_path, epochs=2)
   assert summary["balls"] == 3  # spawns at steps 0, 10, 20 of each 30-step episode
-  assert "balls dodged per episode" in capsys.readouterr().out
+  assert "per episode: hits " in capsys.readouterr().out and "dodged" in summary  # the metrics the env declares
   config = json.loads((tmp_path / "config.json").read_text())
   assert config["feudal"]["k"] == 4 and config["env"]["partial"] is False
 

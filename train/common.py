@@ -242,7 +242,6 @@ def run_epoch(learner: Learner, schedule: UpdateSchedule, counters: Counters, st
   row = learner.collector.stats.read()
   row.update({name: value if updates else float("nan") for name, value in zip(METRICS, means)})
   row.update(env_sps=steps * learner.num_worlds / wall, ups=updates / wall, wall_s=wall)
-  row["dodged"] = row["balls"] - row["hits"]
   return row
 
 
@@ -282,14 +281,13 @@ def train(
   seed: int,
   config: dict,
   title: str,
-  dodge: bool,
 ) -> dict[str, float]:
   """The epoch loop with checkpoints, logs, the final plot and summary, holding the run
   directory's lock; returns the summary."""
   with rundir.RunLock(directory):
     resuming = rundir.prepare(directory, run.resume, run.overwrite)
     counters, restored = resume(directory, learner, config, run.allow_change) if resuming else (Counters(), False)
-    return run_epochs(learner, run, directory, seed, config, counters, restored, title, dodge)
+    return run_epochs(learner, run, directory, seed, config, counters, restored, title)
 
 
 def run_epochs(
@@ -301,14 +299,14 @@ def run_epochs(
   counters: Counters,
   episodes_restored: bool,
   title: str,
-  dodge: bool,
 ) -> dict[str, float]:
   """train's epochs, from counters on, in a directory train has locked and prepared."""
   from tqdm import tqdm
 
   path = directory / CHECKPOINT
   (directory / "config.json").write_text(json.dumps(config, indent=2, default=str))
-  log = logs.EpochLog(directory, counters.epoch, counters.env_samples)
+  metrics = learner.collector.stats.names
+  log = logs.EpochLog(directory, counters.epoch, counters.env_samples, metrics)
   schedule = UpdateSchedule(learner.agent.config.utd_ratio, learner.agent.config.learning_starts, counters.updates)
   steps = math.ceil(run.samples_per_epoch / learner.num_worlds)
   if not episodes_restored:
@@ -340,9 +338,9 @@ def run_epochs(
     log.close()
   rows = logs.read_csv(directory / logs.CSV_NAME)
   logs.plot_returns(rows, directory / "return.png", title)
-  summary = logs.summarize(rows)
+  summary = logs.summarize(rows, metrics)
   logs.write_json(summary, directory / "summary.json")
-  print(logs.summary_line(summary, dodge), flush=True)
+  print(logs.summary_line(summary, metrics), flush=True)
   return summary
 
 
@@ -353,7 +351,7 @@ def train_dodge(make_learner: Callable[[], Learner], config, script: str, agent:
   directory = run_dir(config.run, f"{script}-partial" if partial else script, config.seed)
   rundir.precheck(directory, config.run.resume, config.run.overwrite)
   title = f"DodgeBall-v0 ({'partial' if partial else 'full'} obs), {agent}"
-  return train(make_learner(), config.run, directory, config.seed, dataclasses.asdict(config), title, dodge=True)
+  return train(make_learner(), config.run, directory, config.seed, dataclasses.asdict(config), title)
 
 
 def cli(main: Callable[[], object]) -> None:

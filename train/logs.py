@@ -11,22 +11,25 @@ from pathlib import Path
 from wdodge.sac.collect import FAULT_KEYS
 
 CSV_NAME = "progress.csv"
-CSV_FIELDS = (
-  "epoch", "env_samples", "updates", "episodes", "return", "length", "hits", "balls", "dodged",
-  "bad_resets", "nan_physics", "overflows", "bad_actions",
-  "critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q", "env_sps", "ups", "wall_s",
-)  # fmt: skip
-EPISODE_SCALARS = ("return", "length", "hits", "dodged", "episodes")
 FAULT_SCALARS = tuple(FAULT_KEYS)  # world-steps flagged: bad_resets, nan_physics, overflows, bad_actions
 TRAIN_SCALARS = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q")  # SAC.update's metrics
+
+
+def csv_fields(metrics: tuple[str, ...]) -> tuple[str, ...]:
+  """progress.csv's columns: the counters, the env's episode metrics (return, length and
+  whatever the task declares), the faults, the update's metrics and the rates."""
+  return ("epoch", "env_samples", "updates", "episodes", *metrics, *FAULT_SCALARS, *TRAIN_SCALARS, "env_sps", "ups",
+          "wall_s")  # fmt: skip
 
 
 class EpochLog:
   """progress.csv (one row per epoch) and tensorboard scalars, both cut back on resume so
   that no epoch appears twice."""
 
-  def __init__(self, directory: Path, resume_epoch: int, resume_step: int):
+  def __init__(self, directory: Path, resume_epoch: int, resume_step: int, metrics: tuple[str, ...]):
     self.path = directory / CSV_NAME
+    self.metrics = tuple(metrics)
+    self.fields = csv_fields(self.metrics)
     kept = [row for row in read_csv(self.path) if int(row["epoch"]) < resume_epoch] if resume_epoch else []
     self._write_rows(kept)
     self.writer = None
@@ -40,18 +43,18 @@ class EpochLog:
   def _write_rows(self, rows: list[dict]) -> None:
     tmp = self.path.with_name(self.path.name + ".tmp")
     with open(tmp, "w", newline="") as f:
-      writer = csv.DictWriter(f, fieldnames=CSV_FIELDS, extrasaction="ignore")  # rows of older versions too
+      writer = csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore")  # rows of older versions too
       writer.writeheader()
       writer.writerows(rows)
     os.replace(tmp, self.path)
 
   def add(self, row: dict) -> None:
     with open(self.path, "a", newline="") as f:
-      csv.DictWriter(f, fieldnames=CSV_FIELDS, extrasaction="ignore").writerow(row)
+      csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore").writerow(row)
     if self.writer is None:
       return
     step = int(row["env_samples"])
-    for name in EPISODE_SCALARS:
+    for name in (*self.metrics, "episodes"):
       if math.isfinite(row[name]):
         self.writer.add_scalar(f"episode/{name}", row[name], step)
     for name in TRAIN_SCALARS:
@@ -96,7 +99,7 @@ def plot_returns(rows: list[dict], path: Path, title: str) -> None:
   fig.savefig(path, dpi=100)
 
 
-def summarize(rows: list[dict], last: int = 10) -> dict[str, float]:
+def summarize(rows: list[dict], metrics: tuple[str, ...], last: int = 10) -> dict[str, float]:
   """Episode-weighted means over the episodes that ended in the last epochs, and the fault
   counts summed over every epoch."""
   tail = rows[-last:]
@@ -118,10 +121,7 @@ def summarize(rows: list[dict], last: int = 10) -> dict[str, float]:
     "ups": float(last_row["updates"]) / wall if wall else float("nan"),
     "last_epochs": len(tail),
     "episodes": episodes,
-    "return": mean("return"),
-    "hits": mean("hits"),
-    "balls": mean("balls"),
-    "dodged": mean("dodged"),
+    **{name: mean(name) for name in metrics},
     **faults,
   }
 
@@ -145,12 +145,12 @@ def fault_line(counts: dict) -> str:
   return f"bad worlds {bad} (NaN physics {nan}, overflows {overflows}, non-finite actions {actions})"
 
 
-def summary_line(summary: dict[str, float], dodge: bool) -> str:
+def summary_line(summary: dict[str, float], metrics: tuple[str, ...]) -> str:
   n = summary["last_epochs"]
   line = f"final return (mean over the episodes of the last {n} epochs): {summary['return']:.3f}"
-  if dodge:
-    dodged, balls, hits = summary["dodged"], summary["balls"], summary["hits"]
-    line += f"; balls dodged per episode: {dodged:.2f} of {balls:.2f} (hits {hits:.2f})"
+  others = [name for name in metrics if name not in ("return", "length")]
+  if others:
+    line += "; per episode: " + ", ".join(f"{name} {summary[name]:.2f}" for name in others)
   rates = f"{summary['wall_s'] / 60:.1f} min, {summary['env_sps']:,.0f} env samples/s, {summary['ups']:.1f} updates/s"
   return line + f"\n{summary['epochs']} epochs in {rates}\nfaults over the run: {fault_line(summary)}"
 

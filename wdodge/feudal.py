@@ -117,7 +117,7 @@ class FeudalCollector:
         f"{state_size} and {env.action_size} actuators"
       )
     self.env, self.high, self.low, self.replay, self.k = env, high, low, replay, k
-    self.stats = EpisodeStats(env.device)
+    self.stats = EpisodeStats.for_env(env)
     n, device = env.num_worlds, env.device
     self.window_obs = torch.zeros(n, env.obs_size, device=device)
     self.action = torch.zeros(n, GOAL_SIZE, device=device)

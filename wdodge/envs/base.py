@@ -131,6 +131,10 @@ class BatchedEnv:
 
   task_id: str
   task_obs_size: int  # the task's entries after s_o
+  # What each ended episode reports, as info["episode_<name>"], and metrics of their means:
+  # the learner's logs carry these as declared, knowing nothing of the task (Brax's metrics).
+  episode_metrics: tuple[str, ...] = ("return", "length")
+  derived_metrics: dict = {}
 
   def __init__(
     self,

@@ -25,6 +25,8 @@ class DodgeBallEnv(BatchedEnv):
 
   task_id = "DodgeBall-v0"
   task_obs_size = 6
+  episode_metrics = ("return", "length", "hits", "balls")
+  derived_metrics = {"dodged": lambda means: means["balls"] - means["hits"]}
 
   def __init__(
     self,

@@ -16,7 +16,7 @@ import torch
 from wdodge.sac.agent import SAC
 from wdodge.sac.replay import ReplayBuffer
 
-EPISODE_KEYS = ("episode_return", "episode_length", "episode_hits", "episode_balls")
+BASE_METRICS = ("return", "length")  # what every env's episodes report, as info["episode_<name>"]
 # Fault counts of an epoch (world-steps flagged) and the info flag each one sums.
 FAULT_KEYS = {
   "bad_resets": "bad_reset", "nan_physics": "nan_physics", "overflows": "overflow", "bad_actions": "bad_action",
@@ -24,6 +24,10 @@ FAULT_KEYS = {
 
 
 class BatchedEnv(Protocol):
+  """Optionally also ``episode_metrics`` (names whose info["episode_<name>"] holds each ended
+  episode's value; default BASE_METRICS) and ``derived_metrics`` (name -> function of the
+  metrics' means), which the logs carry as they are, knowing nothing of any task."""
+
   num_worlds: int
   obs_size: int
   action_size: int
@@ -55,16 +59,31 @@ class EpisodeStats:
   """Device-side sums over the episodes that ended and over the faults seen, read (one
   host sync) once per epoch.
 
-  Episodes ended by a bad reset are counted apart (bad_resets) and left out of the means.
+  ``metrics`` names the episode values summed (info["episode_<name>"]); ``derived`` maps
+  more names to functions of their means. Episodes ended by a bad reset are counted apart
+  (bad_resets) and left out of the means.
   """
 
-  def __init__(self, device: torch.device):
+  def __init__(self, device: torch.device, metrics: tuple[str, ...] = BASE_METRICS, derived: dict | None = None):
     self.device = device
+    self.metrics = tuple(metrics)
+    self.derived = dict(derived or {})
     self.keys_seen: set[str] = set()
     self._zero()
 
+  @classmethod
+  def for_env(cls, env: BatchedEnv) -> "EpisodeStats":
+    """The stats of the metrics ``env`` declares."""
+    metrics = getattr(env, "episode_metrics", BASE_METRICS)
+    return cls(env.device, metrics, getattr(env, "derived_metrics", None))
+
+  @property
+  def names(self) -> tuple[str, ...]:
+    """Every metric read() reports, declared then derived."""
+    return self.metrics + tuple(self.derived)
+
   def _zero(self) -> None:
-    self.sums = torch.zeros(len(EPISODE_KEYS), device=self.device)
+    self.sums = torch.zeros(len(self.metrics), device=self.device)
     self.episodes = torch.zeros((), device=self.device)
     self.faults = torch.zeros(len(FAULT_KEYS), device=self.device)
 
@@ -74,8 +93,9 @@ class EpisodeStats:
     bad = fault_flag(info, "bad_reset")
     ended = done if bad is None else done & ~bad
     zeros = torch.zeros(done.shape, device=self.device)
-    values = torch.stack([info.get(key, zeros).float() for key in EPISODE_KEYS], dim=1)
-    self.keys_seen.update(key for key in EPISODE_KEYS if key in info)
+    keys = [f"episode_{name}" for name in self.metrics]
+    values = torch.stack([info.get(key, zeros).float() for key in keys], dim=1)
+    self.keys_seen.update(key for key in keys if key in info)
     self.sums += (values * ended[:, None]).sum(0)
     self.episodes += ended.sum()
     flags = [fault_flag(info, name) for name in FAULT_KEYS.values()]
@@ -85,12 +105,14 @@ class EpisodeStats:
   def read(self) -> dict[str, float]:
     """Means per ended episode (NaN when none ended or the env has no such key) and the
     fault counts (world-steps flagged); resets."""
+    n = len(self.metrics)
     values = torch.cat([self.sums, self.episodes[None], self.faults]).tolist()
-    sums, episodes, faults = values[: len(EPISODE_KEYS)], values[len(EPISODE_KEYS)], values[len(EPISODE_KEYS) + 1 :]
+    sums, episodes, faults = values[:n], values[n], values[n + 1 :]
     out = {"episodes": episodes, **dict(zip(FAULT_KEYS, faults))}
-    for key, total in zip(EPISODE_KEYS, sums):
-      present = key in self.keys_seen and episodes > 0
-      out[key.removeprefix("episode_")] = total / episodes if present else float("nan")
+    for name, total in zip(self.metrics, sums):
+      present = f"episode_{name}" in self.keys_seen and episodes > 0
+      out[name] = total / episodes if present else float("nan")
+    out.update({name: derive(out) for name, derive in self.derived.items()})
     self._zero()
     return out
 
@@ -127,7 +149,7 @@ class FlatCollector:
     self.env = env
     self.agent = agent
     self.replay = replay
-    self.stats = EpisodeStats(env.device)
+    self.stats = EpisodeStats.for_env(env)
     self.obs: torch.Tensor | None = None
 
   def reset(self, seed: int) -> None:
