@@ -1,18 +1,42 @@
-"""Batched tasks over mujoco-warp worlds."""
+"""Batched tasks over mujoco-warp worlds, and the registry of their ids."""
+
+import dataclasses
 
 from wdodge.envs.base import BatchedEnv as BatchedEnv
 from wdodge.envs.config import DirectionConfig as DirectionConfig
 from wdodge.envs.config import DodgeBallConfig as DodgeBallConfig
+from wdodge.envs.config import SimConfig as SimConfig
 from wdodge.envs.direction import DirectionEnv as DirectionEnv
 from wdodge.envs.dodgeball import DodgeBallEnv as DodgeBallEnv
 
-TASKS = {"DodgeBall-v0": DodgeBallEnv, "Direction-v0": DirectionEnv}
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+  """A registered task id: the env class and the config it is built with by default."""
+
+  env: type[BatchedEnv]
+  config: SimConfig
 
 
-def make(task: str, num_worlds: int = 1, device: str = "cpu", seed: int = 0, **config) -> BatchedEnv:
-  """Builds ``num_worlds`` worlds of ``task`` on ``device``; ``config`` sets the task's
-  config fields (see DodgeBallConfig and DirectionConfig), and ``verbose=True`` shows
-  Warp's module-load lines while the env compiles and captures its step."""
+# Each id is an env class with its default config, as Playground's registry; a preset of a
+# task is another entry with another config. Tested over every entry (tests/test_registry.py).
+TASKS: dict[str, Task] = {
+  "DodgeBall-v0": Task(DodgeBallEnv, DodgeBallConfig()),
+  "Direction-v0": Task(DirectionEnv, DirectionConfig()),
+}
+
+
+def make(
+  task: str, num_worlds: int = 1, device: str = "cpu", seed: int = 0, config: SimConfig | None = None, **fields
+) -> BatchedEnv:
+  """Builds ``num_worlds`` worlds of ``task`` on ``device``.
+
+  ``config`` (the task's config type) replaces the registered default; keyword ``fields``
+  then replace single fields of it (see DodgeBallConfig and DirectionConfig), e.g.
+  ``make("DodgeBall-v0", 8, robot="go1", partial=True)``. ``verbose=True`` shows Warp's
+  module-load lines while the env compiles and captures its step.
+  """
   if task not in TASKS:
     raise ValueError(f"task must be one of {sorted(TASKS)}, got {task!r}")
-  return TASKS[task](num_worlds=num_worlds, device=device, seed=seed, **config)
+  entry = TASKS[task]
+  return entry.env(num_worlds=num_worlds, device=device, seed=seed, config=config or entry.config, **fields)

@@ -1,0 +1,33 @@
+"""Every registered task id, with every robot, builds and steps as its config says (as
+Playground tests its registry)."""
+
+import dataclasses
+
+import gymnasium
+import pytest
+import torch
+
+import wdodge
+from wdodge.envs import TASKS
+
+
+@pytest.mark.parametrize("robot", sorted(wdodge.ROBOTS))
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_every_entry_builds_and_steps(task, robot):
+  env = wdodge.make(task, num_worlds=2, robot=robot)
+  assert isinstance(env, TASKS[task].env)
+  assert env.config == dataclasses.replace(TASKS[task].config, robot=robot)
+  obs = env.reset()
+  assert obs.shape == (2, env.obs_size) and env.obs_size == env.state_size + env.task_obs_size
+  obs, reward, terminated, truncated, info = env.step(torch.zeros(2, env.action_size))
+  assert torch.isfinite(obs).all() and torch.isfinite(reward).all() and not info["bad_reset"].any()
+  assert all(value.shape[0] == 2 for value in info.values())  # per-world values only
+  assert f"wdodge/{task}" in gymnasium.registry
+
+
+def test_config_object_and_fields_compose():
+  base = wdodge.DodgeBallConfig(partial=True, ball_speed=3.0)
+  env = wdodge.make("DodgeBall-v0", config=base, ball_speed=4.0)
+  assert env.config.partial and env.config.ball_speed == 4.0 and env.params["ball_speed"].tolist() == [4.0]
+  with pytest.raises(TypeError, match="config must be a DodgeBallConfig, got DirectionConfig"):
+    wdodge.make("DodgeBall-v0", config=wdodge.DirectionConfig())
