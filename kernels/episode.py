@@ -44,37 +44,72 @@ def check_overflow(naconmax: int, njmax: int, nacon: wp.array, ncollision: wp.ar
   )
 
 
+@wp.struct
+class EpisodeRule:
+  """When episodes end, per world (N,) each: the step limit and the health rule."""
+
+  max_episode_steps: wp.array(dtype=int)
+  healthy_z_range: wp.array(dtype=wp.vec2)  # root heights counted as healthy
+  healthy_min_up: wp.array(dtype=float)  # lowest z of the root's up axis counted as healthy
+  terminate_when_unhealthy: wp.array(dtype=wp.bool)
+
+
+@wp.struct
+class Episode:
+  """Each world's episode (N,) and what this step did to it.
+
+  step_count, episode_return: the open episode's steps and return (in/out).
+  terminated, truncated, done: how the step ended it (out).
+  final_return, final_length: the ended episode's return and length (out where done).
+  any_done: (1,) set to 1 if any world ended (zero it first).
+  """
+
+  step_count: wp.array(dtype=int)
+  episode_return: wp.array(dtype=float)
+  terminated: wp.array(dtype=wp.bool)
+  truncated: wp.array(dtype=wp.bool)
+  done: wp.array(dtype=wp.bool)
+  final_return: wp.array(dtype=float)
+  final_length: wp.array(dtype=int)
+  any_done: wp.array(dtype=int)
+
+
+# What of an Episode a later step reads back: the env state get_state() copies.
+EPISODE_STATE = ("step_count", "episode_return")
+
+
+@wp.struct
+class Faults:
+  """Why worlds are bad this step (N,) each, and counts over all worlds.
+
+  overflow, bad_action: set by the step's earlier kernels (in).
+  nan_physics: qpos, qvel or reward not finite; bad: any fault (out).
+  bad_resets (1,), counts (NUM_FAULTS,): bad worlds, and each fault, summed (in/out).
+  """
+
+  overflow: wp.array(dtype=wp.bool)
+  bad_action: wp.array(dtype=wp.bool)
+  nan_physics: wp.array(dtype=wp.bool)
+  bad: wp.array(dtype=wp.bool)
+  bad_resets: wp.array(dtype=int)
+  counts: wp.array(dtype=int)
+
+
 @wp.kernel
 def _finish_step(
   # Model:
   nq: int,
   nv: int,
-  torso_z_adr: int,
+  root_z_adr: int,
   # Params (per world):
-  max_episode_steps: wp.array(dtype=int),
-  healthy_z_range: wp.array(dtype=wp.vec2),
-  healthy_min_up: wp.array(dtype=float),
-  terminate_when_unhealthy: wp.array(dtype=wp.bool),
+  rule: EpisodeRule,
   # Data in:
   qpos_in: wp.array2d(dtype=float),
   qvel_in: wp.array2d(dtype=float),
-  overflow_in: wp.array(dtype=wp.bool),
-  bad_action_in: wp.array(dtype=wp.bool),
   # In/out:
   reward_inout: wp.array(dtype=float),
-  step_count_inout: wp.array(dtype=int),
-  episode_return_inout: wp.array(dtype=float),
-  # Out:
-  terminated_out: wp.array(dtype=wp.bool),
-  truncated_out: wp.array(dtype=wp.bool),
-  nan_physics_out: wp.array(dtype=wp.bool),
-  bad_out: wp.array(dtype=wp.bool),
-  done_out: wp.array(dtype=wp.bool),
-  any_done_out: wp.array(dtype=int),
-  bad_resets_out: wp.array(dtype=int),
-  fault_counts_out: wp.array(dtype=int),
-  final_return_out: wp.array(dtype=float),
-  final_length_out: wp.array(dtype=int),
+  episode: Episode,
+  faults: Faults,
 ):
   worldid = wp.tid()
 
@@ -86,97 +121,75 @@ def _finish_step(
   for i in range(nv):
     if not wp.isfinite(qvel_in[worldid, i]):
       finite = False
-  overflow = overflow_in[worldid]
-  bad_action = bad_action_in[worldid]
+  overflow = faults.overflow[worldid]
+  bad_action = faults.bad_action[worldid]
   bad = not finite or overflow or bad_action
 
   if bad:
     reward_inout[worldid] = 0.0
-  step = step_count_inout[worldid] + 1
-  ret = episode_return_inout[worldid] + reward_inout[worldid]
-  step_count_inout[worldid] = step
-  episode_return_inout[worldid] = ret
+  step = episode.step_count[worldid] + 1
+  ret = episode.episode_return[worldid] + reward_inout[worldid]
+  episode.step_count[worldid] = step
+  episode.episode_return[worldid] = ret
 
-  z = qpos_in[worldid, torso_z_adr]
-  z_range = healthy_z_range[worldid]
-  # The free joint's quaternion (w, x, y, z) follows the torso position; the z component of
-  # the torso's up axis is 1 - 2 (x^2 + y^2): 1 upright, -1 upside down.
-  qx = qpos_in[worldid, torso_z_adr + 2]
-  qy = qpos_in[worldid, torso_z_adr + 3]
+  z = qpos_in[worldid, root_z_adr]
+  z_range = rule.healthy_z_range[worldid]
+  # The free joint's quaternion (w, x, y, z) follows the root position; the z component of
+  # the root's up axis is 1 - 2 (x^2 + y^2): 1 upright, -1 upside down.
+  qx = qpos_in[worldid, root_z_adr + 2]
+  qy = qpos_in[worldid, root_z_adr + 3]
   up = 1.0 - 2.0 * (qx * qx + qy * qy)
-  unhealthy = not (z >= z_range[0] and z <= z_range[1] and up >= healthy_min_up[worldid])
-  terminated = not bad and terminate_when_unhealthy[worldid] and unhealthy
+  unhealthy = not (z >= z_range[0] and z <= z_range[1] and up >= rule.healthy_min_up[worldid])
+  terminated = not bad and rule.terminate_when_unhealthy[worldid] and unhealthy
   # A bad world ends as truncated: its end says nothing about the policy's value.
-  truncated = not terminated and (bad or step >= max_episode_steps[worldid])
+  truncated = not terminated and (bad or step >= rule.max_episode_steps[worldid])
   done = terminated or truncated
 
-  terminated_out[worldid] = terminated
-  truncated_out[worldid] = truncated
-  nan_physics_out[worldid] = not finite
-  bad_out[worldid] = bad
-  done_out[worldid] = done
+  episode.terminated[worldid] = terminated
+  episode.truncated[worldid] = truncated
+  episode.done[worldid] = done
+  faults.nan_physics[worldid] = not finite
+  faults.bad[worldid] = bad
   if done:
-    any_done_out[0] = 1
-    final_return_out[worldid] = ret
-    final_length_out[worldid] = step
+    episode.any_done[0] = 1
+    episode.final_return[worldid] = ret
+    episode.final_length[worldid] = step
   if bad:
-    wp.atomic_add(bad_resets_out, 0, 1)
+    wp.atomic_add(faults.bad_resets, 0, 1)
   if not finite:
-    wp.atomic_add(fault_counts_out, FAULT_NAN_PHYSICS, 1)
+    wp.atomic_add(faults.counts, FAULT_NAN_PHYSICS, 1)
   if overflow:
-    wp.atomic_add(fault_counts_out, FAULT_OVERFLOW, 1)
+    wp.atomic_add(faults.counts, FAULT_OVERFLOW, 1)
   if bad_action:
-    wp.atomic_add(fault_counts_out, FAULT_BAD_ACTION, 1)
+    wp.atomic_add(faults.counts, FAULT_BAD_ACTION, 1)
 
 
 def finish_step(
   nq: int,
   nv: int,
-  torso_z_adr: int,
-  max_episode_steps: wp.array,
-  healthy_z_range: wp.array,
-  healthy_min_up: wp.array,
-  terminate_when_unhealthy: wp.array,
+  root_z_adr: int,
+  rule: EpisodeRule,
   qpos: wp.array,
   qvel: wp.array,
-  overflow: wp.array,
-  bad_action: wp.array,
   reward: wp.array,
-  step_count: wp.array,
-  episode_return: wp.array,
-  terminated: wp.array,
-  truncated: wp.array,
-  nan_physics: wp.array,
-  bad: wp.array,
-  done: wp.array,
-  any_done: wp.array,
-  bad_resets: wp.array,
-  fault_counts: wp.array,
-  final_return: wp.array,
-  final_length: wp.array,
+  episode: Episode,
+  faults: Faults,
 ):
   """Advances the episode counters and decides which worlds end this step.
 
-  A world is bad when its qpos, qvel or reward is not finite (``nan_physics``), when its
-  physics dropped contacts or constraint rows (``overflow``) or when its action was not
-  finite (``bad_action``): its reward is zeroed, it ends as truncated, ``bad_resets[0]``
-  counts it and ``fault_counts`` (NUM_FAULTS,) counts each of its faults. ``any_done[0]``
-  is set to 1 if any world ends (zero it first); ``final_return`` and ``final_length`` are
-  written where done.
+  A world is bad when its qpos, qvel or reward is not finite (``faults.nan_physics``), when
+  its physics dropped contacts or constraint rows (``faults.overflow``) or when its action
+  was not finite (``faults.bad_action``): its reward is zeroed, it ends as truncated and
+  ``faults.bad_resets`` and ``faults.counts`` count it. Grouped in structs, the arrays of
+  one role cannot be passed in the place of another's.
   """
   wp.launch(
     _finish_step,
     dim=qpos.shape[0],
-    inputs=[
-      nq, nv, torso_z_adr, max_episode_steps, healthy_z_range, healthy_min_up, terminate_when_unhealthy,
-      qpos, qvel, overflow, bad_action,
-    ],
-    outputs=[
-      reward, step_count, episode_return, terminated, truncated, nan_physics, bad, done, any_done, bad_resets,
-      fault_counts, final_return, final_length,
-    ],
+    inputs=[nq, nv, root_z_adr, rule, qpos, qvel],
+    outputs=[reward, episode, faults],
     device=qpos.device,
-  )  # fmt: skip
+  )
 
 
 @wp.kernel
@@ -193,8 +206,7 @@ def _begin_episode(
   qpos_inout: wp.array2d(dtype=float),
   # Out:
   qvel_out: wp.array2d(dtype=float),
-  step_count_out: wp.array(dtype=int),
-  episode_return_out: wp.array(dtype=float),
+  episode_out: Episode,
 ):
   worldid = wp.tid()
   if not reset_in[worldid]:
@@ -211,8 +223,8 @@ def _begin_episode(
   for i in range(robot.nv):
     qvel_out[worldid, robot.root_dofadr + i] = scale * wp.randn(rng)
   rng_inout[worldid] = rng
-  step_count_out[worldid] = 0
-  episode_return_out[worldid] = 0.0
+  episode_out.step_count[worldid] = 0
+  episode_out.episode_return[worldid] = 0.0
 
 
 def begin_episode(
@@ -223,16 +235,15 @@ def begin_episode(
   rng: wp.array,
   qpos: wp.array,
   qvel: wp.array,
-  step_count: wp.array,
-  episode_return: wp.array,
+  episode: Episode,
 ):
   """Puts the robot of the worlds in ``reset`` at ``home_qpos`` (nq,) plus reset noise on its
   noised qpos, draws its qvel (after ``mujoco_warp.reset_data``, which set the rest of the
-  world to qpos0) and zeroes their counters."""
+  world to qpos0) and zeroes their episode's step count and return."""
   wp.launch(
     _begin_episode,
     dim=qpos.shape[0],
     inputs=[robot, home_qpos, reset_noise_scale, reset],
-    outputs=[rng, qpos, qvel, step_count, episode_return],
+    outputs=[rng, qpos, qvel, episode],
     device=qpos.device,
   )

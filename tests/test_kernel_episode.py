@@ -27,6 +27,13 @@ def _b(x) -> wp.array:
   return wp.array(x, dtype=wp.bool, device=_DEVICE)
 
 
+def _struct(struct_type, **arrays):
+  value = struct_type()
+  for name, array in arrays.items():
+    setattr(value, name, array)
+  return value
+
+
 # ---- check_overflow ------------------------------------------------------------------------
 
 
@@ -113,13 +120,18 @@ def _finish(inputs: dict, bool_fill: bool) -> dict:
     "final_return": _f(np.full(nworld, np.nan, np.float32)),
     "final_length": _i(np.full(nworld, _SENTINEL, np.int32)),
   }
-  episode.finish_step(
-    _NQ, _NV, _TORSO_Z_ADR,
-    _i(inputs["max_episode_steps"]), wp.array(inputs["healthy_z_range"], dtype=wp.vec2, device=_DEVICE),
-    _f(inputs["healthy_min_up"]), _b(inputs["terminate_when_unhealthy"]), _f(inputs["qpos"]), _f(inputs["qvel"]),
-    _b(inputs["overflow"]), _b(inputs["bad_action"]),
-    *arrays.values(),
+  rule = _struct(
+    episode.EpisodeRule, max_episode_steps=_i(inputs["max_episode_steps"]),
+    healthy_z_range=wp.array(inputs["healthy_z_range"], dtype=wp.vec2, device=_DEVICE),
+    healthy_min_up=_f(inputs["healthy_min_up"]), terminate_when_unhealthy=_b(inputs["terminate_when_unhealthy"]),
   )  # fmt: skip
+  names = ("step_count", "episode_return", "terminated", "truncated", "done", "final_return", "final_length", "any_done")
+  ep = _struct(episode.Episode, **{name: arrays[name] for name in names})
+  faults = _struct(
+    episode.Faults, overflow=_b(inputs["overflow"]), bad_action=_b(inputs["bad_action"]),
+    nan_physics=arrays["nan_physics"], bad=arrays["bad"], bad_resets=arrays["bad_resets"], counts=arrays["fault_counts"],
+  )  # fmt: skip
+  episode.finish_step(_NQ, _NV, _TORSO_Z_ADR, rule, _f(inputs["qpos"]), _f(inputs["qvel"]), arrays["reward"], ep, faults)
   return {name: array.numpy() for name, array in arrays.items()}
 
 
@@ -242,7 +254,8 @@ def test_begin_episode(warp_rng, robot_layout):
   qpos, qvel, step_count, episode_return = _f(qpos0), _f(qvel0), _i(step0), _f(return0)
   home = r.uniform(-1.0, 1.0, _NQ).astype(np.float32)
   home[_ANT_NQ:] = np.nan  # the ball's part of home is never read
-  episode.begin_episode(robot_layout(), _f(home), _f(scale), _b(reset), states, qpos, qvel, step_count, episode_return)
+  ep = _struct(episode.Episode, step_count=step_count, episode_return=episode_return)
+  episode.begin_episode(robot_layout(), _f(home), _f(scale), _b(reset), states, qpos, qvel, ep)
   qpos, qvel, step_count, episode_return = qpos.numpy(), qvel.numpy(), step_count.numpy(), episode_return.numpy()
   # A reset world's robot starts from home; the rest of its qpos is left as reset_data set it.
   start = qpos0.copy()
@@ -293,8 +306,8 @@ def test_begin_episode_noises_the_joints_alone_when_asked(warp_rng, robot_layout
   rng.seed_worlds(states, seed)
   qpos, qvel = _f(qpos0), _f(np.full((nworld, _NV), np.nan, np.float32))
   layout = robot_layout(noise_root=False)
-  episode.begin_episode(layout, _f(np.zeros(_NQ)), _f(np.full(nworld, 0.5, np.float32)), _b(reset), states, qpos, qvel,
-                        _i(np.ones(nworld, np.int32)), _f(np.ones(nworld, np.float32)))  # fmt: skip
+  ep = _struct(episode.Episode, step_count=_i(np.ones(nworld, np.int32)), episode_return=_f(np.ones(nworld)))
+  episode.begin_episode(layout, _f(np.zeros(_NQ)), _f(np.full(nworld, 0.5, np.float32)), _b(reset), states, qpos, qvel, ep)
   qpos = qpos.numpy()
   np.testing.assert_array_equal(qpos[:, :7], 0.0)  # home's root pose, exactly
   ref_rng = warp_rng.seeded(seed, nworld)

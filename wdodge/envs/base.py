@@ -25,6 +25,8 @@ from wdodge.kernels import action as action_kernels
 from wdodge.kernels import episode, rng
 
 FAULTS = ("nan_physics", "overflow", "bad_action")  # info flags of a bad world, in fault_counts order
+# mujoco-warp Data fields a step reads that the next step does not rewrite first.
+PHYSICS_STATE = ("qpos", "qvel", "act", "ctrl", "time", "qacc_warmstart")
 _RUNTIME_FIELDS = ("check_actions", "graph")  # config fields that do not change what a state means
 
 
@@ -99,6 +101,14 @@ def _diff(got, want) -> str:
   keys = sorted(set(flat_got) | set(flat_want))
   return ", ".join(f"{k}: {flat_got.get(k)!r} in the state, {flat_want.get(k)!r} here" for k in keys
                    if flat_got.get(k) != flat_want.get(k))  # fmt: skip
+
+
+def struct(struct_type, **arrays):
+  """A Warp struct value of ``struct_type`` holding ``arrays`` (the env's own buffers)."""
+  value = struct_type()
+  for name, array in arrays.items():
+    setattr(value, name, array)
+  return value
 
 
 def per_world(value, num_worlds: int, dtype) -> wp.array:
@@ -210,6 +220,17 @@ class BatchedEnv:
     self._episode_return = wp.zeros(n, dtype=float)
     self._final_return = wp.zeros(n, dtype=float)
     self._final_length = wp.zeros(n, dtype=int)
+    self._rule = struct(episode.EpisodeRule, **{name: self._params[name] for name in (
+      "max_episode_steps", "healthy_z_range", "healthy_min_up", "terminate_when_unhealthy")})  # fmt: skip
+    self._episode = struct(
+      episode.Episode, step_count=self._step_count, episode_return=self._episode_return,
+      terminated=self._terminated, truncated=self._truncated, done=self._done,
+      final_return=self._final_return, final_length=self._final_length, any_done=self._any_done,
+    )  # fmt: skip
+    self._faults = struct(
+      episode.Faults, overflow=self._overflow, bad_action=self._bad_action, nan_physics=self._nan_physics,
+      bad=self._bad, bad_resets=self._bad_resets, counts=self._fault_counts,
+    )  # fmt: skip
     # Two obs buffers, written in turn, so the obs a learner holds survives the next step.
     self._obs = [wp.zeros((n, self.obs_size), dtype=float) for _ in range(2)]
     self._final_obs = wp.zeros((n, self.obs_size), dtype=float)
@@ -297,15 +318,9 @@ class BatchedEnv:
       episode.check_overflow(d.naconmax, d.njmax, d.nacon, d.ncollision, d.nefc, self._overflow)
       self._after_substep()
     self._task_reward()
-    p = self._params
     episode.finish_step(
-      m.nq, m.nv, self._root_qposadr + 2,
-      p["max_episode_steps"], p["healthy_z_range"], p["healthy_min_up"], p["terminate_when_unhealthy"],
-      d.qpos, d.qvel, self._overflow, self._bad_action,
-      self._reward, self._step_count, self._episode_return,
-      self._terminated, self._truncated, self._nan_physics, self._bad, self._done, self._any_done,
-      self._bad_resets, self._fault_counts, self._final_return, self._final_length,
-    )  # fmt: skip
+      m.nq, m.nv, self._root_qposadr + 2, self._rule, d.qpos, d.qvel, self._reward, self._episode, self._faults
+    )
     self._observe(self._final_obs)
     wp.capture_if(self._any_done, on_true=self._reset_done)
     self._begin_segments()
@@ -317,7 +332,7 @@ class BatchedEnv:
     d = self.data
     episode.begin_episode(
       self._layout, self._home_qpos, self._params["reset_noise_scale"], self._done,
-      self._rng, d.qpos, d.qvel, self._step_count, self._episode_return,
+      self._rng, d.qpos, d.qvel, self._episode,
     )  # fmt: skip
 
   def _stream(self) -> wp.Stream | None:
@@ -413,12 +428,13 @@ class BatchedEnv:
 
   def _state_arrays(self) -> dict[str, wp.array]:
     """Everything a step reads that the next step does not rewrite first."""
-    d = self.data
     return {
-      "qpos": d.qpos, "qvel": d.qvel, "act": d.act, "ctrl": d.ctrl, "time": d.time,
-      "qacc_warmstart": d.qacc_warmstart, "rng": self._rng, "step_count": self._step_count,
-      "episode_return": self._episode_return, **self._params, **self._task_state(),
-    }  # fmt: skip
+      **{name: getattr(self.data, name) for name in PHYSICS_STATE},
+      "rng": self._rng,
+      **{name: getattr(self._episode, name) for name in episode.EPISODE_STATE},
+      **self._params,
+      **self._task_state(),
+    }
 
   def _identity(self) -> dict:
     """What a state must match to mean the same in this env: the task and every config
