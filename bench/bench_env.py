@@ -111,7 +111,8 @@ def bench_env(config: BenchConfig, num_worlds: int) -> dict:
   row["bad_resets"] = int(env.counters["bad_resets"][0])
   if device.is_cuda:
     row["gpu"] = torch.cuda.get_device_name(env.device)
-    row["warp_mem_gib"] = torch.cuda.max_memory_allocated(env.device) / 2**30 + wp.get_mempool_used_mem_current(device) / 2**30
+    used = torch.cuda.max_memory_allocated(env.device) + wp.get_mempool_used_mem_current(device)
+    row["warp_mem_gib"] = used / 2**30
   return row
 
 
@@ -124,7 +125,7 @@ def bench_integrators(config: BenchConfig, num_worlds: int) -> list[dict]:
     with wp.ScopedDevice(device):
       m = mjw.put_model(mjm)
       d = mjw.make_data(mjm, nworld=num_worlds, nconmax=16, njmax=64)
-      step = _capture(lambda: mjw.step(m, d), device)
+      step = _capture(lambda m=m, d=d: mjw.step(m, d), device)
       rate = _timed(step, device, config.seconds) * num_worlds
     rows.append({"integrator": name, "device": config.device, "num_worlds": num_worlds, "physics_steps_per_s": rate})
   return rows

@@ -69,8 +69,9 @@ def measure(mode: str, batch_size: int, config: BenchConfig) -> dict:
   agent = SAC(29, 8, sac, device)
   replay = ReplayBuffer(max(batch_size, 100_000), 29, 8, device)
   n = replay.capacity
-  replay.add(torch.randn(n, 29, device=device), torch.rand(n, 8, device=device) * 2 - 1,
-             torch.randn(n, device=device), torch.randn(n, 29, device=device), torch.ones(n, device=device))  # fmt: skip
+  obs, next_obs = torch.randn(n, 29, device=device), torch.randn(n, 29, device=device)
+  action, reward = torch.rand(n, 8, device=device) * 2 - 1, torch.randn(n, device=device)
+  replay.add(obs, action, reward, next_obs, torch.ones(n, device=device))
   start = time.perf_counter()
   rate = updates_per_second(UpdateStep(agent, replay), device, config.seconds)
   return {"mode": mode, "batch_size": batch_size, "updates_per_s": rate, "hidden_sizes": list(config.hidden_sizes),

@@ -85,7 +85,8 @@ def main(config: BaselinesConfig) -> None:
     start = time.perf_counter()
     hits, balls = episode_hits(env, controller(name, config, env))
     results[name] = {"hits": hits, "balls": balls}
-    print(f"{name:>10}: {hits:.2f} hits of {balls:.0f} balls per episode ({time.perf_counter() - start:.0f} s)", flush=True)
+    seconds = time.perf_counter() - start
+    print(f"{name:>10}: {hits:.2f} hits of {balls:.0f} balls per episode ({seconds:.0f} s)", flush=True)
   config.out.parent.mkdir(parents=True, exist_ok=True)
   config.out.write_text(json.dumps({"num_worlds": config.num_worlds, "seed": config.seed, **results}, indent=1) + "\n")
 

@@ -87,7 +87,8 @@ def episode_at_scale(device: str, num_worlds: int) -> dict:
     _, _, _, truncated, info = env.step(action)
   torch.cuda.synchronize()
   elapsed = time.perf_counter() - start
-  ret, hits, balls, length = (info[k].float() for k in ("episode_return", "episode_hits", "episode_balls", "episode_length"))
+  keys = ("episode_return", "episode_hits", "episode_balls", "episode_length")
+  ret, hits, balls, length = (info[k].float() for k in keys)
   assert truncated.all() and (balls == 10).all() and (length == 1000).all()
   assert ((ret >= -50) & (ret <= 0)).all() and torch.equal(ret, -5 * hits)
   assert hits.mean() >= 8.0, hits.mean()

@@ -7,10 +7,10 @@ import re
 
 import pytest
 import torch
+from gym_worlds import GymWorlds
 
 from wdodge.sac import SACConfig, UpdateSchedule
 from wdodge.sac import checkpoint as ckpt
-from gym_worlds import GymWorlds
 from wdodge.train import common, logs
 
 CONFIG = SACConfig(hidden_sizes=(16, 16), batch_size=32, buffer_size=2_000, utd_ratio=0.5, learning_starts=40)
@@ -163,7 +163,9 @@ def test_resumed_run_of_a_wdodge_task_matches_the_uninterrupted_one(tmp_path):
     return common.flat_learner(wdodge.make("Direction-v0", num_worlds=4, seed=0, max_episode_steps=30), config)
 
   def run(directory, epochs, resume=False):
-    run_config = common.RunConfig(epochs=epochs, samples_per_epoch=80, checkpoint_every=1, progress=False, resume=resume)
+    run_config = common.RunConfig(
+      epochs=epochs, samples_per_epoch=80, checkpoint_every=1, progress=False, resume=resume
+    )
     common.train(learner(), run_config, directory, seed=0, config={}, title="t")
     return logs.read_csv(directory / logs.CSV_NAME)
 

@@ -7,7 +7,7 @@ import json
 import pytest
 import torch
 
-from wdodge.sac import SACConfig, UpdateSchedule
+from wdodge.sac import SACConfig
 from wdodge.sac.collect import EpisodeStats
 from wdodge.train import common, logs
 

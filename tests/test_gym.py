@@ -42,13 +42,15 @@ def test_single_world_returns_last_obs_at_episode_end():
 
 
 def test_vector_env_spaces_and_same_step_autoreset():
-  envs = gymnasium.make_vec("wdodge/DodgeBall-v0", num_envs=3, vectorization_mode="vector_entry_point", max_episode_steps=3)
+  envs = gymnasium.make_vec(
+    "wdodge/DodgeBall-v0", num_envs=3, vectorization_mode="vector_entry_point", max_episode_steps=3
+  )
   assert envs.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.SAME_STEP
   assert envs.single_observation_space.shape == (33,) and envs.observation_space.shape == (3, 33)
   assert envs.single_action_space.shape == (8,) and envs.action_space.shape == (3, 8)
   obs, _ = envs.reset(seed=1)
   assert obs.shape == (3, 33)
-  for step in range(3):
+  for _ in range(3):
     obs, reward, terminated, truncated, info = envs.step(envs.action_space.sample())
   assert truncated.all() and info["_final_obs"].all()
   assert not torch.equal(info["final_obs"], obs)
@@ -75,10 +77,11 @@ def test_vector_env_declares_what_gymnasium_and_learners_read(vec):
 
 def test_vector_env_info_is_per_world_with_masks_and_no_done(vec):
   vec.reset(seed=0)
-  for step in range(5):
+  for _ in range(5):
     *_, truncated, info = vec.step(torch.zeros(4, 8))
   assert truncated.all()
-  assert "done" not in info and "bad_resets" not in info and vec.counters == {"bad_resets": 0, "nan_physics": 0, "overflow": 0, "bad_action": 0}
+  assert "done" not in info and "bad_resets" not in info
+  assert vec.counters == {"bad_resets": 0, "nan_physics": 0, "overflow": 0, "bad_action": 0}
   for key, value in info.items():
     assert value.shape[0] == 4, key
   assert {"_final_obs", "_episode_return", "_episode_length", "_episode_hits"} <= set(info)
@@ -186,14 +189,18 @@ def test_vector_env_renders_one_frame_per_world():
 
 
 def test_wdodge_imports_no_learner_library():
-  script = "import sys, wdodge, wdodge.gym, wdodge.learners; print(sorted(m for m in sys.modules if m.split('.')[0] in %r))"
+  script = "import sys, wdodge, wdodge.gym, wdodge.learners; "
+  script += "print(sorted(m for m in sys.modules if m.split('.')[0] in %r))"
   names = ("rsl_rl", "stable_baselines3", "skrl", "torchrl", "tensordict")
   out = subprocess.run([sys.executable, "-c", script % (names,)], capture_output=True, text=True, check=True).stdout
   assert out.strip() == "[]"
 
 
-@pytest.mark.parametrize("adapter, library, extra", [("sb3", "stable_baselines3", "sb3"), ("rsl_rl", "rsl_rl", "rsl_rl"),
-                                                      ("torchrl", "torchrl", "torchrl"), ("skrl", "skrl", "skrl")])  # fmt: skip
+@pytest.mark.parametrize(
+  "adapter, library, extra",
+  [("sb3", "stable_baselines3", "sb3"), ("rsl_rl", "rsl_rl", "rsl_rl"), ("torchrl", "torchrl", "torchrl"),
+   ("skrl", "skrl", "skrl")],
+)  # fmt: skip
 def test_adapter_without_its_library_names_the_extra(monkeypatch, adapter, library, extra):
   monkeypatch.setitem(sys.modules, library, None)  # as if not installed
   monkeypatch.delitem(sys.modules, f"wdodge.learners.{adapter}", raising=False)

@@ -4,7 +4,8 @@ import numpy as np
 import warp as wp
 
 from wdodge.kernels import rng
-from wdodge.kernels.direction import goals, observe, reward as reward_kernels
+from wdodge.kernels.direction import goals, observe
+from wdodge.kernels.direction import reward as reward_kernels
 
 _DEVICE = "cpu"
 _NQ, _NV, _NU = 15, 14, 8  # the ant alone

@@ -125,13 +125,15 @@ def _finish(inputs: dict, bool_fill: bool) -> dict:
     healthy_z_range=wp.array(inputs["healthy_z_range"], dtype=wp.vec2, device=_DEVICE),
     healthy_min_up=_f(inputs["healthy_min_up"]), terminate_when_unhealthy=_b(inputs["terminate_when_unhealthy"]),
   )  # fmt: skip
-  names = ("step_count", "episode_return", "terminated", "truncated", "done", "final_return", "final_length", "any_done")
-  ep = _struct(episode.Episode, **{name: arrays[name] for name in names})
+  names = ("step_count", "episode_return", "terminated", "truncated", "done", "final_return", "final_length")
+  ep = _struct(episode.Episode, any_done=arrays["any_done"], **{name: arrays[name] for name in names})
   faults = _struct(
     episode.Faults, overflow=_b(inputs["overflow"]), bad_action=_b(inputs["bad_action"]),
-    nan_physics=arrays["nan_physics"], bad=arrays["bad"], bad_resets=arrays["bad_resets"], counts=arrays["fault_counts"],
+    nan_physics=arrays["nan_physics"], bad=arrays["bad"], bad_resets=arrays["bad_resets"],
+    counts=arrays["fault_counts"],
   )  # fmt: skip
-  episode.finish_step(_NQ, _NV, _TORSO_Z_ADR, rule, _f(inputs["qpos"]), _f(inputs["qvel"]), arrays["reward"], ep, faults)
+  qpos, qvel = _f(inputs["qpos"]), _f(inputs["qvel"])
+  episode.finish_step(_NQ, _NV, _TORSO_Z_ADR, rule, qpos, qvel, arrays["reward"], ep, faults)
   return {name: array.numpy() for name, array in arrays.items()}
 
 
@@ -307,7 +309,8 @@ def test_begin_episode_noises_the_joints_alone_when_asked(warp_rng, robot_layout
   qpos, qvel = _f(qpos0), _f(np.full((nworld, _NV), np.nan, np.float32))
   layout = robot_layout(noise_root=False)
   ep = _struct(episode.Episode, step_count=_i(np.ones(nworld, np.int32)), episode_return=_f(np.ones(nworld)))
-  episode.begin_episode(layout, _f(np.zeros(_NQ)), _f(np.full(nworld, 0.5, np.float32)), _b(reset), states, qpos, qvel, ep)
+  scale = _f(np.full(nworld, 0.5, np.float32))
+  episode.begin_episode(layout, _f(np.zeros(_NQ)), scale, _b(reset), states, qpos, qvel, ep)
   qpos = qpos.numpy()
   np.testing.assert_array_equal(qpos[:, :7], 0.0)  # home's root pose, exactly
   ref_rng = warp_rng.seeded(seed, nworld)

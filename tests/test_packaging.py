@@ -40,10 +40,9 @@ def test_installed_wheel_loads_models_outside_the_repo(wheel, tmp_path):
     archive.extractall(target)  # a wheel is a zip of the installed tree
   script = (
     "import wdodge, wdodge.models as m, wdodge.robots as r, wdodge.kernels.dodgeball.respawn;"
-    "assert wdodge.__file__.startswith(%r), wdodge.__file__;"
+    f"assert wdodge.__file__.startswith({str(target)!r}), wdodge.__file__;"
     "print(m.scene(r.get('ant'), ball_radius=0.2).ngeom, m.scene(r.get('ant')).nq,"
     " m.scene(r.get('go1'), ball_radius=0.2).ngeom)"
-    % str(target)
   )
   result = subprocess.run(
     [sys.executable, "-c", script],

@@ -11,11 +11,11 @@ import sys
 
 import pytest
 import torch
+from gym_worlds import GymWorlds
 
 import wdodge
 from wdodge.sac import SACConfig
 from wdodge.sac import checkpoint as ckpt
-from gym_worlds import GymWorlds
 from wdodge.train import common, logs, rundir
 
 SAC = SACConfig(hidden_sizes=(16, 16), batch_size=32, buffer_size=2_000, utd_ratio=0.5, learning_starts=40)
@@ -157,7 +157,8 @@ def test_a_second_process_is_refused_the_run_directory_naming_the_holder(tmp_pat
                             stdout=subprocess.PIPE, text=True)  # fmt: skip
   try:
     assert holder.stdout.readline() == "locked\n"
-    with pytest.raises(rundir.RunDirError, match=re.escape(f"in use by pid {holder.pid} on host {socket.gethostname()}, ")):
+    holder_text = re.escape(f"in use by pid {holder.pid} on host {socket.gethostname()}, ")
+    with pytest.raises(rundir.RunDirError, match=holder_text):
       pendulum_run(tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == [rundir.LOCK]  # nothing written
   finally:
@@ -177,7 +178,8 @@ def test_checkpoints_rotate_and_a_truncated_latest_falls_back_to_the_previous(tm
 
   data = latest.read_bytes()
   latest.write_bytes(data[: len(data) // 2])
-  with pytest.raises(ckpt.CheckpointError, match=re.escape(f"checkpoint {latest} (") + r".* bytes\) is truncated or corrupt") as error:
+  corrupt = re.escape(f"checkpoint {latest} (") + r".* bytes\) is truncated or corrupt"
+  with pytest.raises(ckpt.CheckpointError, match=corrupt) as error:
     ckpt.load(latest)
   assert "PytorchStreamReader" not in str(error.value) and error.value.__cause__ is None
 

@@ -4,9 +4,9 @@ samples. A random policy scores about -1,200 per episode, a solved one about -15
 
 import pytest
 import torch
+from gym_worlds import GymWorlds
 
 from wdodge.sac import SAC, SACConfig, UpdateSchedule
-from gym_worlds import GymWorlds
 from wdodge.train import common
 
 PENDULUM_SOLVED = -400.0

@@ -89,7 +89,8 @@ def test_the_command_line_gets_the_refusal_without_a_traceback(low_run):
   script = [sys.executable, "-m", "wdodge.train.pretrain_low", *tiny_args(run_dir)]
   refused = subprocess.run(script, capture_output=True, text=True, timeout=300)
   assert refused.returncode == 1
-  assert refused.stderr.startswith(f"error: run directory {run_dir} is not empty (") and "Traceback" not in refused.stderr
+  assert refused.stderr.startswith(f"error: run directory {run_dir} is not empty (")
+  assert "Traceback" not in refused.stderr
 
 
 def test_resume_applies_the_changes_allowed_on_the_command_line(low_run, tmp_path):

@@ -18,7 +18,6 @@ import os
 import torch
 
 from wdodge.sac import SAC, ReplayBuffer
-from wdodge.sac.policy import FrozenPolicy
 from wdodge.sac.collect import (
   BatchedEnv,
   EpisodeStats,
@@ -28,6 +27,7 @@ from wdodge.sac.collect import (
   uniform_actions,
   valid_rows,
 )
+from wdodge.sac.policy import FrozenPolicy
 
 GOAL_SIZE = 2
 MIN_ACTION_NORM = 1e-6

@@ -101,7 +101,9 @@ def _record_episode(
     episode_balls_out[worldid] = balls_spawned_in[worldid]
 
 
-def record_episode(done: wp.array, hits: wp.array, balls_spawned: wp.array, episode_hits: wp.array, episode_balls: wp.array):
+def record_episode(
+  done: wp.array, hits: wp.array, balls_spawned: wp.array, episode_hits: wp.array, episode_balls: wp.array
+):
   """Keeps the hit and ball counts of the episodes that end, before their worlds reset."""
   wp.launch(
     _record_episode,

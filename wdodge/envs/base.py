@@ -460,7 +460,8 @@ class BatchedEnv:
       raise TypeError(f"state must be a dict from get_state(), got {type(state).__name__}")
     identity = state.get("identity")
     if identity != self._identity():
-      raise ValueError(f"state must come from an env of the same task, size and config: {_diff(identity, self._identity())}")
+      differences = _diff(identity, self._identity())
+      raise ValueError(f"state must come from an env of the same task, size and config: {differences}")
     views = {name: wp.to_torch(array) for name, array in self._state_arrays().items()}
     views["obs"] = self._obs_t[0]
     missing = sorted(set(views) - set(state))

@@ -101,8 +101,8 @@ class DodgeBallConfig(SimConfig):
     check_finite(self, "hit_reward")
     check_range("spawn_height", self.spawn_height)
     radius = self.ball_radius
-    check(self.spawn_distance > radius, "spawn_distance", f"> ball_radius ({radius}): the ball spawns clear of the torso",
-          self.spawn_distance)  # fmt: skip
+    accepted = f"> ball_radius ({radius}): the ball spawns clear of the torso"
+    check(self.spawn_distance > radius, "spawn_distance", accepted, self.spawn_distance)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -5,7 +5,7 @@ import numpy as np
 import torch
 
 from wdodge.envs import make
-from wdodge.gym import spaces_of, as_action
+from wdodge.gym import as_action, spaces_of
 from wdodge.learners import ended_metrics, require
 
 _vec_env = require("stable_baselines3.common.vec_env", "sb3")

@@ -5,7 +5,6 @@ Needs ``pip install wdodge[skrl]``."""
 
 import torch
 
-from wdodge.envs import make
 from wdodge.gym import VectorEnv, spaces_of
 from wdodge.learners import require
 
