@@ -21,8 +21,6 @@ from matplotlib.figure import Figure
 import wdodge
 from wdodge.feudal import FrozenLowLevel
 
-SO_SIZE = 27  # the ant's s_o: qpos without the torso's x, y (13), then qvel (14)
-
 
 @dataclasses.dataclass(frozen=True)
 class PathsConfig:
@@ -34,6 +32,8 @@ class PathsConfig:
   """Worlds to step (paths plotted: the first 8)."""
   seed: int = 1
   """Env seed (another than the training run's 0)."""
+  robot: str = "ant"
+  """The robot the low level was trained on (wdodge.robots)."""
 
 
 def up_z(qpos: torch.Tensor) -> torch.Tensor:
@@ -41,31 +41,36 @@ def up_z(qpos: torch.Tensor) -> torch.Tensor:
   return 1.0 - 2.0 * (qpos[:, 4] ** 2 + qpos[:, 5] ** 2)
 
 
-def record(config: PathsConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+def record(config: PathsConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
   """Torso xy (T + 1, N, 2), the goal of each step (T, N, 2), the torso's up-axis z
-  (T + 1, N) and the env step in seconds, T one step short of the episode: the last step
+  (T + 1, N), its height (T, N) and the env step in seconds, T one step short of the episode: the last step
   resets the worlds (same-step autoreset)."""
   # No termination: a flipped ant stays in the record (and in flipped_share) instead of resetting.
-  env = wdodge.make("Direction-v0", config.num_worlds, seed=config.seed, terminate_when_unhealthy=False)
-  low = FrozenLowLevel.from_checkpoint(config.checkpoint, env.device)
+  env = wdodge.make(
+    "Direction-v0", config.num_worlds, seed=config.seed, terminate_when_unhealthy=False, robot=config.robot
+  )
+  low = FrozenLowLevel.from_checkpoint(config.checkpoint, env.device, state_size=env.state_size)
+  so = env.state_size
   obs = env.reset()
-  xy, goals, up = [env.state["qpos"][:, :2].clone()], [], [up_z(env.state["qpos"])]
+  xy, goals, up, z = [env.state["qpos"][:, :2].clone()], [], [up_z(env.state["qpos"])], []
   for _ in range(env.config.max_episode_steps - 1):
-    goals.append(obs[:, SO_SIZE :].clone())
-    obs, *_ = env.step(low(obs[:, : SO_SIZE], obs[:, SO_SIZE :]))
+    goals.append(obs[:, so:].clone())
+    obs, *_ = env.step(low(obs[:, :so], obs[:, so:]))
     xy.append(env.state["qpos"][:, :2].clone())
     up.append(up_z(env.state["qpos"]))
-  dt = env.config.frame_skip * env.mjm.opt.timestep
-  return torch.stack(xy).numpy(), torch.stack(goals).numpy(), torch.stack(up).numpy(), dt
+    z.append(env.state["qpos"][:, 2].clone())
+  dt = env.frame_skip * env.mjm.opt.timestep
+  return torch.stack(xy).numpy(), torch.stack(goals).numpy(), torch.stack(up).numpy(), torch.stack(z).numpy(), dt
 
 
 def main(config: PathsConfig) -> None:
-  xy, goals, up, dt = record(config)
+  xy, goals, up, z, dt = record(config)
   velocity = np.diff(xy, axis=0) / dt
   along = (velocity * goals).sum(-1)
   across = np.abs(velocity[..., 0] * goals[..., 1] - velocity[..., 1] * goals[..., 0])
   speeds = {"along_goal_m_s": float(along.mean()), "across_goal_m_s": float(across.mean()),
-            "flipped_share": float((up < 0).mean()), "worlds": config.num_worlds}  # fmt: skip
+            "flipped_share": float((up < 0).mean()), "torso_z_mean_m": float(z.mean()),
+            "torso_z_min_m": float(z.min()), "worlds": config.num_worlds, "robot": config.robot}  # fmt: skip
   print(json.dumps(speeds))
   fig = Figure(figsize=(5, 5))
   FigureCanvasAgg(fig)

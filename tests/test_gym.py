@@ -41,6 +41,15 @@ def test_single_world_returns_last_obs_at_episode_end():
   assert not np.allclose(obs, first)
 
 
+def test_single_world_refuses_an_action_of_another_shape():
+  """A (2, 4) action holds 8 numbers but is not an action of one world: refused, not reshaped."""
+  env = SingleWorldEnv("Direction-v0")
+  env.reset(seed=0)
+  for bad in (np.zeros((2, 4), np.float32), np.zeros((1, 8), np.float32), np.zeros(7, np.float32)):
+    with pytest.raises(ValueError, match=r"action must have shape \(8,\), got \("):
+      env.step(bad)
+
+
 def test_vector_env_spaces_and_same_step_autoreset():
   envs = gymnasium.make_vec(
     "wdodge/DodgeBall-v0", num_envs=3, vectorization_mode="vector_entry_point", max_episode_steps=3

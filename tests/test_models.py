@@ -67,3 +67,26 @@ def test_go1_servos_centre_on_the_home_pose():
 def test_unknown_robot_is_refused():
   with pytest.raises(ValueError, match=r"robot must be one of \['ant', 'go1'\], got 'spot'"):
     robots.get("spot")
+
+
+def test_a_third_robot_is_one_registration(monkeypatch):
+  """A new robot needs its module's Robot and an entry in ROBOTS, nothing in any task or
+  learner: here the ant's asset under other rules (joints-only noise, servo-like action
+  scale, its own health range) runs both tasks."""
+  import torch  # noqa: PLC0415
+
+  import wdodge  # noqa: PLC0415
+
+  third = robots.Robot(
+    name="ant_servo", asset="ant.xml", root_body="torso", frame_skip=5, healthy_z_range=(0.3, 0.9),
+    reset_noise_scale=0.05, noise_root=False, action_scale=0.5,
+  )  # fmt: skip
+  monkeypatch.setitem(robots.ROBOTS, third.name, third)
+  for task in ("Direction-v0", "DodgeBall-v0"):
+    env = wdodge.make(task, num_worlds=2, robot="ant_servo")
+    obs = env.reset()
+    assert env.params["healthy_z_range"][0].tolist() == pytest.approx([0.3, 0.9])
+    np.testing.assert_array_equal(env.state["qpos"][:, 3:7].numpy(), [[1, 0, 0, 0]] * 2)  # the root is not noised
+    obs, reward, *_ = env.step(torch.ones(2, 8))
+    np.testing.assert_allclose(env.state["ctrl"].numpy(), 0.5)  # 0 + 0.5 x 1: the robot's action map
+    assert torch.isfinite(obs).all() and torch.isfinite(reward).all()

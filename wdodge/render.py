@@ -66,6 +66,8 @@ def save_video(frames: list[np.ndarray], path: pathlib.Path, fps: int = 20) -> p
 class RenderConfig:
   task: Literal["DodgeBall-v0", "Direction-v0"] = "DodgeBall-v0"
   """Task to film."""
+  robot: str = "ant"
+  """The robot (wdodge.robots); its MJCF has a camera named track."""
   policy: Literal["random", "still"] = "still"
   """random: uniform actions; still: zero torques (when no checkpoint is given)."""
   checkpoint: pathlib.Path | None = None
@@ -113,7 +115,7 @@ def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
 def main():
   config = tyro.cli(RenderConfig)
   task_config = {"partial": config.partial} if config.task == "DodgeBall-v0" else {}
-  env = make(config.task, num_worlds=1, device=config.device, seed=config.seed, **task_config)
+  env = make(config.task, num_worlds=1, device=config.device, seed=config.seed, robot=config.robot, **task_config)
   qpos = record_qpos(env, make_policy(config, env), config.steps)
   path = save_video(render(env.mjm, qpos), config.out)
   print(f"wrote {path} ({len(qpos)} frames)")

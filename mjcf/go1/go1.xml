@@ -90,6 +90,8 @@
     <geom name="floor" size="40 40 0.05" type="plane" material="groundplane" contype="1" conaffinity="1"/>
     <body name="trunk" pos="0 0 0.445" childclass="go1">
       <camera name="tracking" mode="trackcom" pos="0 -1 0.8" xyaxes="1 0 0 0 1 1"/>
+      <!-- wdodge's video camera (every robot has one named track): far enough to see a ball 5 m out. -->
+      <camera name="track" mode="trackcom" pos="0 -5 4.5" xyaxes="1 0 0 0 0.67 0.74"/>
       <site name="head" pos="0.3 0 0" rgba="1 0 0 1" size="0.02" group="5"/>
       <inertial pos="0.0223 0.002 -0.0005" quat="-0.00342088 0.705204 0.000106698 0.708996" mass="5.204"
         diaginertia="0.0716565 0.0630105 0.0168101"/>
