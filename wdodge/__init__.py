@@ -8,6 +8,7 @@ from wdodge.envs import DirectionEnv as DirectionEnv
 from wdodge.envs import DodgeBallConfig as DodgeBallConfig
 from wdodge.envs import DodgeBallEnv as DodgeBallEnv
 from wdodge.envs import make as make
+from wdodge.envs.physics import PhysicsConfig as PhysicsConfig
 from wdodge.robots import ROBOTS as ROBOTS
 
 _EPISODE_STEPS = {"DodgeBall-v0": DodgeBallConfig.max_episode_steps, "Direction-v0": DirectionConfig.max_episode_steps}

@@ -20,6 +20,7 @@ import warp as wp
 from wdodge import models, robots
 from wdodge.checks import check, is_int
 from wdodge.envs import params as rules
+from wdodge.envs import physics
 from wdodge.envs.config import SimConfig
 from wdodge.kernels import action as action_kernels
 from wdodge.kernels import episode, rng
@@ -127,6 +128,7 @@ class BatchedEnv:
       (FAULTS order: NaN physics, contact/constraint overflow, non-finite action).
     counters: the views that count over all worlds (``bad_resets`` (1,), ``fault_counts``
       (3,)); ``info`` holds per-world values only, shaped (N, ...).
+    physics: the solver and collision options the simulator runs (wdodge.envs.physics.describe).
   """
 
   task_id: str
@@ -163,7 +165,10 @@ class BatchedEnv:
     self._needs_reset = True
     with warp_log(verbose), wp.ScopedDevice(self._wp_device):
       self.mjm = mjm
+      physics.apply_to_model(mjm, config.physics, self.robot.geoms(mjm))
       self.model = mjw.put_model(mjm)
+      physics.apply_to_warp(self.model, config.physics)
+      self.physics = physics.describe(self.model, mjm)
       pairs = self.model.nxn_geom_pair_filtered.numpy()
       self.nconmax = config.nconmax or models.contact_bound(mjm, pairs)
       self.njmax = config.njmax or models.constraint_bound(mjm, pairs)

@@ -9,6 +9,7 @@ import dataclasses
 from typing import Literal
 
 from wdodge.checks import check, check_bools, check_counts, check_finite, check_range, is_int
+from wdodge.envs.physics import PhysicsConfig
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,6 +43,9 @@ class SimConfig:
   njmax: int | None = None
   """Constraint rows allocated per world; None: the most the model's contacts, joint limits
   and equalities can need (wdodge.models.constraint_bound)."""
+  physics: PhysicsConfig = PhysicsConfig()
+  """Solver and collision options (wdodge.envs.physics): a preset ("paper", the asset's own,
+  or "fast") and the options that override it; a preset's name is taken for PhysicsConfig(name)."""
   check_actions: bool = True
   """Refuse actions with NaN/inf with an error (one device-to-host sync a step on CUDA).
   Off, such a world's non-finite entries become 0 and the world is reset as bad
@@ -66,6 +70,10 @@ class SimConfig:
       check_range("healthy_z_range", self.healthy_z_range)
     check_finite(self, "healthy_min_up")
     check(-1.0 <= self.healthy_min_up <= 1.0, "healthy_min_up", "in [-1, 1]", self.healthy_min_up)
+    if isinstance(self.physics, str):
+      object.__setattr__(self, "physics", PhysicsConfig(self.physics))
+    physics = self.physics
+    check(isinstance(physics, PhysicsConfig), "physics", "a PhysicsConfig or a preset's name", physics)
     cone = self.cone
     check(cone in ("pyramidal", "elliptic", None), "cone", "'pyramidal', 'elliptic' or None (the asset's)", cone)
 
