@@ -1,7 +1,11 @@
-"""SAC gradient steps per second: eager, torch.compile, CUDA graph, and both.
+"""SAC gradient steps per second: eager, torch.compile, CUDA graph, the fused critic and
+the matmul precision, alone and combined.
 
     python bench/bench_update.py --device cpu --batch-sizes 256
     python bench/bench_update.py --device cuda --batch-sizes 256 2048 8192 32768 --out bench/results-update.jsonl
+    python bench/bench_update.py --device cuda --batch-sizes 8192 32768 --modes graph graph+fused+tf32 graph+bf16
+
+A mode is "+"-joined options (MODES): eager, compile, graph, fused, tf32, bf16.
 
 One step is UpdateStep()'s: a replay sample of batch_size transitions plus the critic,
 actor and temperature steps and the target update, on the low level's sizes (obs 29,
@@ -20,8 +24,17 @@ import tyro
 
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateStep
 
-MODES = {"eager": {}, "compile": {"compile": True}, "graph": {"cuda_graph": True},
-         "compile+graph": {"compile": True, "cuda_graph": True}}  # fmt: skip
+MODES = {"eager": {}, "compile": {"compile": True}, "graph": {"cuda_graph": True}, "fused": {"fused_critic": True},
+         "tf32": {"precision": "tf32"}, "bf16": {"precision": "bf16"}}  # fmt: skip
+
+
+def mode_fields(mode: str) -> dict:
+  """SACConfig fields of a "+"-joined mode such as "graph+fused+tf32"."""
+  parts = mode.split("+")
+  unknown = sorted(set(parts) - set(MODES))
+  if unknown or ("tf32" in parts and "bf16" in parts):
+    raise ValueError(f"modes must be '+'-joined options among {sorted(MODES)} (tf32 or bf16, not both), got {mode!r}")
+  return {key: value for part in parts for key, value in MODES[part].items()}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,7 +44,7 @@ class BenchConfig:
   batch_sizes: tuple[int, ...] = (256, 8192)
   """Batch sizes to measure."""
   modes: tuple[str, ...] = ("eager", "graph")
-  """Any of eager, compile, graph, compile+graph (the graph modes need CUDA)."""
+  """"+"-joined options among eager, compile, graph, fused, tf32, bf16 (graph and tf32 need CUDA)."""
   hidden_sizes: tuple[int, ...] = (256, 256)
   """Network widths."""
   seconds: float = 2.0
@@ -65,7 +78,7 @@ def updates_per_second(step: UpdateStep, device: torch.device, seconds: float) -
 
 def measure(mode: str, batch_size: int, config: BenchConfig) -> dict:
   device = torch.device(config.device)
-  sac = SACConfig(hidden_sizes=config.hidden_sizes, batch_size=batch_size, **MODES[mode])
+  sac = SACConfig(hidden_sizes=config.hidden_sizes, batch_size=batch_size, **mode_fields(mode))
   agent = SAC(29, 8, sac, device)
   replay = ReplayBuffer(max(batch_size, 100_000), 29, 8, device)
   n = replay.capacity
@@ -73,19 +86,19 @@ def measure(mode: str, batch_size: int, config: BenchConfig) -> dict:
              torch.randn(n, device=device), torch.randn(n, 29, device=device), torch.ones(n, device=device))  # fmt: skip
   start = time.perf_counter()
   rate = updates_per_second(UpdateStep(agent, replay), device, config.seconds)
-  return {"mode": mode, "batch_size": batch_size, "updates_per_s": rate, "hidden_sizes": list(config.hidden_sizes),
+  return {"mode": mode, "batch_size": batch_size, "updates_per_s": rate, "samples_per_s": rate * batch_size,
+          "hidden_sizes": list(config.hidden_sizes),
           "wall_s": time.perf_counter() - start, "device": torch.cuda.get_device_name(device)
           if device.type == "cuda" else "cpu", "torch": torch.__version__}  # fmt: skip
 
 
 def main(config: BenchConfig) -> None:
-  unknown = set(config.modes) - set(MODES)
-  if unknown:
-    raise ValueError(f"modes must be among {sorted(MODES)}, got {sorted(unknown)}")
+  for mode in config.modes:
+    mode_fields(mode)
   for batch_size in config.batch_sizes:
     for mode in config.modes:
       row = measure(mode, batch_size, config)
-      print(f"batch {batch_size:>6}  {mode:>13}: {row['updates_per_s']:8.1f} updates/s", flush=True)
+      print(f"batch {batch_size:>6}  {mode:>24}: {row['updates_per_s']:8.1f} updates/s", flush=True)
       if config.out is not None:
         with open(config.out, "a") as f:
           f.write(json.dumps(row) + "\n")

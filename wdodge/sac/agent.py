@@ -6,16 +6,18 @@ Bellman residual, one actor step, one temperature step and a Polyak update of th
 critics.
 """
 
+import contextlib
 import copy
 import dataclasses
 import math
+from typing import Literal
 
 import torch
 from torch import nn
 
 from wdodge.checks import check, check_counts
 from wdodge.sac import losses
-from wdodge.sac.networks import Actor, TwinQ
+from wdodge.sac.networks import Actor, FusedTwinQ, TwinQ
 from wdodge.sac.normalizer import RunningNormalizer
 from wdodge.sac.replay import Batch
 
@@ -59,6 +61,13 @@ class SACConfig:
   cuda_graph: bool = False
   """Replay the update step (replay sample included) as a captured CUDA graph; CUDA only.
   bench/RESULTS.md measures it against eager and torch.compile."""
+  precision: Literal["float32", "tf32", "bf16"] = "float32"
+  """Arithmetic of the networks in the update: "float32" (full precision), "tf32" (float32
+  matmuls on TF32 tensor cores, CUDA only) or "bf16" (torch.autocast to bfloat16; losses,
+  log-probs and optimiser states stay float32). Acting is float32 always."""
+  fused_critic: bool = False
+  """Run the twin critics as one network of stacked weights (networks.FusedTwinQ): the same
+  Q values and updates, half the launches. Checkpoints keep the two-critic layout either way."""
 
   def __post_init__(self):
     sizes = self.hidden_sizes
@@ -73,6 +82,8 @@ class SACConfig:
     check(self.learning_starts >= 0, "learning_starts", "an int >= 0", self.learning_starts)
     entropy = self.target_entropy
     check(entropy is None or math.isfinite(entropy), "target_entropy", "a finite float or None", entropy)
+    check(self.precision in ("float32", "tf32", "bf16"), "precision", "'float32', 'tf32' or 'bf16'", self.precision)
+    check(isinstance(self.fused_critic, bool), "fused_critic", "True or False", self.fused_critic)
 
 
 def _apply_gradients(optimizer: torch.optim.Optimizer, loss: torch.Tensor, params: list[nn.Parameter]) -> None:
@@ -99,11 +110,13 @@ class SAC:
     self.action_size = action_size
     self.config = config
     self.device = torch.device(device)
-    if config.cuda_graph and self.device.type != "cuda":
-      raise ValueError(f"sac.cuda_graph needs a CUDA device (cuda, cuda:N), got device {str(self.device)!r}")
+    for flag, on in (("cuda_graph", config.cuda_graph), ("precision='tf32'", config.precision == "tf32")):
+      if on and self.device.type != "cuda":
+        raise ValueError(f"sac.{flag} needs a CUDA device (cuda, cuda:N), got device {str(self.device)!r}")
     self.target_entropy = -float(action_size) if config.target_entropy is None else config.target_entropy
     self.actor = Actor(obs_size, action_size, config.hidden_sizes).to(self.device)
-    self.critic = TwinQ(obs_size, action_size, config.hidden_sizes).to(self.device)
+    critic_type = FusedTwinQ if config.fused_critic else TwinQ
+    self.critic = critic_type(obs_size, action_size, config.hidden_sizes).to(self.device)
     self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
     self.log_alpha = nn.Parameter(torch.tensor(math.log(config.init_alpha), device=self.device))
     self.obs_norm = RunningNormalizer(obs_size).to(self.device) if config.normalize_obs else None
@@ -137,26 +150,52 @@ class SAC:
     x = self.normalize(obs)
     return self.actor.mode(x) if deterministic else self.actor.sample(x)[0]
 
+  def _autocast(self):
+    """bfloat16 autocast of the network passes where precision is "bf16"."""
+    if self.config.precision != "bf16":
+      return contextlib.nullcontext()
+    return torch.autocast(self.device.type, dtype=torch.bfloat16)
+
+  @contextlib.contextmanager
+  def _matmul_precision(self):
+    """TF32 float32 matmuls, forward and backward, for the update alone where precision is
+    "tf32"; torch's process-wide setting is restored after."""
+    if self.config.precision != "tf32":
+      yield
+      return
+    matmul = torch.backends.cuda.matmul
+    saved, matmul.fp32_precision = matmul.fp32_precision, "tf32"
+    try:
+      yield
+    finally:
+      matmul.fp32_precision = saved
+
   def _critic_loss_eager(
     self, obs: torch.Tensor, next_obs: torch.Tensor, batch: Batch, alpha: torch.Tensor
   ) -> tuple[torch.Tensor, torch.Tensor]:
-    with torch.no_grad():
+    with torch.no_grad(), self._autocast():
       next_action, next_log_prob = self.actor.sample(next_obs)
       next_q1, next_q2 = self.critic_target(next_obs, next_action)
       target = losses.soft_q_target(
         batch.reward, batch.bootstrap, next_q1, next_q2, next_log_prob, alpha, self.config.discount
       )
-    q1, q2 = self.critic(obs, batch.action)
+    with self._autocast():
+      q1, q2 = self.critic(obs, batch.action)
     return losses.critic_loss(q1, q2, target), q1.detach().mean()
 
   def _actor_loss_eager(self, obs: torch.Tensor, alpha: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    action, log_prob = self.actor.sample(obs)
-    q1, q2 = self.critic(obs, action)
+    with self._autocast():
+      action, log_prob = self.actor.sample(obs)
+      q1, q2 = self.critic(obs, action)
     return losses.actor_loss(log_prob, q1, q2, alpha), log_prob
 
   def update(self, batch: Batch) -> dict[str, torch.Tensor]:
     """One gradient step of every part on a batch of raw transitions; returns detached
     scalar metrics (no host sync)."""
+    with self._matmul_precision():
+      return self._update(batch)
+
+  def _update(self, batch: Batch) -> dict[str, torch.Tensor]:
     alpha = self.alpha
     obs, next_obs = self.normalize(batch.obs), self.normalize(batch.next_obs)
     critic_loss, q_mean = self._critic_loss(obs, next_obs, batch, alpha)
@@ -191,7 +230,7 @@ class SAC:
       "critic_target": self.critic_target.state_dict(),
       "log_alpha": self.log_alpha.detach().clone(),
       "actor_opt": self.actor_opt.state_dict(),
-      "critic_opt": self.critic_opt.state_dict(),
+      "critic_opt": self._critic_opt_state(),
       "alpha_opt": self.alpha_opt.state_dict(),
     }
 
@@ -219,9 +258,62 @@ class SAC:
     if self.obs_norm is not None:
       self.obs_norm.load_state_dict(state["obs_norm"])
     self.actor_opt.load_state_dict(state["actor_opt"])
-    self.critic_opt.load_state_dict(state["critic_opt"])
+    self.critic_opt.load_state_dict(self._critic_opt_from(state["critic_opt"]))
     self.alpha_opt.load_state_dict(state["alpha_opt"])
     self.generation += 1
+
+
+  def _critic_opt_state(self) -> dict:
+    """The critic optimiser's state in the two-critic layout of TwinQ.parameters(), whichever critic runs."""
+    state = self.critic_opt.state_dict()
+    if not self.config.fused_critic:
+      return state
+    return _restack_adam(state, _fused_names(self.critic.num_layers), _twin_names(self.critic.num_layers),
+                         lambda per_param, layer: FusedTwinQ.split(per_param[f"w{layer}"], per_param[f"b{layer}"], layer),
+                         self.critic.num_layers)  # fmt: skip
+
+  def _critic_opt_from(self, state: dict) -> dict:
+    """A two-critic optimiser state (checkpoints) in the layout of this agent's critic."""
+    if not self.config.fused_critic:
+      return state
+    layers = self.critic.num_layers
+
+    def stack(per_param, layer):
+      w, b = FusedTwinQ.stack(per_param, layer)
+      return {f"w{layer}": w, f"b{layer}": b}
+
+    return _restack_adam(state, _twin_names(layers), _fused_names(layers), stack, layers)
+
+
+def _twin_names(num_layers: int) -> list[str]:
+  """TwinQ's parameter names in parameters() order: Q_1's layers, then Q_2's."""
+  return [f"q{k}.{2 * layer}.{kind}" for k in (1, 2) for layer in range(num_layers) for kind in ("weight", "bias")]
+
+
+def _fused_names(num_layers: int) -> list[str]:
+  return [f"{kind}{layer}" for layer in range(num_layers) for kind in ("w", "b")]
+
+
+def _restack_adam(state: dict, names: list[str], new_names: list[str], convert, num_layers: int) -> dict:
+  """An Adam state_dict over parameters ``names`` re-laid over ``new_names``: each tensor
+  of a parameter's shape goes through ``convert(per_param, layer)``; the step count (the
+  same for every parameter) is copied. A state with no steps yet stays empty."""
+  (group,) = state["param_groups"]
+  if len(group["params"]) != len(names):
+    raise ValueError(f"critic_opt state must cover the {len(names)} critic parameters of a "
+                     f"{num_layers}-layer TwinQ, got {len(group['params'])}")  # fmt: skip
+  per_param = {names[i]: state["state"][index] for i, index in enumerate(group["params"]) if index in state["state"]}
+  new_state = {}
+  if per_param:
+    sample = next(iter(per_param.values()))
+    tensor_keys = [key for key, value in sample.items() if key != "step"]
+    entries = {name: {"step": per_param[names[0]]["step"].clone()} for name in new_names}
+    for key in tensor_keys:
+      for layer in range(num_layers):
+        for name, value in convert({n: p[key] for n, p in per_param.items()}, layer).items():
+          entries[name][key] = value
+    new_state = {i: entries[name] for i, name in enumerate(new_names)}
+  return {"state": new_state, "param_groups": [dict(group, params=list(range(len(new_names))))]}
 
 
 class UpdateSchedule:

@@ -51,7 +51,7 @@ class Actor(nn.Module):
 
   def distribution(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Mean and log std of the pre-squash Gaussian, each (B, action_size)."""
-    mean, raw_log_std = self.trunk(obs).chunk(2, dim=-1)
+    mean, raw_log_std = self.trunk(obs).float().chunk(2, dim=-1)  # float32 out, also under autocast
     # Smoothly bound log std (CleanRL): keeps gradients alive at the limits.
     log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (torch.tanh(raw_log_std) + 1.0)
     return mean, log_std
@@ -80,4 +80,76 @@ class TwinQ(nn.Module):
   def forward(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Q_1 and Q_2, each (B,)."""
     x = torch.cat([obs, action], dim=-1)
-    return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)
+    return self.q1(x).squeeze(-1).float(), self.q2(x).squeeze(-1).float()
+
+
+class FusedTwinQ(nn.Module):
+  """TwinQ as one network of stacked weights: each layer is one batched matmul over both
+  critics (torch.baddbmm), half the kernel launches of two networks. The same functions:
+  weights w{l} (2, fan_in, fan_out) and biases b{l} (2, 1, fan_out) hold Q_1's and Q_2's
+  layer l, initialised by TwinQ's draws. Its state_dict is TwinQ's (q1.0.weight, ...), so
+  checkpoints of either load into the other."""
+
+  def __init__(self, obs_size: int, action_size: int, hidden_sizes: Sequence[int]):
+    super().__init__()
+    twin = TwinQ(obs_size, action_size, hidden_sizes)
+    self.num_layers = len(hidden_sizes) + 1
+    for layer in range(self.num_layers):
+      w, b = self.stack(twin.state_dict(), layer)
+      self.register_parameter(f"w{layer}", nn.Parameter(w))
+      self.register_parameter(f"b{layer}", nn.Parameter(b))
+
+  @staticmethod
+  def stack(twin_state: dict, layer: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Layer ``layer``'s (weight, bias) stacked from a TwinQ state dict."""
+    key = 2 * layer  # nn.Sequential index of the Linear: ReLUs sit between
+    w = torch.stack([twin_state[f"q{k}.{key}.weight"].detach().t() for k in (1, 2)])
+    b = torch.stack([twin_state[f"q{k}.{key}.bias"].detach() for k in (1, 2)])[:, None, :]
+    return w.contiguous(), b
+
+  @staticmethod
+  def split(w: torch.Tensor, b: torch.Tensor, layer: int) -> dict[str, torch.Tensor]:
+    """The TwinQ entries of a stacked layer (the inverse of stack)."""
+    out = {}
+    for k in (0, 1):
+      out[f"q{k + 1}.{2 * layer}.weight"] = w[k].t().contiguous()
+      out[f"q{k + 1}.{2 * layer}.bias"] = b[k, 0].clone()
+    return out
+
+  def forward(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Q_1 and Q_2, each (B,)."""
+    x = torch.cat([obs, action], dim=-1)
+    h = x.expand(2, *x.shape)  # both critics read the same input: a view, no copy
+    for layer in range(self.num_layers):
+      if layer:
+        h = torch.relu(h)
+      h = torch.baddbmm(getattr(self, f"b{layer}"), h, getattr(self, f"w{layer}"))
+    q = h.squeeze(-1).float()
+    return q[0], q[1]
+
+  def _save_to_state_dict(self, destination, prefix, keep_vars):
+    entries = {}
+    for layer in range(self.num_layers):
+      w, b = getattr(self, f"w{layer}"), getattr(self, f"b{layer}")
+      entries.update(self.split(w if keep_vars else w.detach(), b if keep_vars else b.detach(), layer))
+    for name in sorted(entries, key=lambda n: n.startswith("q2")):  # TwinQ's order: Q_1's layers, then Q_2's
+      destination[prefix + name] = entries[name]
+
+  def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs):
+    twin = {key.removeprefix(prefix): value for key, value in state_dict.items() if key.startswith(prefix)}
+    expected = {name for layer in range(self.num_layers) for name in self.split(
+      getattr(self, f"w{layer}"), getattr(self, f"b{layer}"), layer)}  # fmt: skip
+    missing_keys += [prefix + k for k in sorted(expected - set(twin))]
+    unexpected_keys += [prefix + k for k in sorted(set(twin) - expected)]
+    if expected - set(twin):
+      return
+    with torch.no_grad():
+      for layer in range(self.num_layers):
+        w, b = self.stack(twin, layer)
+        for name, value in ((f"w{layer}", w), (f"b{layer}", b)):
+          param = getattr(self, name)
+          if value.shape != param.shape:
+            error_msgs.append(f"size mismatch for {prefix}{name}: {tuple(value.shape)} in the checkpoint, "
+                              f"{tuple(param.shape)} here")  # fmt: skip
+            continue
+          param.copy_(value)
