@@ -5,6 +5,7 @@
 #   MINUTES=7 bash bench/gpu_session.sh dodge  # feudal (full, partial) and end-to-end side by side
 #   RUNS=high_k5 LOW=runs/low/policy.pt ...   # some of the dodge runs; another low level
 #   bash bench/gpu_session.sh compile          # the update benchmark with torch.compile (cold: minutes)
+#   bash bench/gpu_session.sh speed            # physics options, learner arithmetic, memory (bench_speed.py, ~7 min)
 #   MINUTES=6 bash bench/gpu_session.sh go1_low   # the Go1: env benchmark, low-level pretraining
 #   MINUTES=4 bash bench/gpu_session.sh go1_high  # the Go1: the feudal agent over runs/go1_low
 # EXTRA="--device cpu ..." adds flags to every training run.
@@ -83,7 +84,12 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     python bench/bench_update.py --device cuda --batch-sizes 8192 --modes eager compile graph compile+graph \
       --out "$OUT/update.jsonl"
     ;;
-  *) echo "stage must be check, low, dodge, compile, go1_low or go1_high, got $STAGE" >&2; exit 2 ;;
+  speed)
+    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
+    # shellcheck disable=SC2086  # SPEED_FLAGS: more flags, word-split (a CPU dry run: "--device cpu --quick")
+    python bench/bench_speed.py --device cuda:0 --out "$OUT/speed" ${SPEED_FLAGS:-}
+    ;;
+  *) echo "stage must be check, low, dodge, compile, speed, go1_low or go1_high, got $STAGE" >&2; exit 2 ;;
 esac 2>&1 | grep -v "^Module " | tee "$OUT/stage_$STAGE.log"
 tail -n 3 "$OUT"/*.log
 # A device call brings back at most 8 files: the logs and results travel as one archive.

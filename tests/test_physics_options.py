@@ -85,8 +85,12 @@ def test_bad_options_are_refused(fields, message):
 
 
 def test_bad_physics_and_unknown_geoms_are_refused():
-  with pytest.raises(ValueError, match="physics must be a PhysicsConfig or a preset's name"):
+  with pytest.raises(ValueError, match="physics must be a PhysicsConfig, a preset's name or a dict of its fields"):
     wdodge.DodgeBallConfig(physics=3)
+  with pytest.raises(ValueError, match=r"physics must be a dict of PhysicsConfig fields \['broadphase'"):
+    wdodge.DodgeBallConfig(physics={"iterations": 4, "turbo": True})
+  as_dict = dataclasses.asdict(wdodge.DodgeBallConfig(physics=PhysicsConfig("fast", floor_geoms=["torso_geom"])))
+  assert wdodge.DodgeBallConfig(**as_dict).physics == PhysicsConfig("fast", floor_geoms=("torso_geom",))
   with pytest.raises(ValueError, match="physics.preset must be one of"):
     wdodge.DodgeBallConfig(physics="turbo")
   with pytest.raises(ValueError, match=r"physics.floor_geoms must be names of the robot's geoms .*'ball_geom'"):

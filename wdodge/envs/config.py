@@ -45,7 +45,8 @@ class SimConfig:
   and equalities can need (wdodge.models.constraint_bound)."""
   physics: PhysicsConfig = PhysicsConfig()
   """Solver and collision options (wdodge.envs.physics): a preset ("paper", the asset's own,
-  or "fast") and the options that override it; a preset's name is taken for PhysicsConfig(name)."""
+  or "fast") and the options that override it; a preset's name or a dict of the fields is
+  taken for the PhysicsConfig they make."""
   check_actions: bool = True
   """Refuse actions with NaN/inf with an error (one device-to-host sync a step on CUDA).
   Off, such a world's non-finite entries become 0 and the world is reset as bad
@@ -70,10 +71,14 @@ class SimConfig:
       check_range("healthy_z_range", self.healthy_z_range)
     check_finite(self, "healthy_min_up")
     check(-1.0 <= self.healthy_min_up <= 1.0, "healthy_min_up", "in [-1, 1]", self.healthy_min_up)
-    if isinstance(self.physics, str):
-      object.__setattr__(self, "physics", PhysicsConfig(self.physics))
     physics = self.physics
-    check(isinstance(physics, PhysicsConfig), "physics", "a PhysicsConfig or a preset's name", physics)
+    if isinstance(physics, (str, dict)):  # a preset's name, or the fields (dataclasses.asdict, config.json)
+      known = {f.name for f in dataclasses.fields(PhysicsConfig)}
+      check(isinstance(physics, str) or set(physics) <= known, "physics", f"a dict of PhysicsConfig fields {sorted(known)}",
+            physics)  # fmt: skip
+      object.__setattr__(self, "physics", PhysicsConfig(physics) if isinstance(physics, str) else PhysicsConfig(**physics))
+    physics = self.physics
+    check(isinstance(physics, PhysicsConfig), "physics", "a PhysicsConfig, a preset's name or a dict of its fields", physics)
     cone = self.cone
     check(cone in ("pyramidal", "elliptic", None), "cone", "'pyramidal', 'elliptic' or None (the asset's)", cone)
 

@@ -159,16 +159,16 @@ class SAC:
   @contextlib.contextmanager
   def _matmul_precision(self):
     """TF32 float32 matmuls, forward and backward, for the update alone where precision is
-    "tf32"; torch's process-wide setting is restored after."""
+    "tf32" (torch.set_float32_matmul_precision("high")); torch's setting is restored after."""
     if self.config.precision != "tf32":
       yield
       return
-    matmul = torch.backends.cuda.matmul
-    saved, matmul.fp32_precision = matmul.fp32_precision, "tf32"
+    saved = torch.get_float32_matmul_precision()
+    torch.set_float32_matmul_precision("high")
     try:
       yield
     finally:
-      matmul.fp32_precision = saved
+      torch.set_float32_matmul_precision(saved)
 
   def _critic_loss_eager(
     self, obs: torch.Tensor, next_obs: torch.Tensor, batch: Batch, alpha: torch.Tensor
