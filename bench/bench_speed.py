@@ -85,9 +85,11 @@ class SpeedConfig:
   """bench_update.py modes; None: UPDATE_MODES on CUDA, CPU_UPDATE_MODES on the CPU."""
   card_gib: float = 80.0
   """Card memory (GiB) the scale table fits into."""
-  budget_minutes: float = 6.5
+  budget_minutes: float = 6.0
   """Start no physics option past this wall time of the whole run (the rest are listed as
-  skipped): an option takes about 30 s at 8,192 + 32,768 worlds on an H100."""
+  skipped; an option takes about 30 s at 8,192 + 32,768 worlds on an H100), and run the
+  torch.compile update modes (a cold inductor compile each) after the physics only within
+  a minute more."""
   episode_steps: int | None = None
   """Shorter dodge-ball and direction episodes (a dry run); None: the tasks' own."""
   quick: bool = False
@@ -118,7 +120,8 @@ def _loops(env) -> dict:
     for _ in range(env.frame_skip):
       mjw.step(env.model, env.data)
 
-  action = torch.rand(env.num_worlds, env.action_size, generator=torch.Generator().manual_seed(0)).to(env.device) * 2 - 1
+  generator = torch.Generator().manual_seed(0)
+  action = (torch.rand(env.num_worlds, env.action_size, generator=generator) * 2 - 1).to(env.device)
   env.reset()
   for _ in range(20):  # walking, contacts made
     env.step(action)
@@ -138,7 +141,8 @@ def speed(option_env, default_env, config: SpeedConfig) -> dict:
   return {
     "num_worlds": n, "physics_steps_per_s": med["option", "bare"] * skip, "env_steps_per_s": med["option", "env"],
     "default_physics_steps_per_s": med["default", "bare"] * skip, "default_env_steps_per_s": med["default", "env"],
-    "physics_speedup": med["option", "bare"] / med["default", "bare"], "env_speedup": med["option", "env"] / med["default", "env"],
+    "physics_speedup": med["option", "bare"] / med["default", "bare"],
+    "env_speedup": med["option", "env"] / med["default", "env"],
   }  # fmt: skip
 
 
@@ -172,9 +176,10 @@ def dodge_statistics(env, low: FrozenLowLevel, config: SpeedConfig) -> dict:
   """Hits of a motionless ant and of a steady walk, NaN resets under random actions."""
   n, still = env.num_worlds, torch.zeros(env.num_worlds, env.action_size, device=env.device)
   goal = random_goals(n, env.device, None, config.seed)
+  walk = lambda obs, step: low(obs[:, :SO_SIZE], goal(step))  # noqa: E731
   stats = {
     "hits_still": mean_interval(hits_per_world(env, lambda obs, step: still, config.seed)),
-    "hits_steady_walk": mean_interval(hits_per_world(env, lambda obs, step: low(obs[:, :SO_SIZE], goal(step)), config.seed)),
+    "hits_steady_walk": mean_interval(hits_per_world(env, walk, config.seed)),
   }
   generator = torch.Generator(device=env.device).manual_seed(config.seed)
   env.reset(seed=config.seed)
@@ -241,13 +246,14 @@ def physics_stage(config: SpeedConfig, log, rows: list[dict], skipped: list[str]
     save()
 
 
-def measure_option(name: str, config: SpeedConfig, defaults: dict, low: FrozenLowLevel, default_row: dict | None) -> dict:
+def measure_option(name: str, config: SpeedConfig, defaults: dict, low: FrozenLowLevel, default_row: dict | None):
   """One option's row: speed beside the default at each world count, then its task statistics."""
   t0, fields = time.perf_counter(), OPTIONS[name]
   envs = {n: defaults[n] if name == "paper" else _make("DodgeBall-v0", n, config, fields) for n in config.num_worlds}
   first = envs[config.num_worlds[0]]
   row = {"option": name, "fields": {k: _plain(v) for k, v in fields.items()}, "physics": first.physics,
-         "nconmax": first.nconmax, "njmax": first.njmax, "speed": [speed(envs[n], defaults[n], config) for n in envs]}  # fmt: skip
+         "nconmax": first.nconmax, "njmax": first.njmax}  # fmt: skip
+  row["speed"] = [speed(envs[n], defaults[n], config) for n in envs]
   row.update(dodge_statistics(first, low, config))
   direction = _make("Direction-v0", config.num_worlds[0], config, fields, terminate_when_unhealthy=False)
   row["walk_along_goal_m_s"] = walking_speed(direction, low, config.seed)
@@ -268,10 +274,16 @@ def _physics_line(row: dict) -> str:
           f"({row['wall_s']:.0f} s)")  # fmt: skip
 
 
-def update_stage(config: SpeedConfig, log) -> list[dict]:
+def update_modes(config: SpeedConfig) -> tuple[list[str], list[str]]:
+  """The update modes without torch.compile, and those with it (run last: cold compiles)."""
+  modes = config.update_modes or (UPDATE_MODES if config.device.startswith("cuda") else CPU_UPDATE_MODES)
+  compiled = [mode for mode in modes if "compile" in mode.split("+")]
+  return [mode for mode in modes if mode not in compiled], compiled
+
+
+def update_stage(config: SpeedConfig, log, modes: list[str]) -> list[dict]:
   from bench_update import BenchConfig
 
-  modes = config.update_modes or (UPDATE_MODES if config.device.startswith("cuda") else CPU_UPDATE_MODES)
   device = "cuda" if config.device.startswith("cuda") else "cpu"
   bench = BenchConfig(device=config.device if device == "cuda" else "cpu", seconds=1.5 if not config.quick else 0.3)
   rows = []
@@ -302,7 +314,8 @@ def _warp_bytes(obj, seen: set) -> int:
     return sum(_warp_bytes(v, seen) for v in obj.values())
   if isinstance(obj, (list, tuple)):
     return sum(_warp_bytes(v, seen) for v in obj)
-  if dataclasses.is_dataclass(obj) or hasattr(obj, "__dict__") and type(obj).__module__.startswith(("mujoco_warp", "wdodge")):
+  ours = hasattr(obj, "__dict__") and type(obj).__module__.startswith(("mujoco_warp", "wdodge"))
+  if dataclasses.is_dataclass(obj) or ours:
     return sum(_warp_bytes(v, seen) for v in vars(obj).values())
   return 0
 
@@ -329,8 +342,14 @@ def memory_stage(config: SpeedConfig, log) -> dict:
     table["replay_bytes_per_transition"][name] = total / 1001
   table["fits"] = _fits(table, config.card_gib)
   if config.device.startswith("cuda"):
-    table["measured"] = _measured_gpu(config, table)
-  log(json.dumps({k: v for k, v in table.items() if k != "fits"}))
+    table["measured"] = rows = _measured_gpu(config, table)
+    if len(rows) >= 2:  # the slope of the card's own growth, scratch of the captured graphs included
+      (a, b) = rows[0], rows[-1]
+      per_world = (b["measured_bytes"] - a["measured_bytes"]) / (b["num_worlds"] - a["num_worlds"])
+      fixed = a["measured_bytes"] - a["num_worlds"] * per_world
+      measured = {**table, "DodgeBall-v0": {"bytes_per_world": per_world, "fixed_bytes": fixed}}
+      table["fits_measured"] = _fits(measured, config.card_gib)
+  log(json.dumps({k: v for k, v in table.items() if not k.startswith("fits")}))
   return table
 
 
@@ -342,9 +361,11 @@ def _fits(table: dict, card_gib: float) -> dict:
   high-level transitions), and the largest buffer beside 4,096 to 131,072 worlds."""
   free = (card_gib - RESERVE_GIB) * 2**30
   env, per_transition = table["DodgeBall-v0"], table["replay_bytes_per_transition"]["high level (obs 33, goal 2)"]
-  worlds = lambda buffer: int((free - env["fixed_bytes"] - buffer * per_transition) // env["bytes_per_world"])  # noqa: E731
-  buffers = {n: int((free - env["fixed_bytes"] - n * env["bytes_per_world"]) // per_transition) for n in (4096, 8192, 32768, 131072)}
-  return {"max_worlds_no_buffer": worlds(0), "max_worlds_with_gpu_buffer": worlds(4_194_304), "max_buffer_at_worlds": buffers}
+  room = free - env["fixed_bytes"]
+  buffers = {n: int((room - n * env["bytes_per_world"]) // per_transition) for n in (4096, 8192, 32768, 131072)}
+  return {"max_worlds_no_buffer": int(room // env["bytes_per_world"]),
+          "max_worlds_with_gpu_buffer": int((room - 4_194_304 * per_transition) // env["bytes_per_world"]),
+          "max_buffer_at_worlds": buffers}  # fmt: skip
 
 
 def _measured_gpu(config: SpeedConfig, table: dict) -> list[dict]:
@@ -399,14 +420,16 @@ def markdown(result: dict) -> str:
       nan = row["nan_resets_random"]
       lines.append(f"| {row['option']} | " + " | ".join(cells) + f" | {_interval(row['hits_still'])} | "
                    f"{_interval(row['hits_steady_walk'])} | {_interval(row['walk_along_goal_m_s'])} | "
-                   f"{nan['count']} of {nan['worlds']:,} (<= {nan['hi']:.1e}) | {', '.join(row['beyond_interval']) or '-'} |")  # fmt: skip
+                   f"{nan['count']} of {nan['worlds']:,} (<= {nan['hi']:.1e}) | "
+                   f"{', '.join(row['beyond_interval']) or '-'} |")  # fmt: skip
     if result.get("skipped"):
       lines.append(f"\nNot measured (past the budget, or failed): {', '.join(result['skipped'])}.")
     lines.append("")
   if result.get("update"):
     lines += ["| batch | mode | updates/s | samples/s through the update |", "| ---: | --- | ---: | ---: |"]
     for row in result["update"]:
-      lines.append(f"| {row['batch_size']:,} | {row['mode']} | {row['updates_per_s']:,.0f} | {row['samples_per_s']:,.0f} |")
+      rates = f"{row['updates_per_s']:,.0f} | {row['samples_per_s']:,.0f}"
+      lines.append(f"| {row['batch_size']:,} | {row['mode']} | {rates} |")
     lines.append("")
   if result.get("memory"):
     lines += _memory_lines(result["memory"])
@@ -420,15 +443,21 @@ def _memory_lines(mem: dict) -> list[str]:
     lines.append(f"| {task} env, fixed | {mem[task]['fixed_bytes']:,.0f} |")
   for name, value in mem["replay_bytes_per_transition"].items():
     lines.append(f"| replay transition, {name} | {value:,.0f} |")
-  fits = mem["fits"]
-  lines += ["", f"On a {mem['card_gib']:.0f} GiB card ({RESERVE_GIB:.0f} GiB kept for the context and the learner): "
-            f"{fits['max_worlds_no_buffer']:,} dodge-ball worlds with no buffer, {fits['max_worlds_with_gpu_buffer']:,} "
-            "beside the gpu preset's 4,194,304-transition buffer; the largest buffer beside "
-            + ", ".join(f"{n:,} worlds: {b / 1e6:.0f} M" for n, b in fits["max_buffer_at_worlds"].items()) + "."]  # fmt: skip
+  for key, source in (("fits", "the allocations above"), ("fits_measured", "the card's measured growth")):
+    if key in mem:
+      lines += ["", _fits_line(mem[key], mem["card_gib"], source)]
   for row in mem.get("measured", []):
-    lines.append(f"Measured on the card at {row['num_worlds']:,} worlds: {row['measured_bytes'] / 2**30:.2f} GiB of Warp "
-                 f"memory, {row['ratio']:.2f} x the model's {row['model_bytes'] / 2**30:.2f} GiB.")  # fmt: skip
+    gib = row["measured_bytes"] / 2**30
+    lines.append(f"Measured on the card at {row['num_worlds']:,} worlds: {gib:.2f} GiB of Warp memory, "
+                 f"{row['ratio']:.2f} x the allocations' {row['model_bytes'] / 2**30:.2f} GiB.")  # fmt: skip
   return lines
+
+
+def _fits_line(fits: dict, card_gib: float, source: str) -> str:
+  buffers = ", ".join(f"{n:,} worlds: {b / 1e6:.0f} M" for n, b in fits["max_buffer_at_worlds"].items())
+  return (f"From {source}, on a {card_gib:.0f} GiB card ({RESERVE_GIB:.0f} GiB kept for the context and the learner): "
+          f"{fits['max_worlds_no_buffer']:,} dodge-ball worlds with no buffer, {fits['max_worlds_with_gpu_buffer']:,} "
+          f"beside the gpu preset's 4,194,304-transition buffer; the largest buffer beside {buffers}.")  # fmt: skip
 
 
 def main(config: SpeedConfig) -> None:
@@ -451,10 +480,15 @@ def main(config: SpeedConfig) -> None:
 
   result["memory"] = memory_stage(config, log)
   save()
-  result["update"] = update_stage(config, log)
+  plain, compiled = update_modes(config)
+  result["update"] = update_stage(config, log, plain)
   save()
   result["physics"], result["skipped"] = [], []
   physics_stage(config, log, result["physics"], result["skipped"], save, start)
+  if time.perf_counter() - start < 60.0 * (config.budget_minutes + 1.0):
+    result["update"] += update_stage(config, log, compiled)
+  else:
+    result["skipped"] += compiled
   result["meta"]["wall_s"] = time.perf_counter() - start
   save()
   print(markdown(result))

@@ -60,7 +60,8 @@ def test_every_option_reaches_the_warp_model():
 def test_default_is_the_assets_and_presets_resolve():
   env = wdodge.make("Direction-v0", num_worlds=1, physics="fast")
   assert env.config.physics == PhysicsConfig("fast")
-  assert (env.physics["iterations"], env.physics["ls_iterations"]) == (PRESETS_FAST_ITERATIONS, physics.PRESETS["fast"]["ls_iterations"])
+  fast = physics.PRESETS["fast"]
+  assert (env.physics["iterations"], env.physics["ls_iterations"]) == (fast["iterations"], fast["ls_iterations"])
   paper = PhysicsConfig().resolved()
   assert paper["broadphase"] == "nxn" and all(paper[k] is None for k in physics.OPTIONS if k != "broadphase")
   assert PhysicsConfig("fast", iterations=3).resolved()["iterations"] == 3  # a field beats its preset

@@ -35,7 +35,8 @@ FREE = {
 # in env.params is written into the restored env (fixed_reason).
 NAMED = {
   "sac.actor_lr", "sac.critic_lr", "sac.alpha_lr", "sac.discount", "sac.tau", "sac.batch_size",
-  "sac.target_entropy", "sac.compile", "run.samples_per_epoch", "feudal.k", "feudal.low_deterministic",
+  "sac.target_entropy", "sac.compile", "sac.precision", "sac.fused_critic", "run.samples_per_epoch", "feudal.k",
+  "feudal.low_deterministic",
   "env.check_actions", "env.graph",
 }  # fmt: skip
 # Why a live run cannot take a new value of these, even when named.

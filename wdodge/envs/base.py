@@ -168,7 +168,7 @@ class BatchedEnv:
       physics.apply_to_model(mjm, config.physics, self.robot.geoms(mjm))
       self.model = mjw.put_model(mjm)
       physics.apply_to_warp(self.model, config.physics)
-      self.physics = physics.describe(self.model, mjm)
+      self.physics = physics.describe(self.model)
       pairs = self.model.nxn_geom_pair_filtered.numpy()
       self.nconmax = config.nconmax or models.contact_bound(mjm, pairs)
       self.njmax = config.njmax or models.constraint_bound(mjm, pairs)

@@ -9,7 +9,7 @@ import dataclasses
 from typing import Literal
 
 from wdodge.checks import check, check_bools, check_counts, check_finite, check_range, is_int
-from wdodge.envs.physics import PhysicsConfig
+from wdodge.envs.physics import PhysicsConfig, as_physics
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,14 +71,7 @@ class SimConfig:
       check_range("healthy_z_range", self.healthy_z_range)
     check_finite(self, "healthy_min_up")
     check(-1.0 <= self.healthy_min_up <= 1.0, "healthy_min_up", "in [-1, 1]", self.healthy_min_up)
-    physics = self.physics
-    if isinstance(physics, (str, dict)):  # a preset's name, or the fields (dataclasses.asdict, config.json)
-      known = {f.name for f in dataclasses.fields(PhysicsConfig)}
-      check(isinstance(physics, str) or set(physics) <= known, "physics", f"a dict of PhysicsConfig fields {sorted(known)}",
-            physics)  # fmt: skip
-      object.__setattr__(self, "physics", PhysicsConfig(physics) if isinstance(physics, str) else PhysicsConfig(**physics))
-    physics = self.physics
-    check(isinstance(physics, PhysicsConfig), "physics", "a PhysicsConfig, a preset's name or a dict of its fields", physics)
+    object.__setattr__(self, "physics", as_physics(self.physics))
     cone = self.cone
     check(cone in ("pyramidal", "elliptic", None), "cone", "'pyramidal', 'elliptic' or None (the asset's)", cone)
 

@@ -12,14 +12,12 @@ import math
 from typing import Literal
 
 import mujoco
-import mujoco_warp as mjw
 import numpy as np
 
 from wdodge.checks import check, is_int
 
 _SOLVERS = {"newton": mujoco.mjtSolver.mjSOL_NEWTON, "cg": mujoco.mjtSolver.mjSOL_CG}
-_BROADPHASES = {"nxn": mjw.BroadphaseType.NXN, "sap_tile": mjw.BroadphaseType.SAP_TILE,
-                "sap_segmented": mjw.BroadphaseType.SAP_SEGMENTED}  # fmt: skip
+_BROADPHASES = ("nxn", "sap_tile", "sap_segmented")  # mujoco_warp.BroadphaseType's names, lower case
 # Collision bits: the asset's robot geoms are contype 1 / conaffinity 0 and the floor and
 # the ball conaffinity 1. A robot geom kept off the floor moves to contype 2, which only
 # the task's free bodies (the ball) accept.
@@ -74,7 +72,8 @@ class PhysicsConfig:
                              and value >= 0.0)  # fmt: skip
       check(ok, f"physics.{name}", "a finite number >= 0 or None", value)
     geoms = self.floor_geoms
-    ok = geoms is None or (isinstance(geoms, (tuple, list)) and len(geoms) > 0 and all(isinstance(g, str) for g in geoms))
+    ok = geoms is None or (isinstance(geoms, (tuple, list)) and len(geoms) > 0
+                           and all(isinstance(g, str) for g in geoms))  # fmt: skip
     check(ok, "physics.floor_geoms", "a non-empty tuple of geom names or None (every robot geom)", geoms)
     if isinstance(geoms, list):
       object.__setattr__(self, "floor_geoms", tuple(geoms))
@@ -83,6 +82,19 @@ class PhysicsConfig:
     """Every option's value: the fields set, else the preset's; None means the asset's."""
     base = PRESETS[self.preset]
     return {name: getattr(self, name) if getattr(self, name) is not None else base.get(name) for name in OPTIONS}
+
+
+def as_physics(value) -> PhysicsConfig:
+  """A PhysicsConfig from itself, a preset's name, or a dict of its fields (dataclasses.asdict,
+  a run's config.json)."""
+  if isinstance(value, str):
+    return PhysicsConfig(value)
+  if isinstance(value, dict):
+    known = {f.name for f in dataclasses.fields(PhysicsConfig)}
+    check(set(value) <= known, "physics", f"a dict of PhysicsConfig fields {sorted(known)}", value)
+    return PhysicsConfig(**value)
+  check(isinstance(value, PhysicsConfig), "physics", "a PhysicsConfig, a preset's name or a dict of its fields", value)
+  return value
 
 
 # What each preset sets; an option it leaves out keeps the asset's value.
@@ -119,18 +131,21 @@ def _keep_off_floor(mjm: mujoco.MjModel, floor_geoms: tuple[str, ...], robot_geo
   mjm.geom_conaffinity[task] |= _OFF_FLOOR_BIT
 
 
-def apply_to_warp(model: mjw.Model, physics: PhysicsConfig) -> None:
-  """Writes mujoco-warp's own options into its ``model`` (after put_model, before any step)."""
-  model.opt.broadphase = _BROADPHASES[physics.resolved()["broadphase"]]
+def apply_to_warp(model, physics: PhysicsConfig) -> None:
+  """Writes mujoco-warp's own options into its ``model`` (a mujoco_warp.Model, after
+  put_model, before any step)."""
+  import mujoco_warp as mjw  # noqa: PLC0415  (configs import this module: keep it light)
+
+  model.opt.broadphase = mjw.BroadphaseType[physics.resolved()["broadphase"].upper()]
 
 
-def describe(model: mjw.Model, mjm: mujoco.MjModel) -> dict:
+def describe(model) -> dict:
   """What the simulator runs, read back from mujoco-warp's model: the options and the
   number of geom pairs its broad phase considers."""
   opt = model.opt
   f32 = lambda array: float(f"{float(array.numpy().ravel()[0]):.7g}")  # float32 as written, not its float64 tail
   solver = {int(v): k for k, v in _SOLVERS.items()}.get(int(opt.solver), int(opt.solver))
-  broadphase = {int(v): k for k, v in _BROADPHASES.items()}[int(opt.broadphase)]
+  broadphase = _BROADPHASES[int(opt.broadphase)]
   return {
     "solver": solver, "iterations": int(opt.iterations), "ls_iterations": int(opt.ls_iterations),
     "tolerance": f32(opt.tolerance), "ls_tolerance": f32(opt.ls_tolerance),

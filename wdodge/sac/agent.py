@@ -151,10 +151,12 @@ class SAC:
     return self.actor.mode(x) if deterministic else self.actor.sample(x)[0]
 
   def _autocast(self):
-    """bfloat16 autocast of the network passes where precision is "bf16"."""
+    """bfloat16 autocast of the network passes where precision is "bf16". No cast cache:
+    a captured CUDA graph must cast the weights anew on every replay (PyTorch's CUDA graph
+    notes), and each weight is cast once a pass anyway."""
     if self.config.precision != "bf16":
       return contextlib.nullcontext()
-    return torch.autocast(self.device.type, dtype=torch.bfloat16)
+    return torch.autocast(self.device.type, dtype=torch.bfloat16, cache_enabled=False)
 
   @contextlib.contextmanager
   def _matmul_precision(self):
@@ -268,21 +270,24 @@ class SAC:
     state = self.critic_opt.state_dict()
     if not self.config.fused_critic:
       return state
-    return _restack_adam(state, _fused_names(self.critic.num_layers), _twin_names(self.critic.num_layers),
-                         lambda per_param, layer: FusedTwinQ.split(per_param[f"w{layer}"], per_param[f"b{layer}"], layer),
-                         self.critic.num_layers)  # fmt: skip
+    layers = self.critic.num_layers
+    return _restack_adam(state, _fused_names(layers), _twin_names(layers), _fused_to_twin, layers)
 
   def _critic_opt_from(self, state: dict) -> dict:
     """A two-critic optimiser state (checkpoints) in the layout of this agent's critic."""
     if not self.config.fused_critic:
       return state
     layers = self.critic.num_layers
+    return _restack_adam(state, _twin_names(layers), _fused_names(layers), _twin_to_fused, layers)
 
-    def stack(per_param, layer):
-      w, b = FusedTwinQ.stack(per_param, layer)
-      return {f"w{layer}": w, f"b{layer}": b}
 
-    return _restack_adam(state, _twin_names(layers), _fused_names(layers), stack, layers)
+def _fused_to_twin(per_param: dict, layer: int) -> dict[str, torch.Tensor]:
+  return FusedTwinQ.split(per_param[f"w{layer}"], per_param[f"b{layer}"], layer)
+
+
+def _twin_to_fused(per_param: dict, layer: int) -> dict[str, torch.Tensor]:
+  w, b = FusedTwinQ.stack(per_param, layer)
+  return {f"w{layer}": w, f"b{layer}": b}
 
 
 def _twin_names(num_layers: int) -> list[str]:

@@ -135,7 +135,7 @@ class FusedTwinQ(nn.Module):
     for name in sorted(entries, key=lambda n: n.startswith("q2")):  # TwinQ's order: Q_1's layers, then Q_2's
       destination[prefix + name] = entries[name]
 
-  def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys, error_msgs):
+  def _load_from_state_dict(self, state_dict, prefix, metadata, strict, missing_keys, unexpected_keys, error_msgs):
     twin = {key.removeprefix(prefix): value for key, value in state_dict.items() if key.startswith(prefix)}
     expected = {name for layer in range(self.num_layers) for name in self.split(
       getattr(self, f"w{layer}"), getattr(self, f"b{layer}"), layer)}  # fmt: skip
