@@ -183,9 +183,16 @@ def dodge_statistics(env, low: FrozenLowLevel, config: SpeedConfig) -> dict:
   }
   generator = torch.Generator(device=env.device).manual_seed(config.seed)
   env.reset(seed=config.seed)
+  niter = wp.to_torch(env.data.solver_niter)  # (N,) solver iterations of each world's last physics step
+  niter_sum, niter_max = torch.zeros_like(niter, dtype=torch.float64), torch.zeros_like(niter)
   for _ in range(env.max_episode_steps):  # the last step resets every world: the full episode
     env.step(torch.rand(n, env.action_size, generator=generator, device=env.device) * 2 - 1)
+    niter_sum += niter
+    torch.maximum(niter_max, niter, out=niter_max)
   faults = env.faults()
+  stats["solver_iterations_random"] = {"mean": (niter_sum / env.max_episode_steps).mean().item(),
+                                       "p99_of_world_max": niter_max.double().quantile(0.99).item(),
+                                       "max": int(niter_max.max())}  # fmt: skip
   stats["nan_resets_random"] = wilson(faults["nan_physics"], n)
   stats["overflow_resets_random"] = faults["overflow"]
   return stats
@@ -384,6 +391,54 @@ def _measured_gpu(config: SpeedConfig, table: dict) -> list[dict]:
   return rows
 
 
+def profile_stage(config: SpeedConfig, log) -> dict:
+  """Where the time goes: the default physics step's kernels by GPU time (Warp's timing,
+  eager, at the largest world count; CUDA only) and the eager update's top operators by
+  device time (torch.profiler, at the first batch size)."""
+  out = {}
+  if config.device.startswith("cuda"):
+    env = _make("DodgeBall-v0", config.num_worlds[-1], config, {})
+    _loops(env)
+    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+    for _ in range(3):
+      for _ in range(env.frame_skip):
+        mjw.step(env.model, env.data)
+    out["physics_kernels"] = _top(((r.name, r.elapsed) for r in wp.timing_end()), 15)
+    out["physics_kernels_worlds"] = env.num_worlds
+    del env
+  out["update_ops"] = _profile_update(config)
+  log(json.dumps(out)[:2000])
+  return out
+
+
+def _top(named_ms, count: int) -> list[dict]:
+  """The ``count`` names of most total time, with their share of the whole."""
+  totals: dict[str, float] = {}
+  for name, ms in named_ms:
+    totals[name] = totals.get(name, 0.0) + ms
+  whole = sum(totals.values()) or 1.0
+  ranked = sorted(totals.items(), key=lambda item: -item[1])[:count]
+  return [{"name": name, "ms": ms, "share": ms / whole} for name, ms in ranked]
+
+
+def _profile_update(config: SpeedConfig) -> list[dict]:
+  from bench_update import BenchConfig, build
+
+  cuda = config.device.startswith("cuda")
+  step = build("eager", config.update_batches[0], BenchConfig(device=config.device if cuda else "cpu"))
+  for _ in range(3):
+    step()
+  activities = [torch.profiler.ProfilerActivity.CPU] + ([torch.profiler.ProfilerActivity.CUDA] if cuda else [])
+  with torch.profiler.profile(activities=activities) as prof:
+    for _ in range(5):
+      step()
+    if cuda:
+      torch.cuda.synchronize()
+  events = prof.key_averages()
+  attr = "self_device_time_total" if cuda else "self_cpu_time_total"  # self time: kernels, each counted once
+  return _top(((e.key, getattr(e, attr) / 1e3) for e in events if getattr(e, attr) > 0), 15)
+
+
 # ---- output -------------------------------------------------------------------------
 
 
@@ -413,14 +468,15 @@ def markdown(result: dict) -> str:
     sizes = [s["num_worlds"] for s in result["physics"][0]["speed"]]
     head = [f"physics steps/s at {n:,} (x default)" for n in sizes]
     lines += ["| option | " + " | ".join(head) + " | hits, still | hits, steady walk | walk along goal (m/s) | "
-              "NaN resets, random | beyond interval |",
-              "| --- | " + " | ".join("---:" for _ in head) + " | ---: | ---: | ---: | ---: | --- |"]  # fmt: skip
+              "NaN resets, random | solver iterations, mean / max | beyond interval |",  # fmt: skip
+              "| --- | " + " | ".join("---:" for _ in head) + " | ---: | ---: | ---: | ---: | ---: | --- |"]
     for row in result["physics"]:
       cells = [f"{s['physics_steps_per_s'] / 1e6:.2f} M (x{s['physics_speedup']:.2f})" for s in row["speed"]]
       nan = row["nan_resets_random"]
       lines.append(f"| {row['option']} | " + " | ".join(cells) + f" | {_interval(row['hits_still'])} | "
                    f"{_interval(row['hits_steady_walk'])} | {_interval(row['walk_along_goal_m_s'])} | "
                    f"{nan['count']} of {nan['worlds']:,} (<= {nan['hi']:.1e}) | "
+                   f"{row['solver_iterations_random']['mean']:.1f} / {row['solver_iterations_random']['max']} | "
                    f"{', '.join(row['beyond_interval']) or '-'} |")  # fmt: skip
     if result.get("skipped"):
       lines.append(f"\nNot measured (past the budget, or failed): {', '.join(result['skipped'])}.")
@@ -433,6 +489,8 @@ def markdown(result: dict) -> str:
     lines.append("")
   if result.get("memory"):
     lines += _memory_lines(result["memory"])
+  if result.get("profile"):
+    lines += ["", *_profile_lines(result["profile"])]
   return "\n".join(lines) + "\n"
 
 
@@ -450,6 +508,18 @@ def _memory_lines(mem: dict) -> list[str]:
     gib = row["measured_bytes"] / 2**30
     lines.append(f"Measured on the card at {row['num_worlds']:,} worlds: {gib:.2f} GiB of Warp memory, "
                  f"{row['ratio']:.2f} x the allocations' {row['model_bytes'] / 2**30:.2f} GiB.")  # fmt: skip
+  return lines
+
+
+def _profile_lines(profile: dict) -> list[str]:
+  lines = []
+  worlds = profile.get("physics_kernels_worlds", 0)
+  titles = {"physics_kernels": f"physics kernels (eager, {worlds:,} worlds)", "update_ops": "eager update"}
+  for key, title in titles.items():
+    if profile.get(key):
+      lines += [f"| {title} | ms | share |", "| --- | ---: | ---: |"]
+      lines += [f"| `{row['name'][:70]}` | {row['ms']:.2f} | {row['share']:.0%} |" for row in profile[key]]
+      lines.append("")
   return lines
 
 
@@ -485,6 +555,11 @@ def main(config: SpeedConfig) -> None:
   save()
   result["physics"], result["skipped"] = [], []
   physics_stage(config, log, result["physics"], result["skipped"], save, start)
+  try:
+    result["profile"] = profile_stage(config, log)
+  except Exception as error:  # noqa: BLE001  (the profile is a note; its failure costs nothing else)
+    log(f"profile failed: {type(error).__name__}: {error}")
+  save()
   if time.perf_counter() - start < 60.0 * (config.budget_minutes + 1.0):
     result["update"] += update_stage(config, log, compiled)
   else:

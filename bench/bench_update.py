@@ -76,7 +76,8 @@ def updates_per_second(step: UpdateStep, device: torch.device, seconds: float) -
   return statistics.median(rates)
 
 
-def measure(mode: str, batch_size: int, config: BenchConfig) -> dict:
+def build(mode: str, batch_size: int, config: BenchConfig) -> UpdateStep:
+  """An UpdateStep of ``mode`` over a full buffer of random transitions."""
   device = torch.device(config.device)
   sac = SACConfig(hidden_sizes=config.hidden_sizes, batch_size=batch_size, **mode_fields(mode))
   agent = SAC(29, 8, sac, device)
@@ -84,12 +85,17 @@ def measure(mode: str, batch_size: int, config: BenchConfig) -> dict:
   n = replay.capacity
   replay.add(torch.randn(n, 29, device=device), torch.rand(n, 8, device=device) * 2 - 1,
              torch.randn(n, device=device), torch.randn(n, 29, device=device), torch.ones(n, device=device))  # fmt: skip
+  return UpdateStep(agent, replay)
+
+
+def measure(mode: str, batch_size: int, config: BenchConfig) -> dict:
+  device = torch.device(config.device)
   start = time.perf_counter()
-  rate = updates_per_second(UpdateStep(agent, replay), device, config.seconds)
+  rate = updates_per_second(build(mode, batch_size, config), device, config.seconds)
+  name = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
   return {"mode": mode, "batch_size": batch_size, "updates_per_s": rate, "samples_per_s": rate * batch_size,
-          "hidden_sizes": list(config.hidden_sizes),
-          "wall_s": time.perf_counter() - start, "device": torch.cuda.get_device_name(device)
-          if device.type == "cuda" else "cpu", "torch": torch.__version__}  # fmt: skip
+          "hidden_sizes": list(config.hidden_sizes), "wall_s": time.perf_counter() - start, "device": name,
+          "torch": torch.__version__}  # fmt: skip
 
 
 def main(config: BenchConfig) -> None:
