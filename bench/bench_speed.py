@@ -20,6 +20,7 @@ Memory: bytes of the env per world and of a replay transition, from the arrays a
 
 import dataclasses
 import datetime
+import gc
 import json
 import math
 import pathlib
@@ -251,6 +252,7 @@ def physics_stage(config: SpeedConfig, log, rows: list[dict], skipped: list[str]
       continue
     log(_physics_line(rows[-1]))
     save()
+    gc.collect()  # the option's envs (a 32,768-world one holds GiBs) go before the next is built
 
 
 def measure_option(name: str, config: SpeedConfig, defaults: dict, low: FrozenLowLevel, default_row: dict | None):
@@ -379,6 +381,7 @@ def _measured_gpu(config: SpeedConfig, table: dict) -> list[dict]:
   """Warp's memory pool growth of a dodge-ball env build at each world count, against the model."""
   device, rows = wp.get_device(config.device), []
   for n in config.num_worlds:
+    gc.collect()  # the envs built before are gone from the pool
     wp.synchronize_device(device)
     before = wp.get_mempool_used_mem_current(device)
     env = _make("DodgeBall-v0", n, config, {})
@@ -399,11 +402,13 @@ def profile_stage(config: SpeedConfig, log) -> dict:
   if config.device.startswith("cuda"):
     env = _make("DodgeBall-v0", config.num_worlds[-1], config, {})
     _loops(env)
-    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
-    for _ in range(3):
-      for _ in range(env.frame_skip):
-        mjw.step(env.model, env.data)
-    out["physics_kernels"] = _top(((r.name, r.elapsed) for r in wp.timing_end()), 15)
+    with wp.ScopedDevice(config.device):
+      wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+      for _ in range(3):
+        for _ in range(env.frame_skip):
+          mjw.step(env.model, env.data)
+      results = wp.timing_end()
+    out["physics_kernels"] = _top(((r.name, r.elapsed) for r in results), 15)
     out["physics_kernels_worlds"] = env.num_worlds
     del env
   out["update_ops"] = _profile_update(config)
