@@ -88,6 +88,8 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     # shellcheck disable=SC2086  # SPEED_FLAGS: more flags, word-split (a CPU dry run: "--device cpu --quick")
     python bench/bench_speed.py --device cuda:0 --out "$OUT/speed" ${SPEED_FLAGS:-}
+    # The arithmetic options inside a captured update: graph against eager (CUDA only, ~20 s).
+    python -m pytest -q -p no:cacheprovider tests/test_sac_graphed.py tests/test_sac_arithmetic.py 2>&1 | tail -3
     ;;
   *) echo "stage must be check, low, dodge, compile, speed, go1_low or go1_high, got $STAGE" >&2; exit 2 ;;
 esac 2>&1 | grep -v "^Module " | tee "$OUT/stage_$STAGE.log"

@@ -26,10 +26,10 @@ def add_rows(replay: ReplayBuffer, agent: SAC, rows: int, seed: int) -> None:
   agent.observe(obs.to(to))
 
 
-def train(cuda_graph: bool, updates: int, load_at: int | None = None) -> tuple[SAC, list[dict]]:
+def train(cuda_graph: bool, updates: int, load_at: int | None = None, **fields) -> tuple[SAC, list[dict]]:
   """Interleaves inserts, normaliser updates and gradient steps, as a training epoch does."""
   torch.manual_seed(0)
-  config = SACConfig(hidden_sizes=(32, 32), batch_size=BATCH, cuda_graph=cuda_graph)
+  config = SACConfig(hidden_sizes=(32, 32), batch_size=BATCH, cuda_graph=cuda_graph, **fields)
   agent = SAC(OBS, ACT, config, "cuda")
   replay = ReplayBuffer(1000, OBS, ACT, "cuda")
   step = UpdateStep(agent, replay)
@@ -43,10 +43,13 @@ def train(cuda_graph: bool, updates: int, load_at: int | None = None) -> tuple[S
 
 
 @cuda
-@pytest.mark.parametrize("load_at", [None, 6])
-def test_graphed_update_matches_eager(load_at):
-  eager, eager_metrics = train(cuda_graph=False, updates=10, load_at=load_at)
-  graphed, graphed_metrics = train(cuda_graph=True, updates=10, load_at=load_at)
+@pytest.mark.parametrize(
+  "load_at, fields",
+  [(None, {}), (6, {}), (6, {"fused_critic": True, "precision": "tf32"}), (6, {"fused_critic": True, "precision": "bf16"})],
+)
+def test_graphed_update_matches_eager(load_at, fields):
+  eager, eager_metrics = train(cuda_graph=False, updates=10, load_at=load_at, **fields)
+  graphed, graphed_metrics = train(cuda_graph=True, updates=10, load_at=load_at, **fields)
   for name, value in eager.actor.state_dict().items():
     torch.testing.assert_close(graphed.actor.state_dict()[name], value, rtol=1e-4, atol=1e-5, msg=name)
   for name, value in eager.critic.state_dict().items():
