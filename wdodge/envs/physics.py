@@ -50,8 +50,9 @@ class PhysicsConfig:
   """Contact margin (m) of every geom: contacts (and the ball's hits, dist < margin) start
   this far before touching; None: the asset's (the ant's 0.01, the ball's 0)."""
   floor_geoms: tuple[str, ...] | None = None
-  """Names of the robot geoms that collide with the floor; the others collide with the
-  task's bodies (the ball) alone. None: every robot geom."""
+  """Names of the robot geoms that collide with the floor (the ant's torso_geom and
+  *_ankle_geom, the Go1's feet FR FL RR RL); the others, unnamed ones too, collide with the
+  task's bodies (the ball) alone, and visual geoms with nothing. None: every robot geom."""
   broadphase: Literal["nxn", "sap_tile", "sap_segmented"] | None = None
   """mujoco-warp's broad phase: all pairs of the model's filtered geom pairs ("nxn"), or
   sweep and prune sorted by tiles or segments; None: the preset's ("nxn")."""
@@ -125,7 +126,9 @@ def _keep_off_floor(mjm: mujoco.MjModel, floor_geoms: tuple[str, ...], robot_geo
   unknown = sorted(set(floor_geoms) - set(robot_names))
   check(not unknown, "physics.floor_geoms", f"names of the robot's geoms ({robot_names})", unknown)
   on_floor = np.isin(names, floor_geoms)
-  mjm.geom_contype[robot_geoms & ~on_floor] = _OFF_FLOOR_BIT
+  colliding = (mjm.geom_contype & 1).astype(bool)  # visual geoms (contype 0) stay out of every collision
+  off_floor = robot_geoms & ~on_floor & colliding
+  mjm.geom_contype[off_floor] = (mjm.geom_contype[off_floor] & ~1) | _OFF_FLOOR_BIT
   # The task's bodies that collide with the robot (conaffinity 1, not on the world body) take bit 2 as well.
   task = ~robot_geoms & (mjm.geom_bodyid != 0) & (mjm.geom_conaffinity & 1).astype(bool)
   mjm.geom_conaffinity[task] |= _OFF_FLOOR_BIT
