@@ -264,9 +264,8 @@ class SAC:
     self.alpha_opt.load_state_dict(state["alpha_opt"])
     self.generation += 1
 
-
   def _critic_opt_state(self) -> dict:
-    """The critic optimiser's state in the two-critic layout of TwinQ.parameters(), whichever critic runs."""
+    """The critic optimiser's state in the layout of TwinQ.parameters(), whichever critic runs."""
     state = self.critic_opt.state_dict()
     if not self.config.fused_critic:
       return state
