@@ -260,3 +260,13 @@ def test_config_fields_are_documented_types():
   """nconmax and njmax default to the model's bound: None, not a guess."""
   fields = {f.name: f for f in dataclasses.fields(wdodge.DodgeBallConfig)}
   assert fields["nconmax"].default is None and fields["njmax"].default is None
+
+
+def test_a_state_without_identity_restores_with_a_warning(dodge):
+  """States written before they carried an identity (older checkpoints) still restore,
+  checked field by field, and say that their task and config could not be checked."""
+  saved = dodge.get_state()
+  legacy = {k: v for k, v in saved.items() if k != "identity"}
+  with pytest.warns(UserWarning, match="has no identity"):
+    obs = dodge.set_state(legacy)
+  np.testing.assert_array_equal(obs, saved["obs"])

@@ -199,3 +199,13 @@ def test_resume_is_refused_clearly_when_both_checkpoints_are_bad(tmp_path):
   with pytest.raises(ckpt.CheckpointError, match=r"cannot resume: checkpoint .*checkpoint.pt is empty \(0 bytes\), "
                      r"and checkpoint .*checkpoint.prev.pt \(100 bytes\) is truncated or corrupt"):  # fmt: skip
     pendulum_run(tmp_path, dataclasses.replace(RUN, epochs=3, resume=True))
+
+
+def test_fields_the_checkpoint_lacks_are_no_change():
+  """A field added to the code after a checkpoint was written (its default keeps the old
+  run's behaviour) is not a change; a field both hold and that differs still is."""
+  saved = {"env": {"partial": False}, "sac": {"actor_lr": 3e-4}}
+  new = {"env": {"partial": False, "robot": "ant", "physics": {"preset": "paper"}}, "sac": {"actor_lr": 3e-4}}
+  assert rundir.config_changes(saved, new, (), set()) == {}
+  with pytest.raises(rundir.RunDirError, match=r"sac.actor_lr: 0.0003 -> 0.001"):
+    rundir.config_changes(saved, {**new, "sac": {"actor_lr": 1e-3}}, (), set())

@@ -175,8 +175,10 @@ def config_changes(saved: dict, new: dict, allowed: tuple[str, ...], env_params:
   if unknown:
     raise RunDirError(f"run.allow_change names {', '.join(unknown)}, which is no field of this script's config "
                       "(dotted names such as sac.actor_lr or env.ctrl_cost_weight)")  # fmt: skip
-  names = old_flat.keys() | new_flat.keys()
-  pairs = {name: [old_flat.get(name, "<absent>"), new_flat.get(name, "<absent>")] for name in names}
+  # Only the fields both configs hold: one the checkpoint lacks was added to the code since,
+  # and its default keeps what that run did (one the code dropped no longer applies).
+  names = old_flat.keys() & new_flat.keys()
+  pairs = {name: [old_flat[name], new_flat[name]] for name in names}
   changes = {name: pair for name, pair in sorted(pairs.items()) if pair[0] != pair[1]}
   fixed = {name: why for name in changes if (why := fixed_reason(name, env_params)) is not None}
   unnamed = [name for name in changes if name not in fixed and name not in FREE and name not in allowed]

@@ -10,6 +10,7 @@ a step never waits on the host. Tensors handed out are ``wp.to_torch`` views.
 import contextlib
 import dataclasses
 import os
+import warnings
 
 import mujoco
 import mujoco_warp as mjw
@@ -29,6 +30,7 @@ FAULTS = ("nan_physics", "overflow", "bad_action")  # info flags of a bad world,
 # mujoco-warp Data fields a step reads that the next step does not rewrite first.
 PHYSICS_STATE = ("qpos", "qvel", "act", "ctrl", "time", "qacc_warmstart")
 _RUNTIME_FIELDS = ("check_actions", "graph")  # config fields that do not change what a state means
+_NO_IDENTITY = object()
 
 
 def resolve_device(device: str | torch.device) -> wp.Device:
@@ -463,8 +465,13 @@ class BatchedEnv:
     """Every field of ``state`` checked (nothing written); returns the tensors to copy."""
     if not isinstance(state, dict):
       raise TypeError(f"state must be a dict from get_state(), got {type(state).__name__}")
-    identity = state.get("identity")
-    if identity != self._identity():
+    identity = state.get("identity", _NO_IDENTITY)
+    if identity is _NO_IDENTITY:
+      warnings.warn(
+        "set_state: this state has no identity (written before states carried one): its task and config "
+        "are not checked, only its fields", stacklevel=3,
+      )  # fmt: skip
+    elif identity != self._identity():
       differences = _diff(identity, self._identity())
       raise ValueError(f"state must come from an env of the same task, size and config: {differences}")
     views = {name: wp.to_torch(array) for name, array in self._state_arrays().items()}
