@@ -64,7 +64,7 @@ def test_bad_config(kwargs, match):
 
 
 def test_unknown_task_and_field():
-  with pytest.raises(ValueError, match=r"task must be one of \['Direction-v0', 'DodgeBall-v0'\]"):
+  with pytest.raises(ValueError, match=r"task must be one of \['Direction-v0', 'DodgeBall-v0', 'DodgeBallReact-v0'\]"):
     wdodge.make("Dodge-v9")
   with pytest.raises(TypeError, match="ball_colour"):
     wdodge.make("DodgeBall-v0", ball_colour="red")

@@ -141,7 +141,7 @@ def test_set_params_refuses_bad_values_and_writes_nothing(dodge, name, value, ma
 def test_set_params_writes_selected_worlds(dodge):
   dodge.set_params(torch.tensor([True, False, True]), ball_speed=torch.tensor([3.0, 4.0]), respawn_period=50)
   assert dodge.params["ball_speed"].tolist()[0::2] == [3.0, 4.0]
-  assert dodge.params["respawn_period"].tolist() == [50, 100, 50]
+  assert dodge.params["respawn_period"].tolist() == [[50], [100], [50]]  # (N, B): one period per ball
   dodge.set_params(ball_speed=2.0, respawn_period=100)
 
 

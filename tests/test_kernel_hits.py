@@ -13,6 +13,7 @@ _SENTINEL = -12345
 _FLOOR, _BALL, _PROP = 0, 10, 11
 _ANT = np.arange(1, 10)
 _GEOM_IS_ANT = np.isin(np.arange(12), _ANT)
+_GEOM_BALL = np.where(np.arange(12) == _BALL, 0, -1).astype(np.int32)  # one ball: index 0
 
 
 def _buffer(nworld: int, naconmax: int, nacon: int, seed: int) -> dict:
@@ -80,9 +81,9 @@ def _reference(buf: dict, naconmax: int, ball_hit, hits_, reward, hit_reward):
   return np.where(new, 1, ball_hit), hits_ + new, np.where(new, reward + hit_reward, reward)
 
 
-def _detect(buf: dict, naconmax: int, hit_reward, ball_hit, hits_, reward):
+def _detect(buf: dict, naconmax: int, hit_reward, ball_hit, hits_, reward, geom_ball=_GEOM_BALL, geom_is_ant=_GEOM_IS_ANT):
   hits.detect_hits(
-    _BALL, wp.array(_GEOM_IS_ANT, dtype=wp.bool, device=_DEVICE), wp.array(hit_reward, dtype=float, device=_DEVICE),
+    wp.array(geom_ball, dtype=int, device=_DEVICE), wp.array(geom_is_ant, dtype=wp.bool, device=_DEVICE), wp.array(hit_reward, dtype=float, device=_DEVICE),
     naconmax, wp.array(buf["nacon"], dtype=int, device=_DEVICE),
     wp.array(buf["dist"], dtype=float, device=_DEVICE), wp.array(buf["includemargin"], dtype=float, device=_DEVICE),
     wp.array(buf["geom"], dtype=wp.vec2i, device=_DEVICE), wp.array(buf["worldid"], dtype=int, device=_DEVICE),
@@ -100,12 +101,13 @@ def test_detect_hits_matches_reference(nacon_over):
   reward0 = r.normal(size=nworld).astype(np.float32)
   hit_reward = r.uniform(-10.0, -1.0, nworld).astype(np.float32)
 
-  ball_hit = wp.array(ball_hit0, dtype=int, device=_DEVICE)
+  ball_hit = wp.array(ball_hit0[:, None], dtype=int, device=_DEVICE)
   hits_ = wp.array(hits0, dtype=int, device=_DEVICE)
   reward = wp.array(reward0, dtype=float, device=_DEVICE)
   _detect(buf, naconmax, hit_reward, ball_hit, hits_, reward)
 
   ref_ball_hit, ref_hits, ref_reward = _reference(buf, naconmax, ball_hit0, hits0, reward0, hit_reward)
+  ref_ball_hit = ref_ball_hit[:, None]
   scored = ref_hits != hits0
   assert scored.any() and (~scored).any() and (buf["role"][scored] == 0).all()
   np.testing.assert_array_equal(ball_hit.numpy(), ref_ball_hit, err_msg="mismatch: ball_hit")
@@ -136,13 +138,55 @@ def test_many_contacts_count_once():
     "worldid": worldid,
   }
   hit_reward = r.uniform(-10.0, -1.0, nworld).astype(np.float32)
-  ball_hit = wp.zeros(nworld, dtype=int, device=_DEVICE)
+  ball_hit = wp.zeros((nworld, 1), dtype=int, device=_DEVICE)
   hits_ = wp.array(np.full(nworld, 2, dtype=np.int32), dtype=int, device=_DEVICE)
   reward = wp.zeros(nworld, dtype=float, device=_DEVICE)
   _detect(buf, naconmax, hit_reward, ball_hit, hits_, reward)
   np.testing.assert_array_equal(ball_hit.numpy(), 1)
   np.testing.assert_array_equal(hits_.numpy(), 3)
   np.testing.assert_allclose(reward.numpy(), hit_reward, rtol=1e-6)
+
+
+def test_each_ball_counts_once_per_flight():
+  """B balls per world, touching in shuffled contacts: a ball in flight scores once, a ball
+  already hit or still waiting never does, and hits of several balls in one call all count."""
+  nworld, num_balls, per_ball = 11, 4, 3
+  floor, first_ball = 0, 10
+  robot = np.arange(1, 10)
+  ngeom = first_ball + num_balls
+  geom_ball = np.where(np.arange(ngeom) >= first_ball, np.arange(ngeom) - first_ball, -1).astype(np.int32)
+  geom_is_robot = np.isin(np.arange(ngeom), robot)
+  r = np.random.default_rng(4)
+  status0 = r.choice([hits.IN_FLIGHT, hits.HIT, 2], (nworld, num_balls)).astype(np.int32)
+  touching = r.random((nworld, num_balls)) < 0.6
+  status0[0], touching[0] = hits.IN_FLIGHT, True  # every ball of world 0 hit in one call
+  rows = []
+  for w in range(nworld):
+    for b in range(num_balls):
+      rows += [[w, first_ball + b, int(r.choice(robot)), 1 if touching[w, b] else 0] for _ in range(per_ball)]
+      rows += [[w, first_ball + b, floor, 1], [w, first_ball + b, first_ball + (b + 1) % num_balls, 1]]
+  rows = np.array(rows)[r.permutation(len(rows))]
+  flip = r.random(len(rows)) < 0.5
+  rows[flip, 1:3] = rows[flip, 2:0:-1]
+  naconmax = len(rows)
+  buf = {
+    "nacon": np.array([naconmax], dtype=np.int32),
+    "dist": np.where(rows[:, 3] == 1, -0.01, 0.01).astype(np.float32),
+    "includemargin": np.zeros(naconmax, dtype=np.float32),
+    "geom": rows[:, 1:3].astype(np.int32),
+    "worldid": rows[:, 0].astype(np.int32),
+  }
+  hit_reward = r.uniform(-10.0, -1.0, nworld).astype(np.float32)
+  status = wp.array(status0, dtype=int, device=_DEVICE)
+  hits_ = wp.zeros(nworld, dtype=int, device=_DEVICE)
+  reward = wp.zeros(nworld, dtype=float, device=_DEVICE)
+  for _ in range(2):  # a second call with the same contacts scores nothing more
+    _detect(buf, naconmax, hit_reward, status, hits_, reward, geom_ball, geom_is_robot)
+    new = touching & (status0 == hits.IN_FLIGHT)
+    np.testing.assert_array_equal(status.numpy(), np.where(new, hits.HIT, status0))
+    np.testing.assert_array_equal(hits_.numpy(), new.sum(axis=1))
+    np.testing.assert_allclose(reward.numpy(), new.sum(axis=1) * hit_reward, rtol=1e-6)
+  assert hits_.numpy()[0] == num_balls and (new.sum(axis=1) == 0).any()
 
 
 def test_record_episode():

@@ -25,11 +25,14 @@ def _ant() -> RobotLayout:
   return layout
 
 
-def _observe(qpos, qvel, radius, robot=None, ball=(_BALL_QPOSADR, _BALL_DOFADR)):
-  obs = wp.array(np.full((len(qpos), _OBS_SIZE), np.nan, dtype=np.float32), dtype=float, device=_DEVICE)
+def _observe(qpos, qvel, radius, robot=None, ball=(_BALL_QPOSADR, _BALL_DOFADR), status=None):
+  status = np.zeros((len(qpos), 1), np.int32) if status is None else status
+  size = 27 + 6 * status.shape[1]
+  obs = wp.array(np.full((len(qpos), size), np.nan, dtype=np.float32), dtype=float, device=_DEVICE)
   observe.observe_dodgeball(
     robot or _ant(), *ball, wp.array(radius, dtype=float, device=_DEVICE),
-    wp.array(qpos, dtype=float, device=_DEVICE), wp.array(qvel, dtype=float, device=_DEVICE), obs,
+    wp.array(qpos, dtype=float, device=_DEVICE), wp.array(qvel, dtype=float, device=_DEVICE),
+    wp.array(status, dtype=int, device=_DEVICE), obs,
   )  # fmt: skip
   return obs.numpy()
 
@@ -98,3 +101,25 @@ def test_observe_follows_the_robot_layout():
   robot = _ant()
   robot.root_qposadr, robot.root_dofadr = 7, 6
   np.testing.assert_array_equal(_observe(shifted_qpos, shifted_qvel, radius, robot, ball=(0, 0)), expected)
+
+
+def test_observe_several_balls_masked_per_ball():
+  """Ball b's 6 entries at 27 + 6 b: each ball shown or zeroed by its own distance, and
+  zeroed while it waits for its first shot."""
+  nworld, num_balls = 30, 4
+  r = np.random.default_rng(3)
+  qpos = r.uniform(-2.0, 2.0, (nworld, 15 + 7 * num_balls)).astype(np.float32)
+  qvel = r.normal(size=(nworld, 14 + 6 * num_balls)).astype(np.float32)
+  radius = r.uniform(1.0, 6.0, nworld).astype(np.float32)
+  radius[:3] = np.inf
+  status = r.choice([0, 1, 2], (nworld, num_balls), p=[0.5, 0.3, 0.2]).astype(np.int32)
+  obs = _observe(qpos, qvel, radius, status=status)
+  np.testing.assert_array_equal(obs[:, :27], np.concatenate([qpos[:, 2:15], qvel[:, 0:14]], axis=1))
+  shown = np.zeros((nworld, num_balls), bool)
+  for b in range(num_balls):
+    offset = qpos[:, 15 + 7 * b : 18 + 7 * b] - qpos[:, 0:3]
+    shown[:, b] = (np.linalg.norm(offset.astype(np.float64), axis=1) <= radius) & (status[:, b] != 2)
+    expected = np.concatenate([offset, qvel[:, 14 + 6 * b : 17 + 6 * b]], axis=1) * shown[:, b : b + 1]
+    np.testing.assert_allclose(obs[:, 27 + 6 * b : 33 + 6 * b], expected, rtol=1e-6, atol=1e-6, err_msg=f"ball {b}")
+  assert shown.any() and (~shown).any() and (shown.any(axis=1) & ~shown.all(axis=1)).any()
+  assert (~shown[status == 2]).all()

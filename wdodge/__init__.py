@@ -10,7 +10,11 @@ from wdodge.envs import DodgeBallEnv as DodgeBallEnv
 from wdodge.envs import make as make
 from wdodge.robots import ROBOTS as ROBOTS
 
-_EPISODE_STEPS = {"DodgeBall-v0": DodgeBallConfig.max_episode_steps, "Direction-v0": DirectionConfig.max_episode_steps}
+_EPISODE_STEPS = {
+  "DodgeBall-v0": DodgeBallConfig.max_episode_steps,
+  "DodgeBallReact-v0": DodgeBallConfig.max_episode_steps,
+  "Direction-v0": DirectionConfig.max_episode_steps,
+}
 
 # Registration only records entry-point strings: nothing is built or compiled here. The
 # spec's max_episode_steps is the task's; make_vec hands it (or the caller's) to the env.

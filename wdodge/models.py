@@ -11,26 +11,55 @@ _CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCo
 BALL_MASS = 0.5  # kg
 
 
-def add_ball(spec: mujoco.MjSpec, radius: float) -> None:
-  """The dodge-ball's ball: a sphere on an undamped free joint whose gravity is compensated
-  (``gravcomp``), so between contacts it flies in a straight line at constant speed. It has
-  both collision bits, so it collides with every robot geom (contype 1) and the floor."""
+def ball_names(num_balls: int) -> list[str]:
+  """Body names of the balls: "ball" alone, else "ball0" .. "ball{B-1}". Each body's free
+  joint is "<name>_root" and its geom "<name>_geom"."""
+  return ["ball"] if num_balls == 1 else [f"ball{b}" for b in range(num_balls)]
+
+
+def add_balls(spec: mujoco.MjSpec, radius: float, num_balls: int = 1, collide: bool = False) -> None:
+  """The dodge-ball's balls: spheres on undamped free joints whose gravity is compensated
+  (``gravcomp``), so between contacts they fly in straight lines at constant speed (the
+  task adds a per-world gravity as an applied force). Each has both collision bits, so it
+  collides with every robot geom (contype 1) and the floor; ball-ball pairs are excluded
+  unless ``collide``. The balls are added last, in order, so their qpos and dofs are
+  contiguous: ball b's free joint at the first ball's address + 7 b (qpos), + 6 b (qvel).
+  Their model positions only matter before the task first places them."""
   if not radius > 0.0:
     raise ValueError(f"ball_radius must be > 0, got {radius!r}")
-  body = spec.worldbody.add_body(name="ball", pos=[0.0, -5.0, 0.75], gravcomp=1.0)
-  body.add_freejoint(name="ball_root")
-  body.add_geom(
-    name="ball_geom", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius, 0.0, 0.0], mass=BALL_MASS,
-    contype=1, conaffinity=1, condim=3, margin=0.0, rgba=[0.9, 0.1, 0.1, 1.0],
-  )  # fmt: skip
+  if not (isinstance(num_balls, int) and num_balls >= 1):
+    raise ValueError(f"num_balls must be an int >= 1, got {num_balls!r}")
+  names = ball_names(num_balls)
+  for b, name in enumerate(names):
+    body = spec.worldbody.add_body(name=name, pos=[0.0, -5.0 - b, 0.75], gravcomp=1.0)
+    body.add_freejoint(name=f"{name}_root")
+    body.add_geom(
+      name=f"{name}_geom", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius, 0.0, 0.0], mass=BALL_MASS,
+      contype=1, conaffinity=1, condim=3, margin=0.0, rgba=[0.9, 0.1, 0.1, 1.0],
+    )  # fmt: skip
+  if not collide:
+    for i, first in enumerate(names):
+      for second in names[i + 1 :]:
+        spec.add_exclude(bodyname1=first, bodyname2=second)
 
 
-def scene(robot: Robot, cone: str | None = None, ball_radius: float | None = None) -> mujoco.MjModel:
-  """``robot`` on its floor, with the ball where ``ball_radius`` is given, compiled.
-  ``cone`` None keeps the asset's friction cone."""
+def add_ball(spec: mujoco.MjSpec, radius: float) -> None:
+  """The single ball of the paper's task (``add_balls`` with one ball)."""
+  add_balls(spec, radius, 1)
+
+
+def scene(
+  robot: Robot,
+  cone: str | None = None,
+  ball_radius: float | None = None,
+  num_balls: int = 1,
+  ball_collisions: bool = False,
+) -> mujoco.MjModel:
+  """``robot`` on its floor, with ``num_balls`` balls where ``ball_radius`` is given
+  (``add_balls``), compiled. ``cone`` None keeps the asset's friction cone."""
   spec = robot.spec()
   if ball_radius is not None:
-    add_ball(spec, ball_radius)
+    add_balls(spec, ball_radius, num_balls, ball_collisions)
   if cone is not None:
     if cone not in _CONES:
       raise ValueError(f"cone must be one of {sorted(_CONES)} or None, got {cone!r}")

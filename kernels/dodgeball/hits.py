@@ -1,11 +1,13 @@
-"""Hit detection over mujoco-warp's flat contact buffer.
+"""Hit detection over mujoco-warp's flat contact buffer, per ball.
 
 Contacts of all worlds share one buffer in no guaranteed order, so each contact thread
-claims its world's ball with an atomic: only the first touch of a ball after its spawn
-counts, however many contacts or substeps see it.
+claims its ball with an atomic: only the first touch of a ball after its shot counts,
+however many contacts or substeps see it, and however many balls touch in one substep.
 """
 
 import warp as wp
+
+from wdodge.kernels.dodgeball.respawn import HIT, IN_FLIGHT
 
 wp.set_module_options({"enable_backward": False})
 
@@ -13,8 +15,8 @@ wp.set_module_options({"enable_backward": False})
 @wp.kernel
 def _detect_hits(
   # Model:
-  ball_geom: int,
-  geom_is_ant: wp.array(dtype=wp.bool),
+  geom_ball: wp.array(dtype=int),
+  geom_is_robot: wp.array(dtype=wp.bool),
   hit_reward: wp.array(dtype=float),
   # Data in:
   naconmax_in: int,
@@ -24,10 +26,9 @@ def _detect_hits(
   contact_geom_in: wp.array(dtype=wp.vec2i),
   contact_worldid_in: wp.array(dtype=int),
   # In/out:
-  ball_hit_inout: wp.array(dtype=int),
-  # Out:
-  hits_out: wp.array(dtype=int),
-  reward_out: wp.array(dtype=float),
+  ball_status_inout: wp.array2d(dtype=int),
+  hits_inout: wp.array(dtype=int),
+  reward_inout: wp.array(dtype=float),
 ):
   conid = wp.tid()
   if conid >= wp.min(nacon_in[0], naconmax_in):
@@ -38,24 +39,27 @@ def _detect_hits(
     return
 
   geom = contact_geom_in[conid]
-  if geom[0] == ball_geom:
+  ball = int(-1)
+  other = int(-1)
+  if geom[0] >= 0 and geom_ball[geom[0]] >= 0:
+    ball = geom_ball[geom[0]]
     other = geom[1]
-  elif geom[1] == ball_geom:
+  elif geom[1] >= 0 and geom_ball[geom[1]] >= 0:
+    ball = geom_ball[geom[1]]
     other = geom[0]
-  else:
-    return
-  if other < 0 or not geom_is_ant[other]:
+  if ball < 0 or other < 0 or not geom_is_robot[other]:
     return
 
   worldid = contact_worldid_in[conid]
-  if wp.atomic_max(ball_hit_inout, worldid, 1) == 0:
-    hits_out[worldid] = hits_out[worldid] + 1
-    reward_out[worldid] = reward_out[worldid] + hit_reward[worldid]
+  # A waiting ball (status above HIT) keeps its status: atomic_max never lowers it.
+  if wp.atomic_max(ball_status_inout, worldid, ball, HIT) == IN_FLIGHT:
+    wp.atomic_add(hits_inout, worldid, 1)
+    wp.atomic_add(reward_inout, worldid, hit_reward[worldid])
 
 
 def detect_hits(
-  ball_geom: int,
-  geom_is_ant: wp.array,
+  geom_ball: wp.array,
+  geom_is_robot: wp.array,
   hit_reward: wp.array,
   naconmax: int,
   nacon: wp.array,
@@ -63,24 +67,25 @@ def detect_hits(
   contact_includemargin: wp.array,
   contact_geom: wp.array,
   contact_worldid: wp.array,
-  ball_hit: wp.array,
+  ball_status: wp.array,
   hits: wp.array,
   reward: wp.array,
 ):
-  """Scores the first ball-ant contact of each world's current ball.
+  """Scores the first touch of each ball in flight.
 
-  A world whose ``ball_hit`` is 0 and that has an active contact (``dist < includemargin``) between
-  ``ball_geom`` and a geom with ``geom_is_ant`` set gets ``ball_hit = 1``, one more
-  ``hits`` and ``hit_reward`` added to ``reward``.
+  ``geom_ball`` (ngeom,) is each geom's ball index (-1 for other geoms). A ball b of world
+  w whose ``ball_status[w, b]`` is IN_FLIGHT and that has an active contact (``dist <
+  includemargin``) with a geom with ``geom_is_robot`` set gets status HIT, one more
+  ``hits[w]`` and ``hit_reward[w]`` added to ``reward[w]``.
   """
   wp.launch(
     _detect_hits,
     dim=naconmax,
     inputs=[
-      ball_geom, geom_is_ant, hit_reward, naconmax, nacon, contact_dist, contact_includemargin, contact_geom,
+      geom_ball, geom_is_robot, hit_reward, naconmax, nacon, contact_dist, contact_includemargin, contact_geom,
       contact_worldid,
     ],
-    outputs=[ball_hit, hits, reward],
+    outputs=[ball_status, hits, reward],
     device=nacon.device,
   )
 

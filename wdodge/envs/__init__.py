@@ -5,8 +5,10 @@ from wdodge.envs.config import DirectionConfig as DirectionConfig
 from wdodge.envs.config import DodgeBallConfig as DodgeBallConfig
 from wdodge.envs.direction import DirectionEnv as DirectionEnv
 from wdodge.envs.dodgeball import DodgeBallEnv as DodgeBallEnv
+from wdodge.envs.dodgeball import DodgeBallReactEnv as DodgeBallReactEnv
 
-TASKS = {"DodgeBall-v0": DodgeBallEnv, "Direction-v0": DirectionEnv}
+# Task names -> env classes; a preset (DodgeBallReact-v0) is a class whose ``preset`` sets config defaults.
+TASKS = {"DodgeBall-v0": DodgeBallEnv, "DodgeBallReact-v0": DodgeBallReactEnv, "Direction-v0": DirectionEnv}
 
 
 def make(task: str, num_worlds: int = 1, device: str = "cpu", seed: int = 0, **config) -> BatchedEnv:

@@ -6,9 +6,10 @@ The robot is apart from the task: ``robot`` names it, and fields left None take 
 """
 
 import dataclasses
+import math
 from typing import Literal
 
-from wdodge.checks import check, check_bools, check_counts, check_finite, check_range, is_int
+from wdodge.checks import INT32_MAX, check, check_bools, check_counts, check_finite, check_range, is_int
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,37 +73,101 @@ class SimConfig:
 
 @dataclasses.dataclass(frozen=True)
 class DodgeBallConfig(SimConfig):
-  """The dodge-ball task of the paper."""
+  """The dodge-ball task. The defaults are the paper's: one ball every 100 steps, shot from
+  5 m at 2 m/s at where the torso is, flying straight."""
 
   max_episode_steps: int = 1000
   """Env steps per episode (then truncated)."""
-  respawn_period: int = 100
-  """A new ball every this many env steps, the first at the episode's start."""
+  num_balls: int = 1
+  """Balls per world B, each with its own schedule, hit and 6 obs entries; baked into the model."""
+  respawn_period: int | tuple[int, ...] = 100
+  """Env steps between two shots of a ball: one for every ball, or one per ball (B)."""
+  respawn_phase: int | tuple[int, ...] | None = None
+  """Env step of each ball's first shot in an episode (then one every respawn_period): one
+  for every ball, one per ball, or None: staggered over the first ball's period, ball b
+  at b * period // B (0 for one ball). Until then a ball waits, unseen, far above."""
   ball_radius: float = 0.15
   """Ball radius (m); baked into the model."""
-  ball_speed: float = 2.0
-  """Ball speed (m/s) at spawn."""
-  spawn_distance: float = 5.0
-  """Horizontal distance (m) from the torso at which the ball spawns."""
+  ball_speed: float | tuple[float, float] = 2.0
+  """Ball speed (m/s) at its shot, or a range (lo, hi) drawn from uniformly per shot. Under
+  ball_gravity: the aim point's distance over the flight time."""
+  spawn_distance: float | tuple[float, float] = 5.0
+  """Horizontal distance (m) from the torso at which a ball is shot, or a range (lo, hi)."""
   spawn_height: tuple[float, float] = (0.3, 0.9)
-  """Range (m) of the ball's spawn height; it is aimed at the torso from there."""
+  """Range (m) of a ball's height at its shot."""
+  spawn_arc: tuple[float, float] = (0.0, 2.0 * math.pi)
+  """Range (lo, hi) of the shot's bearing from the torso (rad, world frame, from +x), lo <
+  hi <= lo + 2 pi: the full circle by default."""
+  lead_aim: bool = False
+  """Aim where the torso will be if it keeps its horizontal velocity (the intercept of a
+  straight flight; where there is none, at the torso's position); False: at the torso's
+  position at the shot (the paper)."""
+  aim_noise: float = 0.0
+  """Radius (m) of a horizontal disc around the aim point from which the aim is drawn uniformly."""
+  ball_gravity: float = 0.0
+  """Gravity (m/s^2) on the balls: 0 flies them straight (the paper), 9.81 lobs them on the
+  ballistic arc that reaches the aim point."""
+  ball_collisions: bool = False
+  """Balls collide with each other; baked into the model."""
   hit_reward: float = -5.0
-  """Reward for each ball that touches the ant (once per ball)."""
+  """Reward for each ball that touches the robot (once per shot)."""
   partial: bool = False
-  """Partially observed: the ball is seen only within visibility_radius of the torso."""
+  """Partially observed: a ball is seen only within visibility_radius of the torso."""
   visibility_radius: float = 4.0
-  """Distance (m) within which the ball is seen when partial."""
+  """Distance (m) within which a ball is seen when partial."""
 
   def __post_init__(self):
     super().__post_init__()
-    check_counts(self, "max_episode_steps", "respawn_period", int32=True)
-    check_bools(self, "partial")
-    check_finite(self, "ball_radius", "ball_speed", "spawn_distance", "visibility_radius", positive=True)
-    check_finite(self, "hit_reward")
+    check_counts(self, "max_episode_steps", "num_balls", int32=True)
+    check_bools(self, "partial", "lead_aim", "ball_collisions")
+    check_finite(self, "ball_radius", "visibility_radius", positive=True)
+    check_finite(self, "hit_reward", "aim_noise", "ball_gravity")
+    check(self.aim_noise >= 0.0, "aim_noise", "a finite number >= 0", self.aim_noise)
+    check(self.ball_gravity >= 0.0, "ball_gravity", "a finite number >= 0 (m/s^2)", self.ball_gravity)
     check_range("spawn_height", self.spawn_height)
+    check_per_ball(self, "respawn_period", lowest=1)
+    if self.respawn_phase is not None:
+      check_per_ball(self, "respawn_phase", lowest=0)
+    check_number_or_range(self, "ball_speed", positive=True)
+    check_number_or_range(self, "spawn_distance", positive=True)
     radius = self.ball_radius
-    check(self.spawn_distance > radius, "spawn_distance", f"> ball_radius ({radius}): the ball spawns clear of the torso",
-          self.spawn_distance)  # fmt: skip
+    check(span(self.spawn_distance)[0] > radius, "spawn_distance",
+          f"> ball_radius ({radius}): the ball spawns clear of the torso", self.spawn_distance)  # fmt: skip
+    arc = self.spawn_arc
+    check_range("spawn_arc", arc)
+    check(arc[0] < arc[1] <= arc[0] + 2.0 * math.pi, "spawn_arc", "a pair (lo, hi) with lo < hi <= lo + 2 pi", arc)
+
+  def per_ball(self, name: str) -> tuple[int, ...]:
+    """``respawn_period`` or ``respawn_phase`` as one int per ball (B)."""
+    value = getattr(self, name)
+    if name == "respawn_phase" and value is None:
+      first = self.per_ball("respawn_period")[0]
+      return tuple(b * first // self.num_balls for b in range(self.num_balls))
+    return tuple(value) if isinstance(value, (tuple, list)) else (value,) * self.num_balls
+
+
+def span(value) -> tuple[float, float]:
+  """A number or a range as (lo, hi)."""
+  return tuple(value) if isinstance(value, (tuple, list)) else (value, value)
+
+
+def check_number_or_range(config, name: str, positive: bool = False) -> None:
+  """The field is a finite number (> 0 if ``positive``) or a range (lo, hi) of them with lo <= hi."""
+  value = getattr(config, name)
+  if isinstance(value, (tuple, list)):
+    check_range(name, value)
+    check(not positive or value[0] > 0.0, name, "a pair (lo, hi) with 0 < lo <= hi", value)
+  else:
+    check_finite(config, name, positive=positive)
+
+
+def check_per_ball(config, name: str, lowest: int) -> None:
+  """The field is an int >= ``lowest`` (<= INT32_MAX), or a tuple of num_balls of them."""
+  value = getattr(config, name)
+  accepted = f"an int >= {lowest} and <= {INT32_MAX}, or a tuple of num_balls ({config.num_balls}) of them"
+  values = value if isinstance(value, (tuple, list)) else (value,)
+  ok = all(is_int(v) and lowest <= v <= INT32_MAX for v in values)
+  check(ok and (values is not value or len(values) == config.num_balls), name, accepted, value)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,30 +1,41 @@
-"""DodgeBall-v0: the robot must dodge a ball shot at it every ``respawn_period`` steps."""
+"""DodgeBall-v0: the robot must dodge balls shot at it, each every ``respawn_period`` steps."""
 
+import mujoco
+import numpy as np
 import torch
 import warp as wp
 
 from wdodge import models, robots
 from wdodge.envs import params as rules
 from wdodge.envs.base import BatchedEnv, per_world, task_config
-from wdodge.envs.config import DodgeBallConfig
+from wdodge.envs.config import DodgeBallConfig, span
 from wdodge.kernels.dodgeball import hits, observe, respawn
+
+BALL_OBS = 6  # per ball: position relative to the root (3), velocity (3)
 
 
 class DodgeBallEnv(BatchedEnv):
-  """N worlds of the dodge-ball task.
+  """N worlds of the dodge-ball task, with B = ``num_balls`` balls each.
 
-  Obs (N, state_size + 6): s_o = the robot's qpos without its root's x, y, then its qvel
-  (27 for the ant: 13 + 14), then s_h (6) = the ball's position relative to the root (3)
-  and its world-frame velocity (3), zeros where ``partial`` and the ball is farther than
-  ``visibility_radius``. Reward: ``hit_reward`` the first time each ball touches the
-  robot, else 0.
+  Obs (N, state_size + 6 B): s_o = the robot's qpos without its root's x, y, then its
+  qvel (27 for the ant: 13 + 14), then for each ball b in order, obs[:, state_size + 6 b :
+  state_size + 6 b + 6] = its position relative to the root (3) and its world-frame
+  velocity (3); zeros where ``partial`` and the ball is farther than ``visibility_radius``,
+  and while it waits for its first shot of the episode. With one ball this is the paper's
+  [s_o, s_h]. Reward: ``hit_reward`` the first time each shot ball touches the robot, else 0.
 
-  Extra info (N,): ``hits`` and ``balls_spawned`` of the current episode;
-  ``episode_hits`` and ``episode_balls`` of the episode that ended (valid where done).
+  Extra info, per world (N,): ``hits`` and ``balls_spawned`` (shots) of the current
+  episode; ``episode_hits`` and ``episode_balls`` of the episode that ended (valid where
+  done). Per ball (N, B): ``ball_spawned`` (bool: shot at the end of this step, so the obs
+  returned shows it at its start) and ``ball_status`` (int32: 0 in flight, 1 hit in this
+  flight, 2 waiting for its first shot).
+
+  Views for evaluation (live, read-only for callers): ``ball_pos`` and ``ball_vel`` (N, B,
+  3), ``root_pos`` and ``root_vel`` (N, 3), world frame.
   """
 
   task_id = "DodgeBall-v0"
-  task_obs_size = 6
+  preset: dict = {}  # config fields a registered variant sets (wdodge.envs.TASKS)
 
   def __init__(
     self,
@@ -35,22 +46,41 @@ class DodgeBallEnv(BatchedEnv):
     config: DodgeBallConfig | None = None,
     **fields,
   ):
-    config = task_config(DodgeBallConfig, config, fields)
-    mjm = models.scene(robots.get(config.robot), config.cone, ball_radius=config.ball_radius)
-    ball = mjm.body("ball")
-    self._ball_geom = int(mjm.geom("ball_geom").id)
-    self._ball_qposadr = int(mjm.jnt_qposadr[ball.jntadr[0]])
-    self._ball_dofadr = int(mjm.jnt_dofadr[ball.jntadr[0]])
-    self._geom_is_robot = robots.get(config.robot).geoms(mjm).tolist()
+    config = task_config(DodgeBallConfig, config, {**self.preset, **fields} if config is None else fields)
+    robot = robots.get(config.robot)
+    mjm = models.scene(robot, config.cone, config.ball_radius, config.num_balls, config.ball_collisions)
+    names = models.ball_names(config.num_balls)
+    first = mjm.body(names[0])
+    self.num_balls = config.num_balls
+    self._ball_body = int(first.id)
+    self._ball_mass = float(mjm.body_mass[first.id])
+    self._ball_qposadr = int(mjm.jnt_qposadr[first.jntadr[0]])
+    self._ball_dofadr = int(mjm.jnt_dofadr[first.jntadr[0]])
+    geom_ball = np.full(mjm.ngeom, -1, dtype=np.int32)
+    geom_ball[[mjm.geom(f"{name}_geom").id for name in names]] = np.arange(config.num_balls)
+    self._geom_ball = geom_ball
+    self._geom_is_robot = robot.geoms(mjm).tolist()
+    # Semi-implicit Euler falls g dt t / 2 farther than the exact arc; RK4 is exact for a constant force.
+    self._launch_dt = 0.0 if mjm.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4 else float(mjm.opt.timestep)
+    self.task_obs_size = BALL_OBS * config.num_balls
     super().__init__(mjm, config, num_worlds, device, seed, verbose)
 
   def _task_params(self):
     n, c = self.num_worlds, self.config
+    distance, speed = span(c.spawn_distance), span(c.ball_speed)
+    per_ball = lambda name: wp.array(np.tile(np.asarray(c.per_ball(name), np.int32), (n, 1)), dtype=int)  # noqa: E731
     return {
-      "respawn_period": per_world(c.respawn_period, n, int),
-      "spawn_distance": per_world(c.spawn_distance, n, float),
+      "respawn_period": per_ball("respawn_period"),
+      "respawn_phase": per_ball("respawn_phase"),
+      "spawn_distance": per_world(distance[0], n, float),
+      "spawn_distance_spread": per_world(distance[1] - distance[0], n, float),
       "spawn_height": per_world(c.spawn_height, n, wp.vec2),
-      "ball_speed": per_world(c.ball_speed, n, float),
+      "spawn_arc": per_world(c.spawn_arc, n, wp.vec2),
+      "ball_speed": per_world(speed[0], n, float),
+      "ball_speed_spread": per_world(speed[1] - speed[0], n, float),
+      "lead_aim": per_world(c.lead_aim, n, wp.bool),
+      "aim_noise": per_world(c.aim_noise, n, float),
+      "ball_gravity": per_world(c.ball_gravity, n, float),
       "hit_reward": per_world(c.hit_reward, n, float),
       "visibility_radius": per_world(c.visibility_radius if c.partial else float("inf"), n, float),
     }
@@ -59,17 +89,26 @@ class DodgeBallEnv(BatchedEnv):
     return {
       **super()._param_rules(),
       "respawn_period": rules.COUNT,
+      "respawn_phase": rules.STEP,
       "spawn_distance": rules.above(self.config.ball_radius, "ball_radius"),
+      "spawn_distance_spread": rules.NON_NEGATIVE,
       "spawn_height": rules.PAIR,
+      "spawn_arc": rules.ARC,
       "ball_speed": rules.POSITIVE,
+      "ball_speed_spread": rules.NON_NEGATIVE,
+      "lead_aim": rules.FLAG,
+      "aim_noise": rules.NON_NEGATIVE,
+      "ball_gravity": rules.NON_NEGATIVE,
       "hit_reward": rules.FINITE,
       "visibility_radius": rules.radius_or_inf(),
     }
 
   def _allocate_task(self):
-    n = self.num_worlds
+    n, b = self.num_worlds, self.num_balls
+    self._geom_ball_wp = wp.array(self._geom_ball, dtype=int)
     self._geom_is_robot_wp = wp.array(self._geom_is_robot, dtype=wp.bool)
-    self._ball_hit = wp.zeros(n, dtype=int)
+    self._ball_status = wp.full((n, b), respawn.WAITING, dtype=int)
+    self._ball_spawned = wp.zeros((n, b), dtype=wp.bool)
     self._hits = wp.zeros(n, dtype=int)
     self._balls_spawned = wp.zeros(n, dtype=int)
     self._episode_hits = wp.zeros(n, dtype=int)
@@ -82,32 +121,81 @@ class DodgeBallEnv(BatchedEnv):
       "balls_spawned": t(self._balls_spawned),
       "episode_hits": t(self._episode_hits),
       "episode_balls": t(self._episode_balls),
+      "ball_spawned": t(self._ball_spawned),
+      "ball_status": t(self._ball_status),
     }
 
   def _task_state(self):
-    return {"ball_hit": self._ball_hit, "hits": self._hits, "balls_spawned": self._balls_spawned}
+    return {"ball_status": self._ball_status, "hits": self._hits, "balls_spawned": self._balls_spawned}
+
+  def _before_physics(self):
+    respawn.apply_ball_gravity(
+      self._ball_body, self._ball_mass, self._params["ball_gravity"], self._ball_status, self.data.xfrc_applied
+    )
 
   def _after_substep(self):
     d = self.data
     hits.detect_hits(
-      self._ball_geom, self._geom_is_robot_wp, self._params["hit_reward"],
+      self._geom_ball_wp, self._geom_is_robot_wp, self._params["hit_reward"],
       d.naconmax, d.nacon, d.contact.dist, d.contact.includemargin, d.contact.geom, d.contact.worldid,
-      self._ball_hit, self._hits, self._reward,
+      self._ball_status, self._hits, self._reward,
     )  # fmt: skip
 
   def _on_episode_end(self):
     hits.record_episode(self._done, self._hits, self._balls_spawned, self._episode_hits, self._episode_balls)
 
   def _begin_segments(self):
-    p, d = self._params, self.data
-    respawn.respawn_ball(
-      self._root_qposadr, self._ball_qposadr, self._ball_dofadr,
-      p["respawn_period"], p["spawn_distance"], p["spawn_height"], p["ball_speed"], self._step_count,
-      self._rng, d.qpos, d.qvel, self._ball_hit, self._balls_spawned, self._hits,
+    d = self.data
+    respawn.respawn_balls(
+      self._layout.root_qposadr, self._layout.root_dofadr, self._ball_qposadr, self._ball_dofadr, self._launch_dt,
+      self._params, self._step_count, self._rng, d.qpos, d.qvel,
+      self._ball_status, self._ball_spawned, self._balls_spawned, self._hits,
     )  # fmt: skip
 
   def _observe(self, obs):
     d = self.data
     observe.observe_dodgeball(
-      self._layout, self._ball_qposadr, self._ball_dofadr, self._params["visibility_radius"], d.qpos, d.qvel, obs
-    )
+      self._layout, self._ball_qposadr, self._ball_dofadr, self._params["visibility_radius"], d.qpos, d.qvel,
+      self._ball_status, obs,
+    )  # fmt: skip
+
+  # ---- views -----------------------------------------------------------------------------
+
+  def _balls(self, array: torch.Tensor, first: int, width: int) -> torch.Tensor:
+    return array[:, first : first + width * self.num_balls].unflatten(1, (self.num_balls, width))[..., :3]
+
+  @property
+  def ball_pos(self) -> torch.Tensor:
+    """View (N, B, 3) of the balls' world positions."""
+    return self._balls(self.state["qpos"], self._ball_qposadr, 7)
+
+  @property
+  def ball_vel(self) -> torch.Tensor:
+    """View (N, B, 3) of the balls' world linear velocities."""
+    return self._balls(self.state["qvel"], self._ball_dofadr, 6)
+
+  @property
+  def root_pos(self) -> torch.Tensor:
+    """View (N, 3) of the robot root's world position."""
+    return self.state["qpos"][:, self._layout.root_qposadr : self._layout.root_qposadr + 3]
+
+  @property
+  def root_vel(self) -> torch.Tensor:
+    """View (N, 3) of the robot root's world linear velocity."""
+    return self.state["qvel"][:, self._layout.root_dofadr : self._layout.root_dofadr + 3]
+
+
+class DodgeBallReactEnv(DodgeBallEnv):
+  """DodgeBallReact-v0: balls that demand a reaction. Three balls, each shot every 100
+  steps (staggered by 33), from 3-5 m at 4-6 m/s, led at where the torso will be if it
+  keeps walking: a motionless robot and a steady walk are both hit by most balls (see
+  bench/RESULTS.md), so only changing course in time dodges them."""
+
+  task_id = "DodgeBallReact-v0"
+  preset = {
+    "num_balls": 3,
+    "respawn_period": 100,
+    "ball_speed": (4.0, 6.0),
+    "spawn_distance": (3.0, 5.0),
+    "lead_aim": True,
+  }

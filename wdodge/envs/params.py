@@ -7,6 +7,7 @@ against these rules and writes them, all or nothing. The kernels also survive ra
 """
 
 import dataclasses
+import math
 from collections.abc import Callable
 
 import torch
@@ -25,6 +26,7 @@ class Rule:
 
 
 COUNT = Rule(f"an int >= 1 and <= {INT32_MAX}", lambda x: (x >= 1) & (x <= INT32_MAX), "int")
+STEP = Rule(f"an int >= 0 and <= {INT32_MAX}", lambda x: (x >= 0) & (x <= INT32_MAX), "int")
 FLAG = Rule("True or False", lambda x: torch.ones(x.shape, dtype=torch.bool, device=x.device), "bool")
 FINITE = Rule("a finite number", torch.isfinite)
 POSITIVE = Rule("a finite number > 0", lambda x: torch.isfinite(x) & (x > 0))
@@ -32,6 +34,13 @@ NON_NEGATIVE = Rule("a finite number >= 0", lambda x: torch.isfinite(x) & (x >= 
 PAIR = Rule(
   "a pair (lo, hi) of finite numbers with lo <= hi",
   lambda x: torch.isfinite(x).all(-1) & (x[..., 0] <= x[..., 1]),
+  "pair",
+)
+
+
+ARC = Rule(
+  "a pair (lo, hi) of finite angles (rad) with lo < hi <= lo + 2 pi",
+  lambda x: torch.isfinite(x).all(-1) & (x[..., 0] < x[..., 1]) & (x[..., 1] - x[..., 0] <= 2.0 * math.pi + 1e-6),
   "pair",
 )
 
