@@ -187,7 +187,7 @@ class DodgeBallEnv(BatchedEnv):
 
 class DodgeBallReactEnv(DodgeBallEnv):
   """DodgeBallReact-v0: balls that demand a reaction. Three balls, each shot every 100
-  steps (staggered by 33), from 3-5 m at 4-6 m/s, led at where the torso will be if it
+  steps (staggered by 33), from 3-5 m at 5-7 m/s, led at where the torso will be if it
   keeps walking: a motionless robot and a steady walk are both hit by most balls (see
   bench/RESULTS.md), so only changing course in time dodges them."""
 
@@ -195,7 +195,7 @@ class DodgeBallReactEnv(DodgeBallEnv):
   preset = {
     "num_balls": 3,
     "respawn_period": 100,
-    "ball_speed": (4.0, 6.0),
+    "ball_speed": (5.0, 7.0),
     "spawn_distance": (3.0, 5.0),
     "lead_aim": True,
   }

@@ -1,0 +1,171 @@
+"""wdodge.eval on synthetic trajectories whose answers are known, and end to end on a short episode."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+import wdodge
+from wdodge import eval as ev
+
+DT = 0.05
+
+
+def _frames(steps, root_pos, root_vel, ball_pos, ball_vel, hit=None, seen=None):
+  """Frames of one world with one ball shot at frame 0."""
+  spawned = np.zeros((steps, 1, 1), bool)
+  spawned[0] = True
+  return {
+    "root_pos": root_pos[:, None], "root_vel": root_vel[:, None],
+    "ball_pos": ball_pos[:, None, None], "ball_vel": ball_vel[:, None, None], "spawned": spawned,
+    "hit": np.zeros((steps, 1, 1), bool) if hit is None else hit[:, None, None],
+    "seen": np.ones((steps, 1, 1), bool) if seen is None else seen[:, None, None], "dt": np.float64(DT),
+  }  # fmt: skip
+
+
+def _straight_ball(steps, start=(5.0, 0.0, 0.5), velocity=(-2.0, 0.0, 0.0)):
+  t = np.arange(steps)[:, None] * DT
+  return np.asarray(start) + t * np.asarray(velocity), np.tile(velocity, (steps, 1))
+
+
+def _root(steps, turn, velocity):
+  """At the origin (z 0.5) until frame ``turn``, then at constant ``velocity``."""
+  vel = np.zeros((steps, 3))
+  vel[turn:] = velocity
+  pos = np.array([0.0, 0.0, 0.5]) + np.concatenate([np.zeros((1, 3)), np.cumsum(vel[:-1] * DT, axis=0)])
+  return pos, vel
+
+
+def test_reaction_of_a_sidestep():
+  """A ball from 5 m at 2 m/s; the root steps aside at 1 m/s from frame 20: the reaction is
+  frame 20, 1.0 s after the shot, with the ball 3 m away."""
+  steps = 80
+  ball, ball_vel = _straight_ball(steps)
+  root, root_vel = _root(steps, 20, (0.0, 1.0, 0.0))
+  (flight,) = ev.flights(_frames(steps, root, root_vel, ball, ball_vel), ev.EvalConfig(controllers=("still",)))[0]
+  assert flight["counted"] and not flight["hit"]
+  assert flight["reaction_time"] == pytest.approx(20 * DT)
+  assert flight["reaction_distance"] == pytest.approx(3.0)
+  # Closest: the least distance over the frames, the root stepping 1 m/s along y as the ball flies along x.
+  t = np.arange(steps) * DT
+  reference = np.hypot(5.0 - 2.0 * t, np.maximum(t - 20 * DT, 0.0)).min()
+  assert flight["closest"] == pytest.approx(reference) and 1.0 < reference < 1.5
+
+
+def test_no_reaction_when_moving_along_or_towards_the_line():
+  steps = 80
+  ball, ball_vel = _straight_ball(steps, start=(5.0, 1.0, 0.5))  # the line y = 1
+  config = ev.EvalConfig(controllers=("still",))
+  # Along it both ways, and towards it (not crossing it before the closest approach).
+  for velocity in ((1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 0.3, 0.0)):
+    root, root_vel = _root(steps, 0, velocity)
+    (flight,) = ev.flights(_frames(steps, root, root_vel, ball, ball_vel), config)[0]
+    assert math.isnan(flight["reaction_time"]) and math.isnan(flight["reaction_distance"]), velocity
+  root, root_vel = _root(steps, 0, (0.0, -0.8, 0.0))  # away from it from the start: reacts at once
+  (flight,) = ev.flights(_frames(steps, root, root_vel, ball, ball_vel), config)[0]
+  assert flight["reaction_time"] == 0.0 and flight["reaction_distance"] == pytest.approx(np.hypot(5.0, 1.0))
+
+
+def test_reaction_needs_consecutive_steps_before_the_touch():
+  steps = 80
+  ball, ball_vel = _straight_ball(steps)
+  root, root_vel = _root(steps, 0, (0.0, 0.0, 0.0))
+  root_vel[10:12, 1] = 1.0  # two steps of away speed: not three
+  root_vel[30:, 1] = 1.0  # from frame 30 on, but the ball touches at 32
+  hit = np.zeros(steps, bool)
+  hit[32:] = True
+  config = ev.EvalConfig(controllers=("still",), reaction_steps=3)
+  (flight,) = ev.flights(_frames(steps, root, root_vel, ball, ball_vel, hit=hit), config)[0]
+  assert flight["hit"] and math.isnan(flight["reaction_time"])
+  hit[:] = False
+  hit[33:] = True  # now the run 30..32 ends before the touch
+  (flight,) = ev.flights(_frames(steps, root, root_vel, ball, ball_vel, hit=hit), config)[0]
+  assert flight["reaction_time"] == pytest.approx(30 * DT)
+
+
+def test_partial_reaction_counts_from_first_seen():
+  """Seen from frame 15 (within 3.5 m): the line is taken there, the time counted from there."""
+  steps = 80
+  ball, ball_vel = _straight_ball(steps)
+  root, root_vel = _root(steps, 25, (0.0, -1.0, 0.0))
+  seen = np.arange(steps) >= 15
+  (flight,) = ev.flights(_frames(steps, root, root_vel, ball, ball_vel, seen=seen), ev.EvalConfig(controllers=("still",)))[0]
+  assert flight["reaction_time"] == pytest.approx(10 * DT) and flight["reaction_distance"] == pytest.approx(2.5)
+
+
+def test_short_flights_are_not_counted():
+  """A shot 2.5 s from arrival with 40 frames left never arrived: it does not count."""
+  steps = 40
+  ball, ball_vel = _straight_ball(steps)
+  root, root_vel = _root(steps, 0, (0.0, 0.0, 0.0))
+  (flight,) = ev.flights(_frames(steps, root, root_vel, ball, ball_vel), ev.EvalConfig(controllers=("still",)))[0]
+  assert not flight["counted"]
+
+
+def test_away_speed_on_the_line():
+  """On the line the side is undefined: any speed across it is away."""
+  speed = ev.away_speed(np.zeros((2, 3)), np.array([[0.0, -0.7, 0.0], [0.3, 0.0, 0.0]]), np.zeros(2), np.array([1.0, 0.0]))
+  np.testing.assert_allclose(speed, [0.7, 0.0])
+
+
+def test_bootstrap_intervals():
+  r = np.random.default_rng(0)
+  episodes = [r.random(10) < 0.3 for _ in range(200)]
+  stat = ev.bootstrap([[e.astype(float) for e in episodes]], 1000)
+  pooled = np.concatenate(episodes).mean()
+  assert stat["mean"] == pytest.approx(pooled) and stat["n"] == 2000
+  # The 95 % interval of a proportion of 2,000 draws (clusters of 10 independent ones): +- 1.96 sqrt(p q / n).
+  half = 1.96 * math.sqrt(pooled * (1 - pooled) / 2000)
+  assert stat["lo"] == pytest.approx(pooled - half, abs=0.01) and stat["hi"] == pytest.approx(pooled + half, abs=0.01)
+  constant = ev.bootstrap([[np.full(5, 2.0)] * 4, [np.full(5, 2.0)] * 3], 100)
+  assert constant == {"mean": 2.0, "lo": 2.0, "hi": 2.0, "n": 35}
+  # Training seeds apart: the interval spans the seeds' spread, not the episodes' alone.
+  seeds = ev.bootstrap([[np.full(5, 0.0)] * 50, [np.full(5, 1.0)] * 50], 400)
+  assert seeds["lo"] == 0.0 and seeds["hi"] == 1.0
+  nan = ev.bootstrap([[np.array([np.nan])]], 10)
+  assert nan["n"] == 0 and math.isnan(nan["mean"])
+
+
+def test_ball_view_takes_the_nearest_seen_ball():
+  obs = torch.zeros(2, 4 + 18)
+  obs[:, :4] = 7.0
+  obs[0, 4:10] = torch.tensor([3.0, 0, 0, 1, 1, 1])
+  obs[0, 10:16] = torch.tensor([1.0, 1, 0, 2, 2, 2])
+  obs[1, 16:22] = torch.tensor([0.0, 4, 0, 3, 3, 3])  # the only one seen
+  view = ev.ball_view(obs, 4, 3)
+  np.testing.assert_array_equal(view[0], [7, 7, 7, 7, 1, 1, 0, 2, 2, 2])
+  np.testing.assert_array_equal(view[1], [7, 7, 7, 7, 0, 4, 0, 3, 3, 3])
+
+
+def test_bad_config_is_refused():
+  with pytest.raises(ValueError, match=r"controllers must be among"):
+    ev.EvalConfig(controllers=("still", "jump"))
+  with pytest.raises(ValueError, match=r"low must name a low-level policy.pt for \['steady'\]"):
+    ev.EvalConfig(controllers=("steady",))
+  with pytest.raises(ValueError, match=r"task must be a dodge-ball preset"):
+    ev.EvalConfig(task="Direction-v0", controllers=("still",))
+  with pytest.raises(ValueError, match=r"reaction_speed must be > 0"):
+    ev.EvalConfig(controllers=("still",), reaction_speed=0.0)
+
+
+def test_evaluate_end_to_end(tmp_path):
+  """A short React-v0 episode: the flights' hits are the env's hit counters, and the files are written."""
+  config = ev.EvalConfig(task="DodgeBallReact-v0", controllers=("still",), observations=("full", "partial"),
+                         num_worlds=3, seeds=(1,), episode_steps=70, bootstrap=50, out=tmp_path, paths=2)  # fmt: skip
+  summary = ev.evaluate(config, log=lambda line: None)
+  env = wdodge.make("DodgeBallReact-v0", num_worlds=3, seed=1)
+  env.reset()
+  for _ in range(70):
+    env.step(torch.zeros(3, env.action_size))
+  flights = summary["_flights"]["still"][0]
+  assert [sum(f["hit"] for f in world) for world in flights] == env.info["hits"].tolist()
+  assert [len(world) for world in flights] == env.info["balls_spawned"].tolist() == [3, 3, 3]
+  saved = json.loads((tmp_path / "eval.json").read_text())
+  assert set(saved["results"]) == {"still"}  # a built-in runs once: it never reads the balls
+  counted = [f for world in flights for f in world if f["counted"]]
+  assert saved["results"]["still"]["hit_rate"]["mean"] == pytest.approx(np.mean([f["hit"] for f in counted]))
+  assert saved["results"]["still"]["flights"] == len(counted) > 0
+  for name in ("hit_rate.png", "reaction.png", "paths.png"):
+    assert (tmp_path / name).stat().st_size > 1000

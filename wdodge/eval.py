@@ -1,0 +1,391 @@
+"""Evaluation of dodging: per ball flight, whether it hit, how close it came, and when the
+robot reacted; statistics with bootstrap confidence intervals, JSON and figures.
+
+    python -m wdodge.eval --task DodgeBallReact-v0 --low bench/training-h200/low_policy.pt \
+        --high bench/training-h100/high_k5_policy.pt --out bench/eval-cpu/react
+
+Controllers: the built-ins ``still`` (zero actions), ``steady`` (the low level walking one
+random direction per world for the whole episode), ``random`` (a new random direction
+every k steps), and policies: ``feudal`` (each ``--high`` checkpoint over ``--low``) and
+``flat`` (each ``--flat`` end-to-end checkpoint). Several checkpoints of one kind are
+training seeds. Each runs one episode of ``num_worlds`` worlds per env seed, fully and/or
+partially observed.
+
+Per flight (a ball's shot, until its next shot or the episode's end):
+  hit: the ball touched the robot in this flight (``info["ball_status"]``);
+  closest: the least distance (m) from the ball's centre to the root over the flight's steps;
+  reaction: the robot's way out of the ball's line of flight. The line is the horizontal
+    line through the ball's position along its horizontal velocity at the first step it
+    is seen (its shot under full observation; the first step its obs entries are not
+    zero under partial). At each later step t of the flight, the away speed is the root's
+    horizontal velocity along the horizontal unit normal from that line to the root
+    (the root's whole perpendicular speed where it stands on the line, |offset| < 1 mm).
+    The reaction step is the first step t, from the first seen step on, from which the
+    away speed exceeds ``reaction_speed`` (m/s) for ``reaction_steps`` consecutive steps,
+    all before the flight's closest approach and before the ball first touches the robot
+    (so that being knocked away by the ball is no reaction). Reported: its time after the first
+    seen step (s) and the ball's distance to the root then (m); none where there is no
+    such step. A robot already moving away when it first sees the ball reacts at time 0.
+A flight counts only if it lasted long enough to arrive: its steps reach past the shot's
+distance over its speed, plus ``arrival_margin`` steps. Hit rates are hits over counted
+flights.
+
+Statistics: means with 95 % percentile-bootstrap intervals, resampling episodes (a world's
+episode is one), and first the training seeds where a controller has several checkpoints.
+"""
+
+import dataclasses
+import json
+import pathlib
+from collections.abc import Callable
+
+import numpy as np
+import torch
+import tyro
+
+import wdodge
+from wdodge.envs.dodgeball import BALL_OBS
+from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, subgoal
+from wdodge.sac.policy import FrozenPolicy
+
+BUILT_INS = ("still", "steady", "random")
+POLICIES = ("feudal", "flat")
+_PATHS = ("high", "high_partial", "flat", "flat_partial")
+ON_LINE = 1e-3  # m: a root this close to the line of flight has no side; its whole perpendicular speed is away
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalConfig:
+  task: str = "DodgeBall-v0"
+  """Task preset (wdodge.TASKS)."""
+  controllers: tuple[str, ...] = ("still", "steady", "random", "feudal")
+  """Built-ins (still, steady, random) and policies (feudal: needs --high and --low; flat: --flat)."""
+  low: pathlib.Path | None = None
+  """The pretrain_low policy.pt walked by steady, random and feudal."""
+  high: tuple[pathlib.Path, ...] = ()
+  """Feudal high-level policy.pt files (several: training seeds)."""
+  high_partial: tuple[pathlib.Path, ...] = ()
+  """Feudal high levels for the partial observation variant (trained on it); empty: --high."""
+  flat: tuple[pathlib.Path, ...] = ()
+  """End-to-end policy.pt files (several: training seeds)."""
+  flat_partial: tuple[pathlib.Path, ...] = ()
+  """End-to-end policies for the partial observation variant; empty: --flat."""
+  k: int = 5
+  """Env steps a subgoal is held (feudal, random)."""
+  observations: tuple[str, ...] = ("full",)
+  """Observation variants to run each controller under: full, partial."""
+  num_worlds: int = 64
+  seeds: tuple[int, ...] = (11, 12, 13)
+  """Env seeds: one episode of every world each."""
+  episode_steps: int | None = None
+  """Steps per episode; None: the task's max_episode_steps, less the last (which resets)."""
+  reaction_speed: float = 0.3
+  """Away speed (m/s) that counts as getting out of the way."""
+  reaction_steps: int = 3
+  """Consecutive steps the away speed must stay above reaction_speed."""
+  arrival_margin: int = 5
+  """Steps past a shot's straight arrival time its flight must last to count."""
+  bootstrap: int = 2000
+  """Bootstrap resamples."""
+  paths: int = 3
+  """Worlds per controller drawn in the top-down figure."""
+  out: pathlib.Path | None = None
+  """Folder for eval.json and the figures; None: print only."""
+  device: str = "cpu"
+
+  def __post_init__(self):
+    unknown = sorted(set(self.controllers) - set(BUILT_INS) - set(POLICIES))
+    if unknown:
+      raise ValueError(f"controllers must be among {list(BUILT_INS + POLICIES)}, got {unknown}")
+    if self.task not in wdodge.TASKS or not self.task.startswith("DodgeBall"):
+      raise ValueError(f"task must be a dodge-ball preset of {sorted(wdodge.TASKS)}, got {self.task!r}")
+    if set(self.observations) - {"full", "partial"} or not self.observations:
+      raise ValueError(f"observations must be among ('full', 'partial'), got {self.observations}")
+    needs_low = set(self.controllers) & {"steady", "random", "feudal"}
+    if needs_low and self.low is None:
+      raise ValueError(f"low must name a low-level policy.pt for {sorted(needs_low)}")
+    if "feudal" in self.controllers and not self.high:
+      raise ValueError("high must name at least one high-level policy.pt for feudal")
+    if "flat" in self.controllers and not self.flat:
+      raise ValueError("flat must name at least one end-to-end policy.pt for flat")
+    for name in ("k", "num_worlds", "reaction_steps", "bootstrap"):
+      if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
+        raise ValueError(f"{name} must be an int >= 1, got {getattr(self, name)!r}")
+    if not self.reaction_speed > 0.0:
+      raise ValueError(f"reaction_speed must be > 0 (m/s), got {self.reaction_speed!r}")
+    if not self.seeds:
+      raise ValueError("seeds must hold at least one env seed")
+
+
+# ---- controllers ---------------------------------------------------------------------------
+
+Controller = Callable[[torch.Tensor], torch.Tensor]
+
+
+def ball_view(obs: torch.Tensor, state_size: int, num_balls: int) -> torch.Tensor:
+  """[s_o, the nearest seen ball's 6 entries] (N, state_size + 6) of a B-ball obs: what a
+  policy trained on one ball is given. A ball is seen where its entries are not all zero."""
+  if num_balls == 1:
+    return obs
+  balls = obs[:, state_size:].unflatten(1, (num_balls, BALL_OBS))
+  distance = torch.linalg.norm(balls[..., :3], dim=2)
+  distance = torch.where((balls != 0).any(dim=2), distance, torch.inf)
+  nearest = balls[torch.arange(len(obs), device=obs.device), distance.argmin(dim=1)]
+  return torch.cat([obs[:, :state_size], nearest], dim=1)
+
+
+def _directions(n: int, generator: torch.Generator, device) -> torch.Tensor:
+  return subgoal(torch.randn(n, GOAL_SIZE, generator=generator).to(device))
+
+
+def make_controller(name: str, env, config: EvalConfig, seed: int, checkpoint: pathlib.Path | None) -> Controller:
+  """A fresh controller (its clock at the episode's start) for ``env``: obs (N, obs_size) -> actions."""
+  n, device = env.num_worlds, env.device
+  if name == "still":
+    return lambda obs: torch.zeros(n, env.action_size, device=device)
+  if name == "flat":
+    flat = FrozenPolicy.from_checkpoint(checkpoint, device)
+    return lambda obs: flat(_fit(obs, flat.obs_size, env))
+  low = FrozenLowLevel.from_checkpoint(config.low, device, state_size=env.state_size)
+  if name == "feudal":
+    high = FrozenPolicy.from_checkpoint(checkpoint, device)
+    feudal = FeudalPolicy(high, low, config.k)
+    return lambda obs: feudal(_fit(obs, high.obs_size, env))
+  generator = torch.Generator().manual_seed(seed)
+  goal = {"g": _directions(n, generator, device), "t": 0}
+
+  def walk(obs: torch.Tensor) -> torch.Tensor:
+    if name == "random" and goal["t"] % config.k == 0:
+      goal["g"] = _directions(n, generator, device)
+    goal["t"] += 1
+    return low(obs[:, : env.state_size], goal["g"])
+
+  return walk
+
+
+def _fit(obs: torch.Tensor, policy_obs_size: int, env) -> torch.Tensor:
+  if policy_obs_size == obs.shape[1]:
+    return obs
+  if policy_obs_size == env.state_size + BALL_OBS:
+    return ball_view(obs, env.state_size, env.num_balls)
+  raise ValueError(f"the policy takes obs of size {policy_obs_size}; the env gives {obs.shape[1]} ({env.num_balls} balls)")
+
+
+# ---- rollouts ------------------------------------------------------------------------------
+
+
+def rollout(env, controller: Controller, steps: int) -> dict[str, np.ndarray]:
+  """One episode of every world from a reset. Returns frames 0 (after the reset) .. steps:
+  root_pos, root_vel (T+1, N, 3), ball_pos, ball_vel (T+1, N, B, 3), spawned, hit, seen
+  (T+1, N, B) bool, and dt (s per env step)."""
+  obs = env.reset()
+  frames = {k: [] for k in ("root_pos", "root_vel", "ball_pos", "ball_vel", "spawned", "hit", "seen")}
+
+  def record(obs):
+    balls = obs[:, env.state_size :].unflatten(1, (env.num_balls, BALL_OBS))
+    for key, value in (("root_pos", env.root_pos), ("root_vel", env.root_vel), ("ball_pos", env.ball_pos),
+                       ("ball_vel", env.ball_vel), ("spawned", env.info["ball_spawned"]),
+                       ("hit", env.info["ball_status"] == 1), ("seen", (balls != 0).any(dim=2))):  # fmt: skip
+      frames[key].append(value.detach().to("cpu", copy=True))
+
+  record(obs)
+  with torch.no_grad():
+    for _ in range(steps):
+      obs, *_ = env.step(controller(obs))
+      record(obs)
+  out = {k: torch.stack(v).numpy() for k, v in frames.items()}
+  out["dt"] = np.float64(env.frame_skip * env.mjm.opt.timestep)
+  return out
+
+
+def away_speed(root_pos: np.ndarray, root_vel: np.ndarray, line_point: np.ndarray, line_dir: np.ndarray) -> np.ndarray:
+  """Horizontal speed (T,) of the root away from a horizontal line (point, unit direction
+  (2,)): its velocity along the unit normal from the line to the root; where the root is
+  on the line (within ON_LINE), its whole speed across the line."""
+  offset = root_pos[:, :2] - line_point
+  normal = offset - (offset @ line_dir)[:, None] * line_dir
+  side = np.linalg.norm(normal, axis=1)
+  across = root_vel[:, :2] - (root_vel[:, :2] @ line_dir)[:, None] * line_dir
+  along_normal = np.einsum("ti,ti->t", across, normal / np.maximum(side, ON_LINE)[:, None])
+  return np.where(side > ON_LINE, along_normal, np.linalg.norm(across, axis=1))
+
+
+def reaction_step(speed: np.ndarray, threshold: float, run: int, end: int) -> int:
+  """First index t from which ``speed`` exceeds ``threshold`` for ``run`` consecutive
+  steps, all before ``end``; -1 where none."""
+  above = speed[: max(end, 0)] > threshold
+  for t in range(len(above) - run + 1):
+    if above[t : t + run].all():
+      return t
+  return -1
+
+
+def flights(frames: dict[str, np.ndarray], config: EvalConfig) -> list[list[dict]]:
+  """The flights of each world (N lists): per flight ball, start, hit, closest, counted,
+  reaction_time and reaction_distance (NaN without a reaction)."""
+  spawned, dt = frames["spawned"], float(frames["dt"])
+  steps, nworld, num_balls = spawned.shape
+  out = []
+  for w in range(nworld):
+    world = []
+    for b in range(num_balls):
+      starts = np.flatnonzero(spawned[:, w, b])
+      for start, stop in zip(starts, list(starts[1:]) + [steps]):
+        world.append(_flight(frames, w, b, start, stop, dt, config))
+    out.append(world)
+  return out
+
+
+def _flight(frames, w, b, start, stop, dt, config: EvalConfig) -> dict:
+  ball, root = frames["ball_pos"][start:stop, w, b], frames["root_pos"][start:stop, w]
+  distance = np.linalg.norm(ball - root, axis=1)
+  closest = int(np.argmin(distance))
+  speed0 = np.linalg.norm(frames["ball_vel"][start, w, b])
+  arrival = distance[0] / max(speed0, 1e-9) / dt
+  record = {
+    "ball": b, "start": int(start), "hit": bool(frames["hit"][start:stop, w, b].any()),
+    "closest": float(distance.min()), "counted": bool(stop - start - 1 >= arrival + config.arrival_margin),
+    "reaction_time": float("nan"), "reaction_distance": float("nan"),
+  }  # fmt: skip
+  seen = np.flatnonzero(frames["seen"][start:stop, w, b])
+  if len(seen) == 0:
+    return record
+  first = int(seen[0])
+  direction = frames["ball_vel"][start + first, w, b, :2]
+  if np.linalg.norm(direction) < 1e-9:
+    return record
+  direction = direction / np.linalg.norm(direction)
+  speed = away_speed(root[first:], frames["root_vel"][start + first : stop, w], ball[first, :2], direction)
+  end = closest
+  touched = np.flatnonzero(frames["hit"][start:stop, w, b])
+  if len(touched):
+    end = min(end, int(touched[0]))
+  t = reaction_step(speed, config.reaction_speed, config.reaction_steps, end - first)
+  if t >= 0:
+    record["reaction_time"] = t * dt
+    record["reaction_distance"] = float(distance[first + t])
+  return record
+
+
+# ---- statistics ----------------------------------------------------------------------------
+
+
+def bootstrap(groups: list[list[np.ndarray]], resamples: int, seed: int = 0) -> dict[str, float]:
+  """Mean of the pooled values and its 95 % percentile interval. ``groups`` are training
+  seeds, each a list of episodes' value arrays: resampled seeds first (where several), then
+  episodes within each; NaNs are left out."""
+  r = np.random.default_rng(seed)
+  pooled = np.concatenate([np.concatenate(g) if g else np.zeros(0) for g in groups])
+  pooled = pooled[~np.isnan(pooled)]
+  if len(pooled) == 0:
+    return {"mean": float("nan"), "lo": float("nan"), "hi": float("nan"), "n": 0}
+  means = np.empty(resamples)
+  for i in range(resamples):
+    chosen = r.integers(0, len(groups), len(groups)) if len(groups) > 1 else [0]
+    values = []
+    for g in chosen:
+      episodes = groups[g]
+      values += [episodes[e] for e in r.integers(0, len(episodes), len(episodes))]
+    values = np.concatenate(values)
+    values = values[~np.isnan(values)]
+    means[i] = values.mean() if len(values) else np.nan
+  lo, hi = np.nanpercentile(means, [2.5, 97.5])
+  return {"mean": float(pooled.mean()), "lo": float(lo), "hi": float(hi), "n": int(len(pooled))}
+
+
+def summarise(episodes: list[list[list[dict]]], resamples: int) -> dict:
+  """Statistics of one controller: ``episodes`` per training seed, per episode, its flights."""
+
+  def values(key, counted_only=True):
+    return [[np.array([f[key] for f in ep if f["counted"] or not counted_only], dtype=float) for ep in g]
+            for g in episodes]  # fmt: skip
+
+  reacted = [[np.array([not np.isnan(f["reaction_time"]) for f in ep if f["counted"]], float) for ep in g]
+             for g in episodes]  # fmt: skip
+  flights_total = sum(len([f for f in ep if f["counted"]]) for g in episodes for ep in g)
+  return {
+    "episodes": sum(len(g) for g in episodes),
+    "flights": flights_total,
+    "hit_rate": bootstrap(values("hit"), resamples),
+    "closest": bootstrap(values("closest"), resamples),
+    "reacted": bootstrap(reacted, resamples),
+    "reaction_time": bootstrap(values("reaction_time"), resamples),
+    "reaction_distance": bootstrap(values("reaction_distance"), resamples),
+  }
+
+
+# ---- the evaluation ------------------------------------------------------------------------
+
+
+def runs(config: EvalConfig) -> list[tuple[str, str, str | None, pathlib.Path | None]]:
+  """(label, controller, observation, checkpoint) of every run. The built-ins never read
+  the balls' entries of the obs: they run under the first observation variant only."""
+  out = []
+  for observation in config.observations:
+    for name in config.controllers:
+      if name in BUILT_INS and observation != config.observations[0]:
+        continue
+      partial = observation == "partial"
+      if name == "feudal":
+        checkpoints = (partial and config.high_partial) or config.high
+      elif name == "flat":
+        checkpoints = (partial and config.flat_partial) or config.flat
+      else:
+        checkpoints = (None,)
+      label = name if observation == "full" or name in BUILT_INS else f"{name}/partial"
+      out += [(label, name, observation, ckpt) for ckpt in checkpoints]
+  return out
+
+
+def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
+  """Runs every controller under every observation variant and env seed; returns the
+  statistics per label (``still``, ``feudal``, ``feudal/partial``, ..) and keeps each
+  label's flights and first seed's frames (for figures) under ``_flights``/``_frames``."""
+  results, kept_flights, kept_frames = {}, {}, {}
+  for label, name, observation, checkpoint in runs(config):
+    per_seed = []
+    for seed in config.seeds:
+      env = wdodge.make(config.task, config.num_worlds, config.device, seed, partial=observation == "partial")
+      steps = config.episode_steps or env.max_episode_steps - 1
+      frames = rollout(env, make_controller(name, env, config, seed, checkpoint), steps)
+      per_seed.append(flights(frames, config))
+      kept_frames.setdefault(label, frames)
+    kept_flights.setdefault(label, []).append([ep for seed_flights in per_seed for ep in seed_flights])
+    stats = summarise(kept_flights[label], config.bootstrap)
+    results[label] = stats
+    log(f"{label:>16}: hit rate {_fmt(stats['hit_rate'])} of {stats['flights']} flights, reaction "
+        f"{_fmt(stats['reaction_distance'])} m, {_fmt(stats['reaction_time'])} s")  # fmt: skip
+  summary = {
+    "task": config.task,
+    "config": {k: (str(v) if isinstance(v, pathlib.Path) else [str(x) for x in v] if k in _PATHS else v)
+               for k, v in dataclasses.asdict(config).items()},  # fmt: skip
+    "results": results,
+  }
+  if config.out is not None:
+    write(summary, kept_flights, kept_frames, config)
+  summary["_flights"], summary["_frames"] = kept_flights, kept_frames
+  return summary
+
+
+def _fmt(stat: dict) -> str:
+  return f"{stat['mean']:.3f} [{stat['lo']:.3f}, {stat['hi']:.3f}]"
+
+
+def write(summary: dict, flights_by_label: dict, frames_by_label: dict, config: EvalConfig) -> None:
+  """eval.json, flights.json (every counted flight) and the figures under config.out."""
+  from wdodge import eval_plots  # noqa: PLC0415  (matplotlib only where figures are asked for)
+
+  out = config.out
+  out.mkdir(parents=True, exist_ok=True)
+  (out / "eval.json").write_text(json.dumps(summary, indent=1) + "\n")
+  eval_plots.hit_rates(summary["results"], out / "hit_rate.png", summary["task"])
+  eval_plots.reactions(flights_by_label, out / "reaction.png", summary["task"])
+  eval_plots.paths(frames_by_label, out / "paths.png", config.paths, summary["task"])
+
+
+def main(config: EvalConfig) -> None:
+  evaluate(config)
+
+
+if __name__ == "__main__":
+  main(tyro.cli(EvalConfig))

@@ -1,0 +1,77 @@
+"""Figures of wdodge.eval: hit rates with their intervals, reaction distributions, top-down paths."""
+
+import pathlib
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only: no display needed
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def hit_rates(results: dict, path: pathlib.Path, task: str) -> None:
+  """Bar per controller label: the hit rate and its 95 % bootstrap interval."""
+  labels = list(results)
+  means = np.array([results[k]["hit_rate"]["mean"] for k in labels])
+  lo = means - np.array([results[k]["hit_rate"]["lo"] for k in labels])
+  hi = np.array([results[k]["hit_rate"]["hi"] for k in labels]) - means
+  fig, ax = plt.subplots(figsize=(1.2 + 1.1 * len(labels), 3.2))
+  ax.bar(labels, means, yerr=[lo, hi], capsize=4, color="tab:red", alpha=0.8)
+  ax.set_ylim(0.0, 1.0)
+  ax.set_ylabel("balls that hit (fraction)")
+  ax.set_title(f"{task}: hit rate, 95% bootstrap CI")
+  ax.tick_params(axis="x", rotation=30)
+  fig.tight_layout()
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+
+
+def reactions(flights_by_label: dict, path: pathlib.Path, task: str) -> None:
+  """Histograms of reaction distance and time per label (full against partial where both ran)."""
+  fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+  for label, groups in flights_by_label.items():
+    counted = [f for g in groups for ep in g for f in ep if f["counted"] and not np.isnan(f["reaction_time"])]
+    if not counted:
+      continue
+    for ax, key in zip(axes, ("reaction_distance", "reaction_time")):
+      ax.hist([f[key] for f in counted], bins=25, histtype="step", density=True, label=label)
+  axes[0].set_xlabel("ball distance at reaction (m)")
+  axes[1].set_xlabel("reaction time after first seen (s)")
+  axes[0].set_ylabel("density")
+  axes[1].legend(fontsize=7)
+  fig.suptitle(f"{task}: reactions")
+  fig.tight_layout()
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+
+
+def paths(frames_by_label: dict, path: pathlib.Path, worlds: int, task: str) -> None:
+  """Top-down torso (black) and ball (red) paths of the first ``worlds`` worlds of each
+  label's first episode; a cross where a ball hit."""
+  labels = list(frames_by_label)
+  fig, axes = plt.subplots(len(labels), worlds, figsize=(2.6 * worlds, 2.6 * len(labels)), squeeze=False)
+  for row, label in enumerate(labels):
+    frames = frames_by_label[label]
+    for w in range(worlds):
+      ax = axes[row, w]
+      root = frames["root_pos"][:, w]
+      ax.plot(root[:, 0], root[:, 1], "k-", lw=1)
+      spawned, hit = frames["spawned"][:, w], frames["hit"][:, w]
+      for b in range(spawned.shape[1]):
+        starts = list(np.flatnonzero(spawned[:, b])) + [len(spawned)]
+        for start, stop in zip(starts[:-1], starts[1:]):
+          ball = frames["ball_pos"][start:stop, w, b]
+          near = np.linalg.norm(ball[:, :2] - root[start:stop, :2], axis=1) < 8.0  # the shot, not its flight away
+          ax.plot(ball[near, 0], ball[near, 1], "r-", lw=0.5, alpha=0.6)
+          if hit[start:stop, b].any():
+            t = start + int(np.argmax(hit[start:stop, b]))
+            ax.plot(*frames["ball_pos"][t, w, b, :2], "rx", ms=5)
+      ax.set_aspect("equal", adjustable="datalim")
+      ax.tick_params(labelsize=6)
+      if w == 0:
+        ax.set_ylabel(label, fontsize=8)
+  fig.suptitle(f"{task}: torso (black) and ball (red) paths, x marks a hit", fontsize=9)
+  fig.tight_layout()
+  fig.savefig(path, dpi=110)
+  plt.close(fig)
