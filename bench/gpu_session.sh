@@ -7,6 +7,8 @@
 #   bash bench/gpu_session.sh compile          # the update benchmark with torch.compile (cold: minutes)
 #   MINUTES=6 bash bench/gpu_session.sh go1_low   # the Go1: env benchmark, low-level pretraining
 #   MINUTES=4 bash bench/gpu_session.sh go1_high  # the Go1: the feudal agent over runs/go1_low
+#   MINUTES=7 bash bench/gpu_session.sh react     # feudal (full, partial) and end-to-end on DodgeBallReact-v0
+#   bash bench/gpu_session.sh eval                # wdodge.eval of the react runs against the built-ins, both presets
 # EXTRA="--device cpu ..." adds flags to every training run.
 set -uo pipefail
 STAGE=${1:-check}
@@ -79,11 +81,32 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
   go1_high)
     train go1_high train_high --env.robot go1 --feudal.low-checkpoint "${LOW:-runs/go1_low/policy.pt}"
     ;;
+  react)
+    # DodgeBallReact-v0's fields as --env flags (the training scripts build DodgeBall-v0 from
+    # --env); keep them in step with wdodge/envs/dodgeball.py DodgeBallReactEnv.preset.
+    react=(--env.num-balls 3 --env.lead-aim --env.ball-speed 5 7 --env.spawn-distance 3 5)
+    low=(--feudal.low-checkpoint "${LOW:-bench/training-h200/low_policy.pt}")
+    train react_high train_high --feudal.k 5 "${react[@]}" "${low[@]}" &
+    (sleep 10 && train react_high_partial train_high --feudal.k 5 --env.partial "${react[@]}" "${low[@]}") &
+    (sleep 20 && train react_e2e_partial train_e2e --env.partial "${react[@]}") &
+    wait
+    ;;
+  eval)
+    # The react stage's policies (runs/react_*) against the built-ins on both presets, full and partial obs.
+    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
+    low=${LOW:-bench/training-h200/low_policy.pt}
+    for task in DodgeBallReact-v0 DodgeBall-v0; do
+      python -m wdodge.eval --task "$task" --device cuda --num-worlds 1024 --seeds 11 12 13 --low "$low" \
+        --controllers still steady random feudal flat --observations full partial \
+        --high runs/react_high/policy.pt --high-partial runs/react_high_partial/policy.pt \
+        --flat runs/react_e2e_partial/policy.pt --out "$OUT/eval_$task"
+    done
+    ;;
   compile)
     python bench/bench_update.py --device cuda --batch-sizes 8192 --modes eager compile graph compile+graph \
       --out "$OUT/update.jsonl"
     ;;
-  *) echo "stage must be check, low, dodge, compile, go1_low or go1_high, got $STAGE" >&2; exit 2 ;;
+  *) echo "stage must be check, low, dodge, react, eval, compile, go1_low or go1_high, got $STAGE" >&2; exit 2 ;;
 esac 2>&1 | grep -v "^Module " | tee "$OUT/stage_$STAGE.log"
 tail -n 3 "$OUT"/*.log
 # A device call brings back at most 8 files: the logs and results travel as one archive.

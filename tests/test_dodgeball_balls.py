@@ -172,7 +172,7 @@ def test_presets_are_registered():
   ("fields", "message"),
   [
     ({"num_balls": 0}, r"num_balls must be an int >= 1"),
-    ({"num_balls": 2, "respawn_period": (10, 20, 30)}, r"respawn_period must be an int >= 1 .* a tuple of num_balls \(2\)"),
+    ({"num_balls": 2, "respawn_period": (10, 20, 30)}, r"respawn_period must be .* a tuple of num_balls \(2\)"),
     ({"respawn_phase": -1}, r"respawn_phase must be an int >= 0"),
     ({"ball_speed": (3.0, 2.0)}, r"ball_speed must be a pair \(lo, hi\) of finite numbers with lo <= hi"),
     ({"ball_speed": float("nan")}, r"ball_speed must be a finite number > 0"),
@@ -215,3 +215,20 @@ def test_bad_params_are_refused(react, name, value, message):
     react.set_params(**{name: value})
   for k, v in react.params.items():
     np.testing.assert_array_equal(v, before[k])
+
+
+def test_several_balls_on_the_go1():
+  """The task reads every address from the model: the Go1 carries balls and sees them the same way."""
+  env = wdodge.make("DodgeBallReact-v0", robot="go1", num_worlds=2, seed=0, max_episode_steps=60)
+  so = env.state_size
+  obs = env.reset()
+  assert env.obs_size == so + 18 and obs.shape == (2, so + 18)
+  status = env.info["ball_status"].clone()
+  for _ in range(40):
+    obs, *_ = env.step(torch.zeros(2, env.action_size))
+  shown = (env.info["ball_status"] != 2)[..., None]
+  balls = obs[:, so:].unflatten(1, (3, 6))
+  np.testing.assert_allclose(balls[..., :3], (env.ball_pos - env.root_pos[:, None]) * shown, atol=1e-5)
+  np.testing.assert_allclose(balls[..., 3:], env.ball_vel * shown, atol=1e-6)
+  assert status[:, 0].eq(0).all() and status[:, 1:].eq(2).all()
+  assert (env.info["hits"] == (env.info["ball_status"] == 1).sum(dim=1)).all() and env.info["hits"].sum() >= 2

@@ -91,7 +91,8 @@ def test_partial_reaction_counts_from_first_seen():
   ball, ball_vel = _straight_ball(steps)
   root, root_vel = _root(steps, 25, (0.0, -1.0, 0.0))
   seen = np.arange(steps) >= 15
-  (flight,) = ev.flights(_frames(steps, root, root_vel, ball, ball_vel, seen=seen), ev.EvalConfig(controllers=("still",)))[0]
+  frames = _frames(steps, root, root_vel, ball, ball_vel, seen=seen)
+  (flight,) = ev.flights(frames, ev.EvalConfig(controllers=("still",)))[0]
   assert flight["reaction_time"] == pytest.approx(10 * DT) and flight["reaction_distance"] == pytest.approx(2.5)
 
 
@@ -106,7 +107,8 @@ def test_short_flights_are_not_counted():
 
 def test_away_speed_on_the_line():
   """On the line the side is undefined: any speed across it is away."""
-  speed = ev.away_speed(np.zeros((2, 3)), np.array([[0.0, -0.7, 0.0], [0.3, 0.0, 0.0]]), np.zeros(2), np.array([1.0, 0.0]))
+  velocity = np.array([[0.0, -0.7, 0.0], [0.3, 0.0, 0.0]])
+  speed = ev.away_speed(np.zeros((2, 3)), velocity, np.zeros(2), np.array([1.0, 0.0]))
   np.testing.assert_allclose(speed, [0.7, 0.0])
 
 
@@ -137,6 +139,16 @@ def test_ball_view_takes_the_nearest_seen_ball():
   view = ev.ball_view(obs, 4, 3)
   np.testing.assert_array_equal(view[0], [7, 7, 7, 7, 1, 1, 0, 2, 2, 2])
   np.testing.assert_array_equal(view[1], [7, 7, 7, 7, 0, 4, 0, 3, 3, 3])
+
+
+def test_fit_pads_missing_balls_and_refuses_other_sizes():
+  class Env:
+    state_size, num_balls = 4, 1
+
+  obs = torch.arange(10.0)[None]
+  np.testing.assert_array_equal(ev._fit(obs, 22, Env), torch.cat([obs, torch.zeros(1, 12)], dim=1))
+  with pytest.raises(ValueError, match=r"the policy takes obs of size 13; the env gives 10 \(1 balls\)"):
+    ev._fit(obs, 13, Env)
 
 
 def test_bad_config_is_refused():

@@ -81,9 +81,11 @@ def _reference(buf: dict, naconmax: int, ball_hit, hits_, reward, hit_reward):
   return np.where(new, 1, ball_hit), hits_ + new, np.where(new, reward + hit_reward, reward)
 
 
-def _detect(buf: dict, naconmax: int, hit_reward, ball_hit, hits_, reward, geom_ball=_GEOM_BALL, geom_is_ant=_GEOM_IS_ANT):
+def _detect(buf: dict, naconmax: int, hit_reward, ball_hit, hits_, reward, geom_ball=_GEOM_BALL, geom_is_ant=None):
+  geom_is_ant = _GEOM_IS_ANT if geom_is_ant is None else geom_is_ant
   hits.detect_hits(
-    wp.array(geom_ball, dtype=int, device=_DEVICE), wp.array(geom_is_ant, dtype=wp.bool, device=_DEVICE), wp.array(hit_reward, dtype=float, device=_DEVICE),
+    wp.array(geom_ball, dtype=int, device=_DEVICE), wp.array(geom_is_ant, dtype=wp.bool, device=_DEVICE),
+    wp.array(hit_reward, dtype=float, device=_DEVICE),
     naconmax, wp.array(buf["nacon"], dtype=int, device=_DEVICE),
     wp.array(buf["dist"], dtype=float, device=_DEVICE), wp.array(buf["includemargin"], dtype=float, device=_DEVICE),
     wp.array(buf["geom"], dtype=wp.vec2i, device=_DEVICE), wp.array(buf["worldid"], dtype=int, device=_DEVICE),

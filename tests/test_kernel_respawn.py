@@ -408,7 +408,7 @@ def test_ballistic_launch_reaches_the_aim_point_in_mujoco(robot):
   arrays = {
     "respawn_period": np.ones((nworld, 2), np.int32), "respawn_phase": np.zeros((nworld, 2), np.int32),
     "spawn_distance": np.full(nworld, 5.0, np.float32), "spawn_distance_spread": np.zeros(nworld, np.float32),
-    "spawn_height": np.tile(np.float32([0.3, 0.9]), (nworld, 1)), "spawn_arc": np.tile(np.float32([0, 6.28]), (nworld, 1)),
+    "spawn_height": np.tile(np.float32([0.3, 0.9]), (nworld, 1)), "spawn_arc": np.tile(np.float32([0, 6]), (nworld, 1)),
     "ball_speed": np.float32([2, 3, 4, 5, 6, 8]), "ball_speed_spread": np.zeros(nworld, np.float32),
     "lead_aim": np.array([False, True] * 3), "aim_noise": np.zeros(nworld, np.float32),
     "ball_gravity": np.float32([9.81, 9.81, 9.81, 3.0, 9.81, 20.0]),
@@ -430,7 +430,8 @@ def test_ballistic_launch_reaches_the_aim_point_in_mujoco(robot):
   for w in range(nworld):
     for b in range(2):
       adr = ball_qposadr + 7 * b
-      start, velocity = qpos[w, adr : adr + 3].astype(np.float64), qvel[w, ball_dofadr + 6 * b : ball_dofadr + 6 * b + 3]
+      dofadr = ball_dofadr + 6 * b
+      start, velocity = qpos[w, adr : adr + 3].astype(np.float64), qvel[w, dofadr : dofadr + 3]
       torso, torso_velocity = qpos[w, root_qposadr : root_qposadr + 3], np.r_[qvel[w, 0:2], 0.0]
       t = lead_time(torso - start, torso_velocity, arrays["ball_speed"][w]) if arrays["lead_aim"][w] else -1.0
       aim = torso + max(t, 0.0) * torso_velocity

@@ -164,11 +164,17 @@ def make_controller(name: str, env, config: EvalConfig, seed: int, checkpoint: p
 
 
 def _fit(obs: torch.Tensor, policy_obs_size: int, env) -> torch.Tensor:
+  """The obs a policy of ``policy_obs_size`` takes: as is; the nearest seen ball for a
+  one-ball policy; padded with unseen balls for a policy of more balls."""
   if policy_obs_size == obs.shape[1]:
     return obs
   if policy_obs_size == env.state_size + BALL_OBS:
     return ball_view(obs, env.state_size, env.num_balls)
-  raise ValueError(f"the policy takes obs of size {policy_obs_size}; the env gives {obs.shape[1]} ({env.num_balls} balls)")
+  extra = policy_obs_size - obs.shape[1]
+  if extra > 0 and extra % BALL_OBS == 0:  # a policy of more balls: the missing ones are unseen (zeros)
+    return torch.cat([obs, obs.new_zeros(len(obs), extra)], dim=1)
+  given = f"{obs.shape[1]} ({env.num_balls} balls)"
+  raise ValueError(f"the policy takes obs of size {policy_obs_size}; the env gives {given}")
 
 
 # ---- rollouts ------------------------------------------------------------------------------
