@@ -181,3 +181,32 @@ def test_evaluate_end_to_end(tmp_path):
   assert saved["results"]["still"]["flights"] == len(counted) > 0
   for name in ("hit_rate.png", "reaction.png", "paths.png"):
     assert (tmp_path / name).stat().st_size > 1000
+
+
+def test_checkpoints_drive_the_env_and_several_are_training_seeds(tmp_path):
+  """Flat checkpoints act on the env's obs; a one-ball feudal high level on the nearest ball;
+  two flat checkpoints are two training-seed groups."""
+  from wdodge.sac import SAC, SACConfig  # noqa: PLC0415
+  from wdodge.sac import checkpoint as ckpt  # noqa: PLC0415
+
+  env = wdodge.make("DodgeBallReact-v0", num_worlds=2, seed=0)
+  paths = {}
+  for name, obs_size, action_size in (("flat0", env.obs_size, 8), ("flat1", env.obs_size, 8),
+                                      ("high", env.state_size + 6, 2), ("low", env.state_size + 2, 8)):  # fmt: skip
+    torch.manual_seed(len(paths))
+    agent = SAC(obs_size, action_size, SACConfig(hidden_sizes=(16,)), "cpu")
+    paths[name] = tmp_path / f"{name}.pt"
+    ckpt.save_atomic({"agent": agent.policy_state_dict()}, paths[name])
+  config = ev.EvalConfig(task="DodgeBallReact-v0", controllers=("flat", "feudal"), low=paths["low"],
+                         high=(paths["high"],), flat=(paths["flat0"], paths["flat1"]), num_worlds=2, seeds=(0,),
+                         episode_steps=30, bootstrap=20)  # fmt: skip
+  obs = env.reset()
+  flat = ev.make_controller("flat", env, config, 0, paths["flat0"])
+  torch.testing.assert_close(flat(obs), ev.FrozenPolicy.from_checkpoint(paths["flat0"], "cpu")(obs))
+  feudal = ev.make_controller("feudal", env, config, 0, paths["high"])
+  high = ev.FrozenPolicy.from_checkpoint(paths["high"], "cpu")
+  low = ev.FrozenLowLevel.from_checkpoint(paths["low"], "cpu")
+  expected = low(obs[:, : env.state_size], ev.subgoal(high(ev.ball_view(obs, env.state_size, 3))))
+  torch.testing.assert_close(feudal(obs), expected)
+  summary = ev.evaluate(config, log=lambda line: None)
+  assert len(summary["_flights"]["flat"]) == 2 and len(summary["_flights"]["feudal"]) == 1
