@@ -39,6 +39,8 @@ class BenchConfig:
   """Task to measure."""
   robot: str = "ant"
   """Robot the task carries (wdodge.robots)."""
+  num_balls: int | None = None
+  """Balls per world of a dodge-ball task; None: the task's."""
   nconmax: int | None = None
   """Contacts allocated per world; None: the env's default, the model's bound."""
   njmax: int | None = None
@@ -72,7 +74,8 @@ def _capture(fn, device: wp.Device):
 
 def bench_env(config: BenchConfig, num_worlds: int) -> dict:
   sizes = {"nconmax": config.nconmax, "njmax": config.njmax}
-  env = wdodge.make(config.task, num_worlds=num_worlds, device=config.device, robot=config.robot, **sizes)
+  balls = {} if config.num_balls is None else {"num_balls": config.num_balls}
+  env = wdodge.make(config.task, num_worlds=num_worlds, device=config.device, robot=config.robot, **sizes, **balls)
   env.reset()
   device = wp.get_device(config.device)
   frame_skip = env.frame_skip
@@ -104,7 +107,8 @@ def bench_env(config: BenchConfig, num_worlds: int) -> dict:
     for key, fn in loops.items():
       rates[key].append(_timed(fn, device, config.seconds / config.rounds) * num_worlds)
   row = {"task": config.task, "robot": config.robot, "device": config.device, "num_worlds": num_worlds,
-         "frame_skip": frame_skip, "nconmax": env.nconmax, "njmax": env.njmax}  # fmt: skip
+         "num_balls": getattr(env, "num_balls", 0), "frame_skip": frame_skip, "nconmax": env.nconmax,
+         "njmax": env.njmax}  # fmt: skip
   row.update({key: statistics.median(values) for key, values in rates.items()})
   row["ratio"] = row["env_steps_per_s"] / row["bare_env_steps_per_s"]
   row["ratio_nocheck"] = row["env_steps_per_s_nocheck"] / row["bare_env_steps_per_s"]

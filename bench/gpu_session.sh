@@ -9,6 +9,7 @@
 #   MINUTES=4 bash bench/gpu_session.sh go1_high  # the Go1: the feudal agent over runs/go1_low
 #   MINUTES=7 bash bench/gpu_session.sh react     # feudal (full, partial) and end-to-end on DodgeBallReact-v0
 #   bash bench/gpu_session.sh eval                # wdodge.eval of the react runs against the built-ins, both presets
+#   bash bench/gpu_session.sh balls               # the env step with 1, 3 and 8 balls against bare mujoco-warp
 # EXTRA="--device cpu ..." adds flags to every training run.
 set -uo pipefail
 STAGE=${1:-check}
@@ -91,6 +92,14 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     (sleep 20 && train react_e2e_partial train_e2e --env.partial "${react[@]}") &
     wait
     ;;
+  balls)
+    # The env step against bare mujoco-warp on the same model, with 1, 3 and 8 balls.
+    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
+    for b in 1 3 8; do
+      python bench/bench_env.py --device cuda:0 --task DodgeBallReact-v0 --num-balls "$b" \
+        --num-worlds 8192 32768 131072 --seconds 1.5 --out "$OUT/bench_balls.jsonl"
+    done
+    ;;
   eval)
     # The react stage's policies (runs/react_*) against the built-ins on both presets, full and partial obs.
     nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
@@ -106,7 +115,7 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     python bench/bench_update.py --device cuda --batch-sizes 8192 --modes eager compile graph compile+graph \
       --out "$OUT/update.jsonl"
     ;;
-  *) echo "stage must be check, low, dodge, react, eval, compile, go1_low or go1_high, got $STAGE" >&2; exit 2 ;;
+  *) echo "stage must be check, low, dodge, react, eval, balls, compile, go1_low or go1_high, got $STAGE" >&2; exit 2 ;;
 esac 2>&1 | grep -v "^Module " | tee "$OUT/stage_$STAGE.log"
 tail -n 3 "$OUT"/*.log
 # A device call brings back at most 8 files: the logs and results travel as one archive.
