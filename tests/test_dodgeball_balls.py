@@ -8,6 +8,7 @@ import pytest
 import torch
 
 import wdodge
+from wdodge import models, robots
 
 FIXTURE = pathlib.Path(__file__).parent / "data" / "dodgeball_v0_rollout.npz"
 SO = 27  # the ant's s_o
@@ -232,3 +233,18 @@ def test_several_balls_on_the_go1():
   np.testing.assert_allclose(balls[..., 3:], env.ball_vel * shown, atol=1e-6)
   assert status[:, 0].eq(0).all() and status[:, 1:].eq(2).all()
   assert (env.info["hits"] == (env.info["ball_status"] == 1).sum(dim=1)).all() and env.info["hits"].sum() >= 2
+
+
+@pytest.mark.parametrize("collide", [False, True])
+def test_ball_ball_collisions_only_when_asked(collide):
+  import mujoco_warp as mjw  # noqa: PLC0415
+
+  mjm = models.scene(robots.get("ant"), ball_radius=0.15, num_balls=3, ball_collisions=collide)
+  names = models.ball_names(3)
+  assert names == ["ball0", "ball1", "ball2"] and models.ball_names(1) == ["ball"]
+  balls = {mjm.geom(f"{name}_geom").id for name in names}
+  pairs = mjw.put_model(mjm).nxn_geom_pair_filtered.numpy()
+  ball_pairs = [p for p in pairs.tolist() if set(p) <= balls]
+  assert len(ball_pairs) == (3 if collide else 0)
+  floor_and_robot = [p for p in pairs.tolist() if len(set(p) & balls) == 1]
+  assert len(floor_and_robot) == 3 * (1 + int(robots.get("ant").geoms(mjm).sum()))

@@ -1,5 +1,7 @@
 """DodgeBall-v0: the robot must dodge balls shot at it, each every ``respawn_period`` steps."""
 
+import types
+
 import mujoco
 import numpy as np
 import torch
@@ -12,6 +14,11 @@ from wdodge.envs.config import DodgeBallConfig, span
 from wdodge.kernels.dodgeball import hits, observe, respawn
 
 BALL_OBS = 6  # per ball: position relative to the root (3), velocity (3)
+
+
+def _per_ball(values: tuple[int, ...], num_worlds: int) -> wp.array:
+  """A per-world, per-ball int parameter (N, B), every world holding ``values``."""
+  return wp.array(np.tile(np.asarray(values, np.int32), (num_worlds, 1)), dtype=int)
 
 
 class DodgeBallEnv(BatchedEnv):
@@ -35,7 +42,7 @@ class DodgeBallEnv(BatchedEnv):
   """
 
   task_id = "DodgeBall-v0"
-  preset: dict = {}  # config fields a registered variant sets (wdodge.envs.TASKS)
+  preset = types.MappingProxyType({})  # config fields a registered variant sets (wdodge.envs.TASKS); read-only
 
   def __init__(
     self,
@@ -68,10 +75,9 @@ class DodgeBallEnv(BatchedEnv):
   def _task_params(self):
     n, c = self.num_worlds, self.config
     distance, speed = span(c.spawn_distance), span(c.ball_speed)
-    per_ball = lambda name: wp.array(np.tile(np.asarray(c.per_ball(name), np.int32), (n, 1)), dtype=int)  # noqa: E731
     return {
-      "respawn_period": per_ball("respawn_period"),
-      "respawn_phase": per_ball("respawn_phase"),
+      "respawn_period": _per_ball(c.per_ball("respawn_period"), n),
+      "respawn_phase": _per_ball(c.per_ball("respawn_phase"), n),
       "spawn_distance": per_world(distance[0], n, float),
       "spawn_distance_spread": per_world(distance[1] - distance[0], n, float),
       "spawn_height": per_world(c.spawn_height, n, wp.vec2),
@@ -192,10 +198,10 @@ class DodgeBallReactEnv(DodgeBallEnv):
   bench/RESULTS.md), so only changing course in time dodges them."""
 
   task_id = "DodgeBallReact-v0"
-  preset = {
+  preset = types.MappingProxyType({
     "num_balls": 3,
     "respawn_period": 100,
     "ball_speed": (5.0, 7.0),
     "spawn_distance": (3.0, 5.0),
     "lead_aim": True,
-  }
+  })  # fmt: skip
