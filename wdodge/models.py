@@ -17,7 +17,7 @@ def ball_names(num_balls: int) -> list[str]:
   return ["ball"] if num_balls == 1 else [f"ball{b}" for b in range(num_balls)]
 
 
-def add_balls(spec: mujoco.MjSpec, radius: float, num_balls: int = 1, collide: bool = False) -> None:
+def add_ball(spec: mujoco.MjSpec, radius: float, num_balls: int = 1, collide: bool = False) -> None:
   """The dodge-ball's balls: spheres on undamped free joints whose gravity is compensated
   (``gravcomp``), so between contacts they fly in straight lines at constant speed (the
   task adds a per-world gravity as an applied force). Each has both collision bits, so it
@@ -43,11 +43,6 @@ def add_balls(spec: mujoco.MjSpec, radius: float, num_balls: int = 1, collide: b
         spec.add_exclude(bodyname1=first, bodyname2=second)
 
 
-def add_ball(spec: mujoco.MjSpec, radius: float) -> None:
-  """The single ball of the paper's task (``add_balls`` with one ball)."""
-  add_balls(spec, radius, 1)
-
-
 def scene(
   robot: Robot,
   cone: str | None = None,
@@ -56,10 +51,10 @@ def scene(
   ball_collisions: bool = False,
 ) -> mujoco.MjModel:
   """``robot`` on its floor, with ``num_balls`` balls where ``ball_radius`` is given
-  (``add_balls``), compiled. ``cone`` None keeps the asset's friction cone."""
+  (``add_ball``), compiled. ``cone`` None keeps the asset's friction cone."""
   spec = robot.spec()
   if ball_radius is not None:
-    add_balls(spec, ball_radius, num_balls, ball_collisions)
+    add_ball(spec, ball_radius, num_balls, ball_collisions)
   if cone is not None:
     if cone not in _CONES:
       raise ValueError(f"cone must be one of {sorted(_CONES)} or None, got {cone!r}")

@@ -63,6 +63,11 @@ class DodgeBallEnv(BatchedEnv):
     self._ball_mass = float(mjm.body_mass[first.id])
     self._ball_qposadr = int(mjm.jnt_qposadr[first.jntadr[0]])
     self._ball_dofadr = int(mjm.jnt_dofadr[first.jntadr[0]])
+    for b, name in enumerate(names):  # the kernels address ball b from the first ball's slots
+      body = mjm.body(name)
+      qposadr, dofadr = mjm.jnt_qposadr[body.jntadr[0]], mjm.jnt_dofadr[body.jntadr[0]]
+      if (body.id, qposadr, dofadr) != (self._ball_body + b, self._ball_qposadr + 7 * b, self._ball_dofadr + 6 * b):
+        raise ValueError(f"the balls must be contiguous bodies, qpos and dofs in the model; {name} is not")
     geom_ball = np.full(mjm.ngeom, -1, dtype=np.int32)
     geom_ball[[mjm.geom(f"{name}_geom").id for name in names]] = np.arange(config.num_balls)
     self._geom_ball = geom_ball
