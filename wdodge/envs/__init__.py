@@ -22,6 +22,14 @@ class Task:
 # task is another entry with another config. Tested over every entry (tests/test_registry.py).
 TASKS: dict[str, Task] = {
   "DodgeBall-v0": Task(DodgeBallEnv, DodgeBallConfig()),
+  # Balls that demand a reaction: three, each shot every 100 steps (staggered by 33), from
+  # 3-5 m at 5-7 m/s, led at where the torso will be if it keeps walking. A motionless
+  # robot and a steady walk are both hit by most of them (bench/RESULTS.md), so only
+  # changing course in time dodges them.
+  "DodgeBallReact-v0": Task(
+    DodgeBallEnv,
+    DodgeBallConfig(num_balls=3, respawn_period=100, ball_speed=(5.0, 7.0), spawn_distance=(3.0, 5.0), lead_aim=True),
+  ),
   "Direction-v0": Task(DirectionEnv, DirectionConfig()),
 }
 
