@@ -132,8 +132,8 @@ class BatchedEnv:
     action_size: number of actuators (8 for the ant, 12 for the Go1).
     device: torch device of every tensor in and out.
     max_episode_steps: env steps per episode.
-    params: per-world task parameters, name -> torch view (N,) or (N, 2); write into
-      them to randomise a task per world; the captured graph reads them every step.
+    params: per-world task parameters, name -> torch view (N, ...); the captured graph reads
+      them every step; ``set_params`` writes them, checked, to randomise a task per world.
     step_count: view (N,) int32 of the env steps taken in each world's current episode
       (0 right after a reset); read-only for callers.
     fault_counts: view (3,) int32 of the bad worlds reset since the last reset(), by fault
@@ -150,17 +150,24 @@ class BatchedEnv:
   episode_metrics: tuple[str, ...] = ("return", "length")
   derived_metrics: dict = {}
 
+  config_type: type[SimConfig]
+
   def __init__(
     self,
-    mjm: mujoco.MjModel,
-    config: SimConfig,
-    num_worlds: int,
-    device: str | torch.device,
-    seed: int,
+    num_worlds: int = 1,
+    device: str | torch.device = "cpu",
+    seed: int = 0,
     verbose: bool = False,
+    config: SimConfig | None = None,
+    **fields,
   ):
+    """``config`` (of the task's ``config_type``, its defaults if None) with ``fields``
+    replacing what they name; ``verbose`` shows Warp's module-load lines while the env
+    compiles and captures its step."""
     check(is_int(num_worlds) and num_worlds >= 1, "num_worlds", "an int >= 1", num_worlds)
     check_seed(seed)
+    config = task_config(self.config_type, config, fields)
+    mjm = self._model(config)
     self.config = config
     self.num_worlds = num_worlds
     self.robot = robots.get(config.robot)
@@ -266,6 +273,10 @@ class BatchedEnv:
     }
 
   # ---- task hooks ----------------------------------------------------------------------
+
+  def _model(self, config: SimConfig) -> mujoco.MjModel:
+    """The task's compiled scene (and what the task reads of it before allocation)."""
+    raise NotImplementedError
 
   def _task_params(self) -> dict[str, wp.array]:
     return {}

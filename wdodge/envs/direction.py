@@ -1,11 +1,11 @@
 """Direction-v0: walk along a commanded 2-D direction (the low level's pretraining task)."""
 
-import torch
+import mujoco
 import warp as wp
 
 from wdodge import models, robots
 from wdodge.envs import params as rules
-from wdodge.envs.base import BatchedEnv, per_world, task_config
+from wdodge.envs.base import BatchedEnv, per_world
 from wdodge.envs.config import DirectionConfig
 from wdodge.kernels.direction import goals, observe, reward
 
@@ -24,18 +24,10 @@ class DirectionEnv(BatchedEnv):
   task_id = "Direction-v0"
   task_obs_size = 2
 
-  def __init__(
-    self,
-    num_worlds: int = 1,
-    device: str | torch.device = "cpu",
-    seed: int = 0,
-    verbose: bool = False,
-    config: DirectionConfig | None = None,
-    **fields,
-  ):
-    config = task_config(DirectionConfig, config, fields)
-    mjm = models.scene(robots.get(config.robot), config.cone)
-    super().__init__(mjm, config, num_worlds, device, seed, verbose)
+  config_type = DirectionConfig
+
+  def _model(self, config: DirectionConfig) -> mujoco.MjModel:
+    return models.scene(robots.get(config.robot), config.cone)
 
   def _task_params(self):
     n, c = self.num_worlds, self.config

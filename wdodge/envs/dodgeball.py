@@ -8,7 +8,7 @@ import warp as wp
 
 from wdodge import models, robots
 from wdodge.envs import params as rules
-from wdodge.envs.base import BatchedEnv, per_world, task_config
+from wdodge.envs.base import BatchedEnv, per_world
 from wdodge.envs.config import DodgeBallConfig, span
 from wdodge.kernels.dodgeball import hits, observe, respawn
 
@@ -43,17 +43,9 @@ class DodgeBallEnv(BatchedEnv):
   task_id = "DodgeBall-v0"
   episode_metrics = ("return", "length", "hits", "balls")
   derived_metrics = {"dodged": lambda means: means["balls"] - means["hits"]}
+  config_type = DodgeBallConfig
 
-  def __init__(
-    self,
-    num_worlds: int = 1,
-    device: str | torch.device = "cpu",
-    seed: int = 0,
-    verbose: bool = False,
-    config: DodgeBallConfig | None = None,
-    **fields,
-  ):
-    config = task_config(DodgeBallConfig, config, fields)
+  def _model(self, config: DodgeBallConfig) -> mujoco.MjModel:
     robot = robots.get(config.robot)
     mjm = models.scene(robot, config.cone, config.ball_radius, config.num_balls, config.ball_collisions)
     names = models.ball_names(config.num_balls)
@@ -75,7 +67,7 @@ class DodgeBallEnv(BatchedEnv):
     # Semi-implicit Euler falls g dt t / 2 farther than the exact arc; RK4 is exact for a constant force.
     self._launch_dt = 0.0 if mjm.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4 else float(mjm.opt.timestep)
     self.task_obs_size = BALL_OBS * config.num_balls
-    super().__init__(mjm, config, num_worlds, device, seed, verbose)
+    return mjm
 
   def _task_params(self):
     n, c = self.num_worlds, self.config
