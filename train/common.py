@@ -8,8 +8,15 @@ it never stopped; with an env that has no snapshot (a Gymnasium wrapper) it rest
 episodes, seeded from (seed, epoch). The previous checkpoint is kept beside the latest
 (checkpoint.prev.pt), and a resume falls back to it when the latest cannot be read.
 wdodge.train.rundir says when a run may start in a directory and what a resume may change.
+
+Under torchrun every rank runs this loop over its own worlds and replay buffer, training one
+agent (wdodge.sac.distributed); rank 0 alone holds the run directory's lock, logs and writes
+checkpoint.pt, the agent and its own share; rank r > 0 writes its share (replay buffer, RNG,
+open episodes) to checkpoint.rank<r>.pt first, so that checkpoint.pt, written last, names an
+epoch every rank has on disk.
 """
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -23,7 +30,7 @@ import numpy as np
 import torch
 
 from wdodge.checks import check, check_counts
-from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule, UpdateStep
+from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule, UpdateStep, distributed
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.collect import BatchedEnv, Collector, FlatCollector
 from wdodge.train import logs, rundir
@@ -90,15 +97,28 @@ GPU_DODGE_SAC = dataclasses.replace(GPU_SAC, utd_ratio=1 / 2048)
 GPU_DODGE_RUN = RunConfig(epochs=100, samples_per_epoch=4096 * 1000, checkpoint_every=5)
 
 
-def setup_torch(seed: int, device: str, run: RunConfig) -> None:
-  """Seeds torch's global RNG on every device (the only randomness the learner draws) and
-  sets its thread count."""
+@dataclasses.dataclass(frozen=True)
+class Placement:
+  """Where this process's share of a run lives. Without torchrun: the config's device and seed."""
+
+  device: str
+  """The device of this rank's env and learner (cuda:LOCAL_RANK for a CUDA run under torchrun)."""
+  seed: int
+  """The seed of this rank's worlds (the run's seed on rank 0, a stream of (seed, rank) on the others)."""
+
+
+def setup_torch(seed: int, device: str, run: RunConfig) -> Placement:
+  """Starts the process group under torchrun, seeds torch's global RNG on every device (the
+  only randomness the learner draws; the run's seed on every rank, so that the networks start
+  alike) and sets its thread count; returns this rank's device and env seed."""
+  rank_device = distributed.init(device)
   torch.manual_seed(seed)
   threads = run.torch_threads
-  if threads is None and torch.device(device).type == "cpu":
+  if threads is None and rank_device.type == "cpu":
     threads = 1
   if threads is not None:
     torch.set_num_threads(threads)
+  return Placement(str(rank_device), distributed.rank_seed(seed))
 
 
 def check_common(num_worlds: int, device: str, buffer_size: int) -> None:
@@ -115,11 +135,13 @@ class ScriptConfig:
   """What every training script takes besides its task (and hierarchy)."""
 
   seed: int = 0
-  """Seed of torch (networks, exploration, replay sampling) and of the env."""
+  """Seed of torch (networks, exploration, replay sampling) and of the env (under torchrun:
+  rank 0's; the other ranks draw distinct streams from it)."""
   device: str = "cpu"
-  """Device of the env and of the learner (one device for all): cpu, cuda, cuda:N."""
+  """Device of the env and of the learner (one device for all): cpu, cuda, cuda:N (under
+  torchrun, cuda means each rank's cuda:LOCAL_RANK)."""
   num_worlds: int = 2
-  """Worlds stepped together."""
+  """Worlds stepped together (under torchrun, on each rank)."""
   sac: SACConfig = SACConfig()
   """The learner (for the high level, its discount applies once per high-level transition)."""
   run: RunConfig = RunConfig()
@@ -164,15 +186,35 @@ class Learner:
     self.update = UpdateStep(self.agent, self.replay)
 
 
-def save_checkpoint(path: Path, learner: Learner, counters: Counters, config: dict) -> None:
-  """Writes the checkpoint and policy.pt beside it, each keeping its previous file (.prev.pt)."""
-  state = {
+def rank_path(path: Path, rank: int) -> Path:
+  """Where rank r > 0 of a data-parallel run keeps its share of checkpoint path."""
+  return path.with_name(f"{path.stem}.rank{rank}{path.suffix}")
+
+
+def rank_share(learner: Learner, counters: Counters) -> dict:
+  """What one rank holds alone: its replay buffer, RNG states and open episodes."""
+  return {
     "counters": dataclasses.asdict(counters),
-    "agent": learner.agent.state_dict(),
     "replay": learner.replay.state_dict(),
     "rng": ckpt.rng_state(),
     "collector": learner.collector.state_dict(),
+  }
+
+
+def save_checkpoint(path: Path, learner: Learner, counters: Counters, config: dict) -> None:
+  """Writes the checkpoint and policy.pt beside it, each keeping its previous file (.prev.pt);
+  under torchrun every other rank's share first (rank_path)."""
+  rank = distributed.rank()
+  if rank > 0:
+    ckpt.save_atomic(rank_share(learner, counters), rank_path(path, rank), keep_previous=True)
+  distributed.barrier()
+  if rank > 0:
+    return
+  state = {
+    **rank_share(learner, counters),
+    "agent": learner.agent.state_dict(),
     "config": config,
+    "world_size": distributed.world_size(),
   }
   ckpt.save_atomic(state, path, keep_previous=True)
   policy = {"agent": learner.agent.policy_state_dict(), "config": config}
@@ -213,6 +255,40 @@ def set_aside(path: Path) -> None:
     print(f"warning: {path.name} moved to {bad.name}", file=sys.stderr, flush=True)
 
 
+def check_world_size(state: dict, path: Path) -> None:
+  """Refuses a checkpoint of another number of data-parallel ranks: each rank's worlds,
+  replay buffer and random streams are in it, one share a rank."""
+  saved, now = state.get("world_size", 1), distributed.world_size()
+  if saved != now:
+    raise ckpt.CheckpointError(f"checkpoint {path} was written by a run of {saved} data-parallel rank(s), this run "
+                               f"has {now}: resume it with torchrun --nproc-per-node {saved} (or, for 1, without "
+                               "torchrun), or start a new run")  # fmt: skip
+
+
+def rank_shares(path: Path, epoch: int, world_size: int) -> list[Path]:
+  """The share of every rank r > 0 that goes with checkpoint path of epoch epoch: its latest
+  file or its previous one (a run stopped between the shares and checkpoint.pt)."""
+  shares = []
+  for rank in range(1, world_size):
+    latest = rank_path(path, rank)
+    candidates = [p for p in (latest, ckpt.previous(latest)) if p.exists()]
+    epochs = {p: _epoch_of(p) for p in candidates}
+    match = [p for p, e in epochs.items() if e == epoch]
+    if not match:
+      found = ", ".join(f"{p.name} (epoch {e})" for p, e in epochs.items()) or "none"
+      raise ckpt.CheckpointError(f"cannot resume {path} (epoch {epoch}): rank {rank}'s share of that epoch is "
+                                 f"missing; found {found}")  # fmt: skip
+    shares.append(match[0])
+  return shares
+
+
+def _epoch_of(path: Path) -> int | None:
+  try:
+    return ckpt.load(path)["counters"]["epoch"]
+  except ckpt.CheckpointError:
+    return None
+
+
 def restore(state: dict, learner: Learner) -> tuple[Counters, bool]:
   learner.agent.load_state_dict(state["agent"])
   learner.replay.load_state_dict(state["replay"])
@@ -241,7 +317,7 @@ def run_epoch(learner: Learner, schedule: UpdateSchedule, counters: Counters, st
   wall = time.perf_counter() - start
   row = learner.collector.stats.read()
   row.update({name: value if updates else float("nan") for name, value in zip(METRICS, means)})
-  row.update(env_sps=steps * learner.num_worlds / wall, ups=updates / wall, wall_s=wall)
+  row.update(env_sps=steps * learner.num_worlds * distributed.world_size() / wall, ups=updates / wall, wall_s=wall)
   return row
 
 
@@ -255,9 +331,18 @@ def resume(directory: Path, learner: Learner, config: dict, allow_change: tuple[
   checkpoint's, then applies the allowed changes that the restored state overwrote: the
   optimisers' learning rates and the env's per-world parameters."""
   latest = directory / CHECKPOINT
-  state, path = load_latest(latest)
   params = live_env_params(learner)
-  changes = rundir.config_changes(state["config"], config, allow_change, set(params))
+  loaded = {}
+
+  def check_on_rank0() -> tuple[Path, dict[str, list], list[Path]]:
+    loaded["state"], path = load_latest(latest)
+    check_world_size(loaded["state"], path)
+    changes = rundir.config_changes(loaded["state"]["config"], config, allow_change, set(params))
+    return path, changes, rank_shares(path, loaded["state"]["counters"]["epoch"], distributed.world_size())
+
+  path, changes, shares = distributed.on_rank0(check_on_rank0)
+  rank = distributed.rank()
+  state = loaded["state"] if rank == 0 else {**ckpt.load(path), **ckpt.load(shares[rank - 1])}
   fresh = {name: view.clone() for name, view in params.items()}  # as the new config built them
   counters, episodes_restored = restore(state, learner)
   agent = learner.agent
@@ -268,10 +353,34 @@ def resume(directory: Path, learner: Learner, config: dict, allow_change: tuple[
     param = name.removeprefix("env.")
     if name.startswith("env.") and param in params:
       params[param].copy_(fresh[param])
-  if path != latest:
-    set_aside(latest)
-  rundir.record_resume(directory, counters.epoch, path, changes)
+  distributed.barrier()  # every rank has read its files before any is renamed
+  if rank == 0:
+    for latest_file, used in ((latest, path), *((rank_path(latest, r + 1), p) for r, p in enumerate(shares))):
+      if used != latest_file:
+        set_aside(latest_file)
+    rundir.record_resume(directory, counters.epoch, path, changes)
   return counters, episodes_restored
+
+
+@contextlib.contextmanager
+def rank0_lock(directory: Path):
+  """rundir.RunLock held by rank 0 alone (every rank raises if it cannot be taken)."""
+  lock = rundir.RunLock(directory)
+  distributed.on_rank0(lambda: lock.__enter__() and None)
+  try:
+    yield
+  finally:
+    if distributed.rank() == 0:
+      lock.__exit__(None, None, None)
+
+
+def start_ranks(agent: SAC, seed: int) -> None:
+  """A fresh data-parallel run: every rank takes rank 0's agent, then draws its own
+  exploration and replay samples (distributed.rank_seed)."""
+  if distributed.active():
+    distributed.broadcast_agent(agent)
+    if distributed.rank() > 0:
+      torch.manual_seed(distributed.rank_seed(seed))
 
 
 def train(
@@ -284,9 +393,13 @@ def train(
 ) -> dict[str, float]:
   """The epoch loop with checkpoints, logs, the final plot and summary, holding the run
   directory's lock; returns the summary."""
-  with rundir.RunLock(directory):
-    resuming = rundir.prepare(directory, run.resume, run.overwrite)
-    counters, restored = resume(directory, learner, config, run.allow_change) if resuming else (Counters(), False)
+  with rank0_lock(directory):
+    resuming = distributed.on_rank0(lambda: rundir.prepare(directory, run.resume, run.overwrite))
+    if resuming:
+      counters, restored = resume(directory, learner, config, run.allow_change)
+    else:
+      counters, restored = Counters(), False
+      start_ranks(learner.agent, seed)
     return run_epochs(learner, run, directory, seed, config, counters, restored, title)
 
 
@@ -300,42 +413,55 @@ def run_epochs(
   episodes_restored: bool,
   title: str,
 ) -> dict[str, float]:
-  """train's epochs, from counters on, in a directory train has locked and prepared."""
+  """train's epochs, from counters on, in a directory train has locked and prepared. The
+  logged env samples and env samples/s count every rank's worlds; only rank 0 writes."""
   from tqdm import tqdm
 
+  lead, ranks = distributed.rank() == 0, distributed.world_size()
   path = directory / CHECKPOINT
-  (directory / "config.json").write_text(json.dumps(config, indent=2, default=str))
   metrics = learner.collector.stats.names
-  log = logs.EpochLog(directory, counters.epoch, counters.env_samples, metrics)
+  log = None
+  if lead:
+    (directory / "config.json").write_text(json.dumps(config, indent=2, default=str))
+    log = logs.EpochLog(directory, counters.epoch, counters.env_samples * ranks, metrics)
   schedule = UpdateSchedule(learner.agent.config.utd_ratio, learner.agent.config.learning_starts, counters.updates)
   steps = math.ceil(run.samples_per_epoch / learner.num_worlds)
   if not episodes_restored:
-    learner.collector.reset(seed=env_seed(seed, counters.epoch))
-  bar = tqdm(total=run.epochs, initial=counters.epoch, disable=not run.progress, unit="epoch", dynamic_ncols=True)
+    learner.collector.reset(seed=env_seed(distributed.rank_seed(seed), counters.epoch))
+  bar = tqdm(total=run.epochs, initial=counters.epoch, disable=not (run.progress and lead), unit="epoch",
+             dynamic_ncols=True)  # fmt: skip
   start = time.perf_counter()
   try:
     for epoch in range(counters.epoch, run.epochs):
       row = run_epoch(learner, schedule, counters, steps)
       counters.epoch = epoch + 1
-      row.update(epoch=epoch, env_samples=counters.env_samples, updates=counters.updates)
-      log.add(row)
+      row.update(epoch=epoch, env_samples=counters.env_samples * ranks, updates=counters.updates)
+      if log is not None:
+        log.add(row)
       bar.update(1)
       bar.set_postfix(
         sps=f"{row['env_sps']:.0f}", ups=f"{row['ups']:.1f}", ret=f"{row['return']:.2f}", bad=f"{row['bad_resets']:.0f}"
       )
       out_of_time = run.max_minutes is not None and time.perf_counter() - start > 60.0 * run.max_minutes
+      out_of_time = distributed.broadcast_object(out_of_time)  # rank 0's clock: every rank stops together
       checkpointed = counters.epoch % run.checkpoint_every == 0 or counters.epoch == run.epochs or out_of_time
       if checkpointed:
         save_checkpoint(path, learner, counters, config)
-      if checkpointed and not run.progress:
+      if lead and checkpointed and not run.progress:
         print(logs.progress_line(row, run.epochs), flush=True)
-      elif any(row[name] for name in logs.FAULT_SCALARS):  # a faulty epoch is never silent
+      elif lead and any(row[name] for name in logs.FAULT_SCALARS):  # a faulty epoch is never silent
         bar.write(f"epoch {epoch + 1}/{run.epochs}  faults: {logs.fault_line(row)}")
       if out_of_time:
         break
   finally:
     bar.close()
-    log.close()
+    if log is not None:
+      log.close()
+  return distributed.on_rank0(lambda: finish(directory, metrics, title))
+
+
+def finish(directory: Path, metrics: tuple[str, ...], title: str) -> dict[str, float]:
+  """The return plot and summary.json of a run's progress.csv; returns the summary."""
   rows = logs.read_csv(directory / logs.CSV_NAME)
   logs.plot_returns(rows, directory / "return.png", title)
   summary = logs.summarize(rows, metrics)
@@ -349,7 +475,7 @@ def train_dodge(make_learner: Callable[[], Learner], config, script: str, agent:
   and agent; the run directory is checked before make_learner builds the env."""
   partial = config.env.partial
   directory = run_dir(config.run, f"{script}-partial" if partial else script, config.seed)
-  rundir.precheck(directory, config.run.resume, config.run.overwrite)
+  distributed.on_rank0(lambda: rundir.precheck(directory, config.run.resume, config.run.overwrite))
   title = f"DodgeBall-v0 ({'partial' if partial else 'full'} obs), {agent}"
   return train(make_learner(), config.run, directory, config.seed, dataclasses.asdict(config), title)
 

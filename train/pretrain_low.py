@@ -12,6 +12,7 @@ from collections.abc import Sequence
 import tyro
 
 import wdodge
+from wdodge.sac import distributed
 from wdodge.train import common, rundir
 
 
@@ -39,10 +40,11 @@ PRESETS = {
 
 def run(config: Config) -> dict[str, float]:
   """Trains, writes the run directory and returns the summary of the last epochs."""
-  common.setup_torch(config.seed, config.device, config.run)
+  where = common.setup_torch(config.seed, config.device, config.run)
   directory = common.run_dir(config.run, "pretrain_low", config.seed)
-  rundir.precheck(directory, config.run.resume, config.run.overwrite)  # before the env is built
-  env = wdodge.make("Direction-v0", config.num_worlds, config.device, config.seed, **dataclasses.asdict(config.env))
+  # Before the env is built.
+  distributed.on_rank0(lambda: rundir.precheck(directory, config.run.resume, config.run.overwrite))
+  env = wdodge.make("Direction-v0", config.num_worlds, where.device, where.seed, **dataclasses.asdict(config.env))
   learner = common.flat_learner(env, config.sac)
   title = "Direction-v0 (low level)"
   return common.train(learner, config.run, directory, config.seed, dataclasses.asdict(config), title)

@@ -11,6 +11,7 @@ import datetime
 import fcntl
 import json
 import os
+import re
 import shutil
 import socket
 import sys
@@ -23,6 +24,7 @@ RUN_FILES = (
   *CHECKPOINTS, "checkpoint.pt.bad", "policy.pt", "policy.prev.pt", "progress.csv", "config.json", "resumes.jsonl",
   "summary.json", "return.png", "tb",
 )  # fmt: skip
+RANK_FILE = re.compile(r"checkpoint\.rank\d+(\.prev)?\.pt(\.bad)?")  # a data-parallel rank's share
 
 # Fields a resume may change freely: the budget and the logging, not what is learned.
 FREE = {
@@ -141,8 +143,8 @@ def plan(directory: Path, resume: bool, overwrite: bool) -> bool:
 
 
 def delete_run_files(directory: Path, entries: list[str]) -> None:
-  """--run.overwrite: deletes what a run writes (RUN_FILES, *.tmp), naming each; keeps the rest."""
-  doomed = [name for name in entries if name in RUN_FILES or name.endswith(".tmp")]
+  """--run.overwrite: deletes what a run writes (RUN_FILES, RANK_FILE, *.tmp), naming each; keeps the rest."""
+  doomed = [name for name in entries if name in RUN_FILES or RANK_FILE.fullmatch(name) or name.endswith(".tmp")]
   for name in doomed:
     path = directory / name
     if path.is_dir():

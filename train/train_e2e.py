@@ -35,15 +35,15 @@ PRESETS = {
 }
 
 
-def e2e_learner(config: Config) -> common.Learner:
-  env = wdodge.make("DodgeBall-v0", config.num_worlds, config.device, config.seed, **dataclasses.asdict(config.env))
+def e2e_learner(config: Config, where: common.Placement) -> common.Learner:
+  env = wdodge.make("DodgeBall-v0", config.num_worlds, where.device, where.seed, **dataclasses.asdict(config.env))
   return common.flat_learner(env, config.sac)
 
 
 def run(config: Config) -> dict[str, float]:
   """Trains, writes the run directory and returns the summary of the last epochs."""
-  common.setup_torch(config.seed, config.device, config.run)
-  return common.train_dodge(lambda: e2e_learner(config), config, "train_e2e", "end-to-end")
+  where = common.setup_torch(config.seed, config.device, config.run)
+  return common.train_dodge(lambda: e2e_learner(config, where), config, "train_e2e", "end-to-end")
 
 
 def main(args: Sequence[str] | None = None) -> dict[str, float]:

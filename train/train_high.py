@@ -57,8 +57,8 @@ PRESETS = {
 }
 
 
-def feudal_learner(config: Config) -> common.Learner:
-  env = wdodge.make("DodgeBall-v0", config.num_worlds, config.device, config.seed, **dataclasses.asdict(config.env))
+def feudal_learner(config: Config, where: common.Placement) -> common.Learner:
+  env = wdodge.make("DodgeBall-v0", config.num_worlds, where.device, where.seed, **dataclasses.asdict(config.env))
   low = FrozenLowLevel.from_checkpoint(
     config.feudal.low_checkpoint, env.device, config.feudal.low_deterministic, state_size=env.state_size
   )
@@ -70,8 +70,8 @@ def feudal_learner(config: Config) -> common.Learner:
 
 def run(config: Config) -> dict[str, float]:
   """Trains, writes the run directory and returns the summary of the last epochs."""
-  common.setup_torch(config.seed, config.device, config.run)
-  return common.train_dodge(lambda: feudal_learner(config), config, "train_high", f"feudal, k={config.feudal.k}")
+  where = common.setup_torch(config.seed, config.device, config.run)
+  return common.train_dodge(lambda: feudal_learner(config, where), config, "train_high", f"feudal, k={config.feudal.k}")
 
 
 def main(args: Sequence[str] | None = None) -> dict[str, float]:

@@ -16,7 +16,7 @@ import torch
 from torch import nn
 
 from wdodge.checks import check, check_counts
-from wdodge.sac import losses
+from wdodge.sac import distributed, losses
 from wdodge.sac.networks import Actor, FusedTwinQ, TwinQ
 from wdodge.sac.normalizer import RunningNormalizer
 from wdodge.sac.replay import Batch
@@ -86,16 +86,19 @@ class SACConfig:
     check(isinstance(self.fused_critic, bool), "fused_critic", "True or False", self.fused_critic)
 
 
-def _apply_gradients(optimizer: torch.optim.Optimizer, loss: torch.Tensor, params: list[nn.Parameter]) -> None:
-  """One optimiser step on loss w.r.t. params only.
+def _apply_gradients(*steps: tuple[torch.optim.Optimizer, torch.Tensor, list[nn.Parameter]]) -> None:
+  """One optimiser step per (optimizer, loss, params), each on loss w.r.t. params only, with
+  the gradients of all of them averaged across data-parallel ranks first (one all_reduce).
 
   autograd.grad leaves every other leaf alone: under the actor loss the backward pass
   flows through the critics to the action but computes no critic weight gradients.
   """
-  grads = torch.autograd.grad(loss, params)
-  for param, grad in zip(params, grads):
-    param.grad = grad
-  optimizer.step()
+  grads = [torch.autograd.grad(loss, params) for _, loss, params in steps]
+  distributed.average_([g for step_grads in grads for g in step_grads])
+  for (optimizer, _, params), step_grads in zip(steps, grads):
+    for param, grad in zip(params, step_grads):
+      param.grad = grad
+    optimizer.step()
 
 
 class SAC:
@@ -201,13 +204,13 @@ class SAC:
     alpha = self.alpha
     obs, next_obs = self.normalize(batch.obs), self.normalize(batch.next_obs)
     critic_loss, q_mean = self._critic_loss(obs, next_obs, batch, alpha)
-    _apply_gradients(self.critic_opt, critic_loss, self._critic_params)
+    _apply_gradients((self.critic_opt, critic_loss, self._critic_params))
 
+    # The temperature's loss reads the actor pass's log-probs (detached) and log(alpha),
+    # which the actor's step leaves alone: both steps share one gradient all_reduce.
     actor_loss, log_prob = self._actor_loss(obs, alpha)
-    _apply_gradients(self.actor_opt, actor_loss, self._actor_params)
-
     alpha_loss = losses.alpha_loss(self.log_alpha, log_prob, self.target_entropy)
-    _apply_gradients(self.alpha_opt, alpha_loss, [self.log_alpha])
+    _apply_gradients((self.actor_opt, actor_loss, self._actor_params), (self.alpha_opt, alpha_loss, [self.log_alpha]))
 
     self._update_targets()
     return {

@@ -13,6 +13,7 @@ from typing import Protocol
 
 import torch
 
+from wdodge.sac import distributed
 from wdodge.sac.agent import SAC
 from wdodge.sac.replay import ReplayBuffer
 
@@ -104,9 +105,9 @@ class EpisodeStats:
 
   def read(self) -> dict[str, float]:
     """Means per ended episode (NaN when none ended or the env has no such key) and the
-    fault counts (world-steps flagged); resets."""
+    fault counts (world-steps flagged), over the worlds of every data-parallel rank; resets."""
     n = len(self.metrics)
-    values = torch.cat([self.sums, self.episodes[None], self.faults]).tolist()
+    values = distributed.sum_(torch.cat([self.sums, self.episodes[None], self.faults])).tolist()
     sums, episodes, faults = values[:n], values[n], values[n + 1 :]
     out = {"episodes": episodes, **dict(zip(FAULT_KEYS, faults))}
     for name, total in zip(self.metrics, sums):

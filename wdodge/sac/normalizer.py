@@ -3,6 +3,8 @@
 import torch
 from torch import nn
 
+from wdodge.sac import distributed
+
 
 class RunningNormalizer(nn.Module):
   """Normalises inputs by a running mean and variance over every row seen so far.
@@ -28,10 +30,13 @@ class RunningNormalizer(nn.Module):
   def update(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> None:
     """Merges the rows of x (B, size) where mask (B,) is true into the statistics."""
     weight = torch.ones(x.shape[0], device=x.device) if mask is None else mask.to(x.dtype)
-    n = weight.sum()
-    safe_n = n.clamp(min=1.0)
-    batch_mean = (weight[:, None] * x).sum(0) / safe_n
-    batch_var = (weight[:, None] * (x - batch_mean).square()).sum(0) / safe_n
+    if distributed.active():
+      n, batch_mean, batch_var = _moments_across_ranks(x, weight)
+    else:
+      n = weight.sum()
+      safe_n = n.clamp(min=1.0)
+      batch_mean = (weight[:, None] * x).sum(0) / safe_n
+      batch_var = (weight[:, None] * (x - batch_mean).square()).sum(0) / safe_n
     total = self.count + n.double()
     frac = (n.double() / total.clamp(min=1.0)).float()  # 0 when nothing new was seen
     delta = batch_mean - self.mean
@@ -43,3 +48,14 @@ class RunningNormalizer(nn.Module):
     # Before any update mean=0 and var=1, so this is the identity (up to the clip).
     normalised = (x - self.mean) * torch.rsqrt(self.var + self.eps)
     return normalised.clamp(-self.clip, self.clip)
+
+
+def _moments_across_ranks(x: torch.Tensor, weight: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+  """The row count, mean and variance of the union of every rank's rows (two passes, as on
+  one rank: the sums, then the squared deviations from the common mean), so that every
+  rank merges the same moments and the statistics stay identical."""
+  sums = distributed.sum_(torch.cat([weight.sum()[None], (weight[:, None] * x).sum(0)]))
+  n, safe_n = sums[0], sums[0].clamp(min=1.0)
+  mean = sums[1:] / safe_n
+  var = distributed.sum_((weight[:, None] * (x - mean).square()).sum(0)) / safe_n
+  return n, mean, var
