@@ -1,0 +1,52 @@
+"""The seed sweep: one process per seed on the devices in turn, a failed seed named, and the
+summary over the seeds that finished (seed processes stand in for training runs here; the
+scripts themselves are tested end to end in test_train_scripts)."""
+
+import json
+import math
+import sys
+
+import pytest
+
+from wdodge.train import sweep
+
+# A seed's run: writes summary.json (its return is its seed; hits NaN, null in JSON) and the
+# device it ran on; seed 2 fails.
+FAKE_RUN = """
+import json, pathlib, sys
+seed, device, run_dir = int(sys.argv[1]), sys.argv[2], pathlib.Path(sys.argv[3])
+if seed == 2:
+  sys.exit(3)
+run_dir.mkdir(parents=True)
+(run_dir / "summary.json").write_text(json.dumps({"return": float(seed), "hits": None, "device": device}))
+"""
+
+
+def test_seed_command_passes_seed_device_run_dir_and_script_args(tmp_path):
+  options, extra = sweep.parse(["train_high", "gpu", "--seeds", "3", "--", "--env.partial"])
+  command = sweep.seed_command(options, 3, "cuda:1", tmp_path, extra)
+  assert command[1:5] == ["-m", "wdodge.train.train_high", "gpu", "--seed"]
+  assert command[5:10] == ["3", "--device", "cuda:1", "--run.dir", str(tmp_path / "seed3")]
+  assert command[-1] == "--env.partial"
+
+
+def test_sweep_runs_every_seed_names_the_failed_one_and_summarises_the_rest(tmp_path, monkeypatch):
+  def fake(options, seed, device, directory, extra):
+    return [sys.executable, "-c", FAKE_RUN, str(seed), device, str(directory / f"seed{seed}")]
+
+  monkeypatch.setattr(sweep, "seed_command", fake)
+  args = ["pretrain_low", "paper", "--seeds", "0", "1", "2", "--devices", "d0", "d1", "--dir", str(tmp_path)]
+  with pytest.raises(SystemExit, match=r"1 of 3 seeds failed: seed 2 \(exit 3"):
+    sweep.main(args)
+  result = json.loads((tmp_path / sweep.SUMMARY).read_text())
+  assert sorted(result["seeds"]) == ["0", "1"]
+  assert {result["seeds"][s]["device"] for s in ("0", "1")} == {"d0", "d1"}  # one seed a device at a time
+  assert result["over_seeds"]["return"] == {"mean": 0.5, "std": math.sqrt(0.5), "min": 0.0, "max": 1.0, "n": 2}
+  assert "hits" not in result["over_seeds"]  # no seed has a finite value
+
+
+def test_sweep_refuses_bad_arguments():
+  with pytest.raises(SystemExit):
+    sweep.parse(["train_high", "gpu", "--seeds", "0", "0"])
+  with pytest.raises(SystemExit):
+    sweep.parse(["train_high", "gpu", "--seeds", "0", "--per-device", "0"])

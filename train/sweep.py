@@ -1,0 +1,117 @@
+"""Train independent seeds of one training script, several at once, one or more per device,
+and summarise them together.
+
+  python -m wdodge.train.sweep train_high gpu --seeds 0 1 2 3 --per-device 1 --dir runs/sweep-high \\
+      -- --feudal.low-checkpoint bench/training-h200/low_policy.pt
+Each seed is its own process (`python -m wdodge.train.<script> <preset> --seed S --device D
+--run.dir <dir>/seed<S> ...`, the arguments after -- appended), its output in
+<dir>/seed<S>.log; devices take seeds in turn, per_device at a time each. Once all have ended,
+<dir>/sweep_summary.json holds every seed's summary.json and, per metric, the mean, standard
+deviation, min and max over the seeds that finished. A seed whose run failed is named (with its
+log) and the sweep exits 1. --run.resume among the script arguments resumes every seed's run.
+"""
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import torch
+
+from wdodge.train import logs
+
+SCRIPTS = ("pretrain_low", "train_high", "train_e2e")
+SUMMARY = "sweep_summary.json"
+
+
+def parse(args: Sequence[str] | None) -> tuple[argparse.Namespace, list[str]]:
+  args = list(sys.argv[1:] if args is None else args)
+  split = args.index("--") if "--" in args else len(args)
+  parser = argparse.ArgumentParser(prog="python -m wdodge.train.sweep", description=__doc__.split("\n\n")[0])
+  parser.add_argument("script", choices=SCRIPTS, help="the training script of every seed")
+  parser.add_argument("preset", help="its preset (paper, gpu)")
+  parser.add_argument("--seeds", type=int, nargs="+", required=True, help="the seeds, one run each")
+  parser.add_argument("--devices", nargs="+", default=None,
+                      help="devices the seeds take in turn (default: every CUDA device, else cpu)")  # fmt: skip
+  parser.add_argument("--per-device", type=int, default=1, help="seeds trained at once on each device (>= 1)")
+  parser.add_argument("--dir", default=None, help="the sweep's directory (default: runs/sweep-<script>)")
+  options = parser.parse_args(args[:split])
+  if options.per_device < 1:
+    parser.error(f"--per-device must be an int >= 1, got {options.per_device}")
+  if len(set(options.seeds)) != len(options.seeds):
+    parser.error(f"--seeds must be distinct, got {options.seeds}")
+  return options, args[split + 1 :]
+
+
+def default_devices() -> list[str]:
+  return [f"cuda:{i}" for i in range(torch.cuda.device_count())] or ["cpu"]
+
+
+def seed_command(options: argparse.Namespace, seed: int, device: str, directory: Path, extra: list[str]) -> list[str]:
+  return [
+    sys.executable, "-m", f"wdodge.train.{options.script}", options.preset, "--seed", str(seed), "--device", device,
+    "--run.dir", str(directory / f"seed{seed}"), "--run.no-progress", *extra,
+  ]  # fmt: skip
+
+
+def run_seeds(options: argparse.Namespace, directory: Path, extra: list[str]) -> dict[int, int]:
+  """Runs every seed, at most per_device at once on each device; returns each seed's exit status."""
+  slots = [device for device in (options.devices or default_devices()) for _ in range(options.per_device)]
+  pending, running, status = list(options.seeds), {}, {}
+  while pending or running:
+    for seed, (process, slot, log) in list(running.items()):
+      if process.poll() is not None:
+        status[seed] = process.returncode
+        log.close()
+        slots.append(slot)
+        del running[seed]
+    while pending and slots:
+      seed, slot = pending.pop(0), slots.pop(0)
+      log = open(directory / f"seed{seed}.log", "w")  # noqa: SIM115  (closed when the seed ends)
+      command = seed_command(options, seed, slot, directory, extra)
+      running[seed] = (subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT), slot, log)
+      print(f"seed {seed} on {slot}: {' '.join(command[1:])}", flush=True)
+    time.sleep(0.5)
+  return status
+
+
+def summarize(summaries: dict[int, dict[str, float]]) -> dict:
+  """Per metric of the seeds' summaries (null, a NaN in summary.json, left out): mean, std
+  (n - 1; NaN for one seed), min, max and n."""
+  metrics = sorted({name for summary in summaries.values() for name in summary})
+  over = {}
+  for name in metrics:
+    values = [s[name] for s in summaries.values() if isinstance(s.get(name), int | float) and math.isfinite(s[name])]
+    if not values:
+      continue
+    mean = sum(values) / len(values)
+    std = math.sqrt(sum((v - mean) ** 2 for v in values) / (len(values) - 1)) if len(values) > 1 else math.nan
+    over[name] = {"mean": mean, "std": std, "min": min(values), "max": max(values), "n": len(values)}
+  return {"seeds": {str(seed): summary for seed, summary in summaries.items()}, "over_seeds": over}
+
+
+def main(args: Sequence[str] | None = None) -> dict:
+  """Runs the sweep; returns what sweep_summary.json holds."""
+  options, extra = parse(args)
+  directory = Path(options.dir or f"runs/sweep-{options.script}")
+  directory.mkdir(parents=True, exist_ok=True)
+  status = run_seeds(options, directory, extra)
+  failed = sorted(seed for seed, code in status.items() if code != 0)
+  summaries = {seed: json.loads((directory / f"seed{seed}" / "summary.json").read_text()) for seed in options.seeds
+               if seed not in failed}  # fmt: skip
+  result = summarize(summaries)
+  logs.write_json(result, directory / SUMMARY)
+  for name, stats in result["over_seeds"].items():
+    print(f"{name}: {stats['mean']:.4g} +- {stats['std']:.3g} over {stats['n']} seeds", flush=True)
+  if failed:
+    logs_named = ", ".join(f"seed {seed} (exit {status[seed]}, {directory / f'seed{seed}.log'})" for seed in failed)
+    raise SystemExit(f"error: {len(failed)} of {len(status)} seeds failed: {logs_named}")
+  return result
+
+
+if __name__ == "__main__":
+  main()
