@@ -11,6 +11,9 @@
 #   MINUTES=7 bash bench/gpu_session.sh react     # feudal (full, partial) and end-to-end on DodgeBallReact-v0
 #   bash bench/gpu_session.sh eval                # wdodge.eval of the react runs against the built-ins, both presets
 #   bash bench/gpu_session.sh balls               # the env step with 1, 3 and 8 balls against bare mujoco-warp
+#   MINUTES=4 bash bench/gpu_session.sh ddp       # train_high gpu plain, then under torchrun --nproc-per-node 1
+#   MINUTES=2 GPUS="1 2 4 8" bash bench/gpu_session.sh scaling  # train_high gpu data-parallel on n GPUs (multi-GPU host)
+#   MINUTES=8 SEEDS="0 1 2 3" PER_DEVICE=1 bash bench/gpu_session.sh sweep  # independent seeds over the GPUs
 # EXTRA="--device cpu ..." adds flags to every training run.
 set -uo pipefail
 STAGE=${1:-check}
@@ -24,12 +27,14 @@ python -c "import wdodge.kernels, wdodge.train" 2>/dev/null || for p in kernels 
 budget=(--run.max-minutes "$MINUTES" --run.no-progress --run.resume --run.checkpoint-every 10)
 SHIPPED_LOW=bench/training-cpu
 
-# train NAME SCRIPT ARGS...: one run in runs/NAME, its log and results copied to $OUT.
+# train NAME SCRIPT ARGS...: one run in runs/NAME, its log and results copied to $OUT; LAUNCH
+# ("torchrun --standalone --nproc-per-node N -m") runs it data-parallel, else "python -m".
 train() {
-  local name=$1 script=$2
+  local name=$1 script=$2 launch
   shift 2
+  read -ra launch <<<"${LAUNCH:-python -m}"
   # shellcheck disable=SC2086  # EXTRA: more flags, word-split (a CPU dry run of this script)
-  python -m "wdodge.train.$script" gpu --run.dir "runs/$name" "${budget[@]}" "$@" ${EXTRA:-} 2>&1 | grep -v "^Module " >>"$OUT/$name.log"
+  "${launch[@]}" "wdodge.train.$script" gpu --run.dir "runs/$name" "${budget[@]}" "$@" ${EXTRA:-} 2>&1 | grep -v "^Module " >>"$OUT/$name.log"
   local rc=${PIPESTATUS[0]}
   for f in progress.csv summary.json return.png policy.pt; do [ -e "runs/$name/$f" ] && cp "runs/$name/$f" "$OUT/${name}_$f"; done
   return "$rc"
@@ -112,6 +117,40 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
         --flat runs/react_e2e_partial/policy.pt --out "$OUT/eval_$task"
     done
     ;;
+  ddp)
+    # One GPU: the plain run and the same run as one torchrun rank, one after the other (not
+    # at once: they would share the GPU), MINUTES each; bench_ddp.py tabulates their rates.
+    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
+    card=$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1)
+    low=(--feudal.low-checkpoint "${LOW:-bench/training-h200/low_policy.pt}")
+    train ddp_plain train_high "${low[@]}"
+    LAUNCH="torchrun --standalone --nproc-per-node 1 -m" train ddp_torchrun1 train_high "${low[@]}"
+    python bench/bench_ddp.py --runs plain:1:runs/ddp_plain torchrun:1:runs/ddp_torchrun1 --card "$card" \
+      --out "$OUT/ddp.jsonl" | tee "$OUT/ddp.md"
+    ;;
+  scaling)
+    # train_high gpu data-parallel on n GPUs of this host for each n of GPUS (MINUTES each:
+    # 1 2 4 8 at MINUTES=2 fits one call); 4,096 worlds and batches of 8,192 on every rank.
+    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
+    card=$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1)
+    count=$(nvidia-smi -L | wc -l)
+    low=(--feudal.low-checkpoint "${LOW:-bench/training-h200/low_policy.pt}")
+    specs=()
+    for n in ${GPUS:-1 2 4 8}; do
+      if [ "$n" -gt "$count" ]; then echo "skipping $n GPUs: this host has $count"; continue; fi
+      LAUNCH="torchrun --standalone --nproc-per-node $n -m" train "scale_$n" train_high "${low[@]}"
+      specs+=("ddp:$n:runs/scale_$n")
+    done
+    python bench/bench_ddp.py --runs "${specs[@]}" --card "$card x $count" --out "$OUT/scaling.jsonl" | tee "$OUT/scaling.md"
+    ;;
+  sweep)
+    # Independent seeds of train_high gpu, PER_DEVICE at a time on each GPU, one summary.
+    low=(--feudal.low-checkpoint "${LOW:-bench/training-h200/low_policy.pt}")
+    read -ra seeds <<<"${SEEDS:-0 1 2 3}"
+    python -m wdodge.train.sweep train_high gpu --seeds "${seeds[@]}" --per-device "${PER_DEVICE:-1}" \
+      --dir runs/sweep_high -- "${budget[@]}" "${low[@]}"
+    cp runs/sweep_high/sweep_summary.json runs/sweep_high/*.log "$OUT/"
+    ;;
   compile)
     python bench/bench_update.py --device cuda --batch-sizes 8192 --modes eager compile graph compile+graph \
       --out "$OUT/update.jsonl"
@@ -123,7 +162,8 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     # The arithmetic options inside a captured update: graph against eager (CUDA only, ~20 s).
     python -m pytest -q -p no:cacheprovider tests/test_sac_graphed.py tests/test_sac_arithmetic.py 2>&1 | tail -3
     ;;
-  *) echo "stage must be check, low, dodge, react, eval, balls, compile, speed, go1_low or go1_high, got $STAGE" >&2; exit 2 ;;
+  *) echo "stage must be check, low, dodge, react, eval, balls, compile, speed, go1_low, go1_high, ddp, scaling or sweep," \
+       "got $STAGE" >&2; exit 2 ;;
 esac 2>&1 | grep -v "^Module " | tee "$OUT/stage_$STAGE.log"
 tail -n 3 "$OUT"/*.log
 # A device call brings back at most 8 files: the logs and results travel as one archive.

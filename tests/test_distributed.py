@@ -14,7 +14,7 @@ from test_train_scripts import tiny_args
 from wdodge.sac import SAC, Batch, SACConfig, distributed
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.networks import Actor, gaussian_log_prob, tanh_log_det_jacobian
-from wdodge.train import common, logs, pretrain_low
+from wdodge.train import common, logs, pretrain_low, rundir
 
 OBS, ACT, HALF = 5, 2, 64  # each rank's batch is HALF rows of the union
 
@@ -68,17 +68,37 @@ def trained_agent(batches: list[Batch]) -> SAC:
   return agent
 
 
-def update_worker(rank: int, out: str) -> None:
+def two_rank_worker(rank: int, out: str, runs: list[list[str]]) -> None:
+  """Each rank's agent after two updates on its half of the union batches, then the runs."""
+  sample = Actor.sample
   Actor.sample = row_noise_sample
   distributed.init("cpu")
   rows = slice(rank * HALF, (rank + 1) * HALF)
   agent = trained_agent([Batch(*(field[rows] for field in batch)) for batch in union_batches(2)])
   torch.save(distributed.agent_tensors(agent), f"{out}/rank{rank}.pt")
+  Actor.sample = sample
+  train_worker(rank, runs)
 
 
-def test_data_parallel_update_is_the_update_on_the_union(tmp_path, monkeypatch):
-  spawn(update_worker, 2, str(tmp_path))
-  rank0, rank1 = (torch.load(tmp_path / f"rank{r}.pt") for r in (0, 1))
+def train_worker(rank: int, runs: list[list[str]]) -> None:
+  for args in runs:
+    pretrain_low.main(args)
+
+
+@pytest.fixture(scope="module")
+def two_ranks(tmp_path_factory):
+  """One spawn of two ranks for the tests below (a spawn costs seconds): their agents after
+  an update, and a run in whole/ beside the same run stopped after its first epoch and
+  resumed, in split/."""
+  out = tmp_path_factory.mktemp("two_ranks")
+  whole, split = out / "whole", out / "split"
+  runs = [tiny_args(whole, epochs=2), tiny_args(split, epochs=1), tiny_args(split, epochs=2) + ["--run.resume"]]
+  spawn(two_rank_worker, 2, str(out), runs)
+  return out
+
+
+def test_data_parallel_update_is_the_update_on_the_union(two_ranks, monkeypatch):
+  rank0, rank1 = (torch.load(two_ranks / f"rank{r}.pt") for r in (0, 1))
   assert all(torch.equal(a, b) for a, b in zip(rank0, rank1))  # one agent, bit for bit
   monkeypatch.setattr(Actor, "sample", row_noise_sample)
   union = distributed.agent_tensors(trained_agent(union_batches(2)))
@@ -87,11 +107,6 @@ def test_data_parallel_update_is_the_update_on_the_union(tmp_path, monkeypatch):
   # Rank 0's half alone trains another agent: the average is what made them equal.
   alone = distributed.agent_tensors(trained_agent([Batch(*(f[:HALF] for f in b)) for b in union_batches(2)]))
   assert not all(torch.allclose(a, b, rtol=1e-5, atol=1e-6) for a, b in zip(rank0, alone))
-
-
-def train_worker(rank: int, runs: list[list[str]]) -> None:
-  for args in runs:
-    pretrain_low.main(args)
 
 
 def tensors(state) -> dict[str, torch.Tensor]:
@@ -108,10 +123,8 @@ def assert_same_tensors(a: dict, b: dict) -> None:
   assert [k for k in ta if not torch.equal(ta[k], tb[k])] == []
 
 
-def test_two_rank_run_resumes_as_if_uninterrupted(tmp_path):
-  whole, split = tmp_path / "whole", tmp_path / "split"
-  runs = [tiny_args(whole, epochs=2), tiny_args(split, epochs=1), tiny_args(split, epochs=2) + ["--run.resume"]]
-  spawn(train_worker, 2, runs)
+def test_two_rank_run_resumes_as_if_uninterrupted(two_ranks):
+  whole, split = two_ranks / "whole", two_ranks / "split"
   for name in (common.CHECKPOINT, "checkpoint.rank1.pt"):
     assert_same_tensors(ckpt.load(whole / name), ckpt.load(split / name))
   rank0, rank1 = ckpt.load(whole / common.CHECKPOINT), ckpt.load(whole / "checkpoint.rank1.pt")
@@ -129,3 +142,11 @@ def test_one_rank_is_the_plain_run(tmp_path):
   pretrain_low.main(tiny_args(tmp_path / "plain"))
   rank, plain = (ckpt.load(tmp_path / run / common.CHECKPOINT) for run in ("rank", "plain"))
   assert_same_tensors(rank, plain)
+
+
+def test_overwrite_deletes_every_rank_share(tmp_path):
+  names = ["checkpoint.rank1.pt", "checkpoint.rank12.prev.pt", "checkpoint.rank3.pt.bad", "checkpoint.rankA.pt"]
+  for name in names:
+    (tmp_path / name).write_bytes(b"x")
+  rundir.delete_run_files(tmp_path, rundir.run_entries(tmp_path))
+  assert rundir.run_entries(tmp_path) == ["checkpoint.rankA.pt"]  # not a rank's share: kept

@@ -482,11 +482,14 @@ def train_dodge(make_learner: Callable[[], Learner], config, script: str, agent:
 
 def cli(main: Callable[[], object]) -> None:
   """Runs a script's main from the command line: a run directory or checkpoint that the run
-  cannot use ends it with the error's message (exit status 1), not a traceback."""
+  cannot use ends it with the error's message (exit status 1; said by rank 0 alone under
+  torchrun, where every rank stops), not a traceback."""
   try:
     main()
   except (rundir.RunDirError, ckpt.CheckpointError) as error:
-    raise SystemExit(f"error: {error}") from None
+    raise SystemExit(f"error: {error}" if distributed.rank() == 0 else 1) from None
+  finally:
+    distributed.shutdown()
 
 
 def flat_learner(env: BatchedEnv, sac_config: SACConfig) -> Learner:

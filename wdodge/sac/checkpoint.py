@@ -7,6 +7,8 @@ from pathlib import Path
 
 import torch
 
+from wdodge.sac import distributed
+
 
 class CheckpointError(RuntimeError):
   """A checkpoint file that cannot be read (missing, empty, truncated or corrupt)."""
@@ -65,14 +67,19 @@ def load(path: str | os.PathLike) -> dict:
 
 
 def rng_state() -> dict[str, object]:
-  """Torch's global RNG states (CPU and every CUDA device): all the learner draws from."""
+  """Torch's global RNG states (CPU and every CUDA device; a torchrun rank's own device alone,
+  since reading another's would open a CUDA context there): all the learner draws from."""
   state: dict[str, object] = {"torch": torch.get_rng_state()}
-  if torch.cuda.is_available():
+  if torch.cuda.is_available() and distributed.launched():
+    state["cuda_rank"] = torch.cuda.get_rng_state(torch.cuda.current_device())
+  elif torch.cuda.is_available():
     state["cuda"] = torch.cuda.get_rng_state_all()
   return state
 
 
 def set_rng_state(state: dict[str, object]) -> None:
   torch.set_rng_state(state["torch"])
-  if "cuda" in state and torch.cuda.is_available():
+  if "cuda_rank" in state and torch.cuda.is_available():
+    torch.cuda.set_rng_state(state["cuda_rank"], torch.cuda.current_device())
+  elif "cuda" in state and torch.cuda.is_available():
     torch.cuda.set_rng_state_all(state["cuda"])

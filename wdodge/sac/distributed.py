@@ -68,6 +68,12 @@ def init(device: str) -> torch.device:
   return requested
 
 
+def shutdown() -> None:
+  """Ends the process group, if one was started."""
+  if dist.is_available() and dist.is_initialized():
+    dist.destroy_process_group()
+
+
 def rank_seed(seed: int) -> int:
   """This rank's seed (env worlds, exploration, replay sampling): seed itself on rank 0, so
   that one rank is the single-process run; a distinct stream of (seed, rank) on the others."""
