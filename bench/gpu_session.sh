@@ -138,8 +138,13 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     specs=()
     for n in ${GPUS:-1 2 4 8}; do
       if [ "$n" -gt "$count" ]; then echo "skipping $n GPUs: this host has $count"; continue; fi
-      LAUNCH="torchrun --standalone --nproc-per-node $n -m" train "scale_$n" train_high "${low[@]}"
-      specs+=("ddp:$n:runs/scale_$n")
+      # A failed graphed run (the NCCL all_reduce inside the captured update) is run again eagerly.
+      if LAUNCH="torchrun --standalone --nproc-per-node $n -m" train "scale_$n" train_high "${low[@]}"; then
+        specs+=("ddp:$n:runs/scale_$n")
+      else
+        LAUNCH="torchrun --standalone --nproc-per-node $n -m" train "scale_${n}_eager" train_high "${low[@]}" \
+          --sac.no-cuda-graph && specs+=("ddp-eager:$n:runs/scale_${n}_eager")
+      fi
     done
     python bench/bench_ddp.py --runs "${specs[@]}" --card "$card x $count" --out "$OUT/scaling.jsonl" | tee "$OUT/scaling.md"
     ;;

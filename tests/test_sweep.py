@@ -4,6 +4,7 @@ scripts themselves are tested end to end in test_train_scripts)."""
 
 import json
 import math
+import os
 import sys
 
 import pytest
@@ -43,6 +44,11 @@ def test_sweep_runs_every_seed_names_the_failed_one_and_summarises_the_rest(tmp_
   assert {result["seeds"][s]["device"] for s in ("0", "1")} == {"d0", "d1"}  # one seed a device at a time
   assert result["over_seeds"]["return"] == {"mean": 0.5, "std": math.sqrt(0.5), "min": 0.0, "max": 1.0, "n": 2}
   assert "hits" not in result["over_seeds"]  # no seed has a finite value
+
+
+def test_a_seed_on_gpu_i_sees_gpu_i_alone():
+  assert sweep.isolate("cuda:3")[0] == "cuda" and sweep.isolate("cuda:3")[1]["CUDA_VISIBLE_DEVICES"] == "3"
+  assert sweep.isolate("cpu") == ("cpu", dict(os.environ))
 
 
 def test_sweep_refuses_bad_arguments():

@@ -4,8 +4,8 @@ and summarise them together.
   python -m wdodge.train.sweep train_high gpu --seeds 0 1 2 3 --per-device 1 --dir runs/sweep-high \\
       -- --feudal.low-checkpoint bench/training-h200/low_policy.pt
 Each seed is its own process (`python -m wdodge.train.<script> <preset> --seed S --device D
---run.dir <dir>/seed<S> ...`, the arguments after -- appended), its output in
-<dir>/seed<S>.log; devices take seeds in turn, per_device at a time each. Once all have ended,
+--run.dir <dir>/seed<S> ...`, the arguments after -- appended; on cuda:i it sees GPU i alone),
+its output in <dir>/seed<S>.log; devices take seeds in turn, per_device at a time each. Once all have ended,
 <dir>/sweep_summary.json holds every seed's summary.json and, per metric, the mean, standard
 deviation, min and max over the seeds that finished. A seed whose run failed is named (with its
 log) and the sweep exits 1. --run.resume among the script arguments resumes every seed's run.
@@ -14,6 +14,7 @@ log) and the sweep exits 1. --run.resume among the script arguments resumes ever
 import argparse
 import json
 import math
+import os
 import subprocess
 import sys
 import time
@@ -58,6 +59,16 @@ def seed_command(options: argparse.Namespace, seed: int, device: str, directory:
   ]  # fmt: skip
 
 
+def isolate(slot: str) -> tuple[str, dict[str, str]]:
+  """The --device and environment of a seed's process on slot: a CUDA device cuda:i is the
+  only GPU the process sees (CUDA_VISIBLE_DEVICES=i, --device cuda), so that nothing of it
+  lands on another seed's GPU."""
+  kind, _, index = slot.partition(":")
+  if kind != "cuda" or not index.isdigit():
+    return slot, dict(os.environ)
+  return "cuda", {**os.environ, "CUDA_VISIBLE_DEVICES": index}
+
+
 def run_seeds(options: argparse.Namespace, directory: Path, extra: list[str]) -> dict[int, int]:
   """Runs every seed, at most per_device at once on each device; returns each seed's exit status."""
   slots = [device for device in (options.devices or default_devices()) for _ in range(options.per_device)]
@@ -72,8 +83,9 @@ def run_seeds(options: argparse.Namespace, directory: Path, extra: list[str]) ->
     while pending and slots:
       seed, slot = pending.pop(0), slots.pop(0)
       log = open(directory / f"seed{seed}.log", "w")  # noqa: SIM115  (closed when the seed ends)
-      command = seed_command(options, seed, slot, directory, extra)
-      running[seed] = (subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT), slot, log)
+      device, env = isolate(slot)
+      command = seed_command(options, seed, device, directory, extra)
+      running[seed] = (subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env), slot, log)
       print(f"seed {seed} on {slot}: {' '.join(command[1:])}", flush=True)
     time.sleep(0.5)
   return status
