@@ -11,6 +11,8 @@
 #   MINUTES=7 bash bench/gpu_session.sh react     # feudal (full, partial) and end-to-end on DodgeBallReact-v0
 #   bash bench/gpu_session.sh eval                # wdodge.eval of the react runs against the built-ins, both presets
 #   bash bench/gpu_session.sh balls               # the env step with 1, 3 and 8 balls against bare mujoco-warp
+#   MINUTES=6 bash bench/gpu_session.sh experiment  # bench/experiment.py gpu: feudal full and partial, seeds 0-2, one card
+#   PRESET=react AGENTS="e2e_full e2e_partial" SEEDS="0 1" PARALLEL=4 ...  # another preset, agents, seeds, sharing
 # EXTRA="--device cpu ..." adds flags to every training run.
 set -uo pipefail
 STAGE=${1:-check}
@@ -112,6 +114,25 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
         --flat runs/react_e2e_partial/policy.pt --out "$OUT/eval_$task"
     done
     ;;
+  experiment)
+    # Every run of the experiment shares the card (PARALLEL at once, staggered starts), for
+    # MINUTES each; then its summary, figures and the reaction evaluation. What comes back:
+    # summary.json, the figures, eval/, launches.jsonl and each run's log, CSV, summary, config and policy.
+    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
+    exp=runs/experiment-${PRESET:-gpu}
+    read -ra agents <<<"${AGENTS:-feudal_full feudal_partial}"
+    read -ra seeds <<<"${SEEDS:-0 1 2}"
+    extra=()
+    [ -n "${EXTRA:-}" ] && extra=(--extra="$EXTRA")
+    python bench/experiment.py "${PRESET:-gpu}" --out "$exp" --agents "${agents[@]}" --seeds "${seeds[@]}" \
+      --parallel "${PARALLEL:-6}" --max-minutes "$MINUTES" --low "${LOW:-bench/training-h200/low_policy.pt}" "${extra[@]}"
+    cp "$exp"/summary.json "$exp"/launches.jsonl "$exp"/*.png "$exp"/*.log "$OUT/" 2>/dev/null
+    [ -d "$exp/eval" ] && cp -r "$exp/eval" "$OUT/eval"
+    for run in "$exp"/*-seed*/; do
+      name=$(basename "$run")
+      for f in progress.csv summary.json config.json policy.pt; do [ -e "$run/$f" ] && cp "$run/$f" "$OUT/${name}_$f"; done
+    done
+    ;;
   compile)
     python bench/bench_update.py --device cuda --batch-sizes 8192 --modes eager compile graph compile+graph \
       --out "$OUT/update.jsonl"
@@ -123,7 +144,8 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     # The arithmetic options inside a captured update: graph against eager (CUDA only, ~20 s).
     python -m pytest -q -p no:cacheprovider tests/test_sac_graphed.py tests/test_sac_arithmetic.py 2>&1 | tail -3
     ;;
-  *) echo "stage must be check, low, dodge, react, eval, balls, compile, speed, go1_low or go1_high, got $STAGE" >&2; exit 2 ;;
+  *) echo "stage must be check, low, dodge, react, eval, balls, experiment, compile, speed, go1_low or go1_high, got $STAGE" >&2
+    exit 2 ;;
 esac 2>&1 | grep -v "^Module " | tee "$OUT/stage_$STAGE.log"
 tail -n 3 "$OUT"/*.log
 # A device call brings back at most 8 files: the logs and results travel as one archive.

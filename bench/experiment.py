@@ -1,0 +1,477 @@
+"""The paper's experiments over seeds: the four agents (feudal and end-to-end, full and partial
+observation) trained by the training scripts, one run directory each, then a summary with
+95 % intervals over seeds, the time to dodge, the figures and the reaction evaluation.
+
+    python bench/experiment.py paper --epochs 250 --parallel 2            # the paper's protocol, CPU
+    python bench/experiment.py gpu --parallel 6 --agents feudal_full feudal_partial --extra="--sac.batch-size 4096"
+    python bench/experiment.py react --parallel 6                         # DodgeBallReact-v0's balls
+    python bench/experiment.py paper --no-train                           # summary and figures only
+
+Re-running a command continues its unfinished runs (--run.resume) and skips the finished ones
+(those whose progress.csv holds --epochs rows). Runs of an experiment may share the device
+(--parallel); each is its own process, seed and run directory. What it writes under --out:
+  <agent>-seed<seed>/   the run directory of train_high or train_e2e
+  <agent>-seed<seed>.log, launches.jsonl   each run's output, and every launch (command, wall, rc, card)
+  summary.json          per agent: final return, balls dodged and hit (mean and 95 % t-interval over
+                        seeds), time to 90 % and 95 % dodged, and how each run ran
+  fig3_<x>.png          return and balls dodged against epoch, env samples and wall-clock time
+  eval/                 wdodge.eval of the feudal agents' checkpoints, full against partial (Figure 4)
+  frames_<agent>.png    with --frames: a frame strip of one episode of each feudal agent (needs OpenGL)
+"""
+
+import dataclasses
+import datetime
+import json
+import math
+import pathlib
+import platform
+import shlex
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import Literal
+
+import numpy as np
+import plot_runs
+import run_stats
+import tyro
+
+from wdodge.train import logs, rundir
+
+# agent: (training script, its flags)
+AGENTS = {
+  "feudal_full": ("train_high", ()),
+  "feudal_partial": ("train_high", ("--env.partial",)),
+  "e2e_full": ("train_e2e", ()),
+  "e2e_partial": ("train_e2e", ("--env.partial",)),
+}
+# DodgeBallReact-v0's fields as the training scripts' --env flags (they build DodgeBall-v0 from
+# --env); in step with its entry in wdodge/envs/__init__.py TASKS and bench/gpu_session.sh react.
+REACT_ENV = "--env.num-balls 3 --env.lead-aim --env.ball-speed 5 7 --env.spawn-distance 3 5"
+RATES = (0.9, 0.95)
+METRICS = ("return", "dodged", "hits")
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentConfig:
+  """One experiment: its runs, their budget and how they share the machine."""
+
+  preset: Literal["paper", "gpu"] = "paper"
+  """The training scripts' preset every run starts from."""
+  task: str = "DodgeBall-v0"
+  """The registry task the evaluation plays; keep it the task that env_args build."""
+  env_args: str = ""
+  """--env flags of every run, one string (react: DodgeBallReact-v0's fields)."""
+  out: pathlib.Path = pathlib.Path("runs/experiment-paper")
+  """Folder of the runs, logs, summary.json and figures."""
+  agents: tuple[str, ...] = tuple(AGENTS)
+  """Agents to train and summarise: feudal_full, feudal_partial, e2e_full, e2e_partial."""
+  seeds: tuple[int, ...] = (0, 1, 2)
+  """Training seeds of each agent."""
+  device: str | None = None
+  """Device of every run; None: the preset's."""
+  num_worlds: int | None = None
+  """Worlds of every run; None: the preset's."""
+  epochs: int | None = None
+  """Epochs of every run; None: the preset's (paper 2,000, gpu 100). A run is finished at this many."""
+  max_minutes: float | None = None
+  """Wall-clock budget of each launch of a run (--run.max-minutes); re-running continues it."""
+  parallel: int = 1
+  """Runs at once, sharing the device."""
+  stagger_s: float = 10.0
+  """Seconds between the starts of the first runs (the first compiles the kernels)."""
+  low: pathlib.Path = pathlib.Path("bench/training-h200/low_policy.pt")
+  """The frozen low level of the feudal agents (policy.pt of pretrain_low)."""
+  low_summary: pathlib.Path | None = None
+  """summary.json of the low level's pretraining (its wall_s); None: low_summary.json beside low."""
+  low_card: str = "NVIDIA H200"
+  """Where the low level was pretrained (named beside its pretraining time)."""
+  k: int = 5
+  """Env steps a feudal subgoal is held."""
+  extra: str = ""
+  """More flags for every run, one string: --extra="--sac.batch-size 512"."""
+  train: bool = True
+  """Train (continue) the runs; --no-train only summarises what the run directories hold."""
+  evaluate: bool = True
+  """Evaluate the feudal agents' checkpoints (wdodge.eval), full against partial observation."""
+  eval_worlds: int = 64
+  """Worlds per env seed of the evaluation."""
+  eval_seeds: tuple[int, ...] = (11, 12, 13)
+  """Env seeds of the evaluation: one episode of every world each."""
+  frames: bool = False
+  """A frame strip of one episode of each feudal agent (OpenGL: MUJOCO_GL=egl or osmesa)."""
+  window: int = 10
+  """Epochs of the episode-weighted windows of the figures and of the time to dodge."""
+
+  def __post_init__(self):
+    unknown = sorted(set(self.agents) - set(AGENTS))
+    if unknown or not self.agents:
+      raise ValueError(f"agents must be among {list(AGENTS)}, got {list(self.agents)}")
+    if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+      raise ValueError(f"seeds must be distinct and at least one, got {list(self.seeds)}")
+    for name in ("parallel", "k", "eval_worlds", "window"):
+      value = getattr(self, name)
+      if not (isinstance(value, int) and value >= 1):
+        raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+    if self.epochs is not None and not self.epochs >= 1:
+      raise ValueError(f"epochs must be an int >= 1 or None, got {self.epochs!r}")
+    if self.max_minutes is not None and not (math.isfinite(self.max_minutes) and self.max_minutes > 0):
+      raise ValueError(f"max_minutes must be a float > 0 or None, got {self.max_minutes!r}")
+    if not self.stagger_s >= 0:
+      raise ValueError(f"stagger_s must be >= 0, got {self.stagger_s!r}")
+
+
+PRESETS = {
+  "paper": (
+    "The paper's protocol (epochs of 2,000 env samples and 200 updates, batch 256) on the CPU, 8 worlds a run; "
+    "--epochs 250 covers the paper's convergence.",
+    ExperimentConfig(device="cpu", num_worlds=8),
+  ),
+  "gpu": (
+    "The gpu preset (4,096 worlds, batch 8,192, CUDA-graphed updates, epochs of 4,096,000 env samples) on one card.",
+    ExperimentConfig(preset="gpu", out=pathlib.Path("runs/experiment-gpu"), device="cuda"),
+  ),
+  "react": (
+    "DodgeBallReact-v0 (three led balls a window, 5-7 m/s from 3-5 m) at the gpu preset.",
+    ExperimentConfig(
+      preset="gpu", task="DodgeBallReact-v0", env_args=REACT_ENV, out=pathlib.Path("runs/experiment-react"),
+      device="cuda",
+    ),  # fmt: skip
+  ),
+}
+
+
+# ---- the runs ------------------------------------------------------------------------------
+
+
+def run_name(agent: str, seed: int) -> str:
+  return f"{agent}-seed{seed}"
+
+
+def target_epochs(config: ExperimentConfig) -> int:
+  """The epochs at which a run is finished: --epochs, else the preset's."""
+  if config.epochs is not None:
+    return config.epochs
+  from wdodge.train import train_high  # noqa: PLC0415  (builds nothing; both scripts share the budgets)
+
+  return train_high.PRESETS[config.preset][1].run.epochs
+
+
+def run_state(directory: pathlib.Path, epochs: int) -> Literal["finished", "resume", "fresh", "restart"]:
+  """What a launch does with a run directory: finished (its summary and epochs rows: skip),
+  resume (from its checkpoint, or a missing or empty directory, which --run.resume starts),
+  restart (files but no checkpoint: a run that ended before its first, --run.overwrite)."""
+  rows = logs.read_csv(directory / logs.CSV_NAME)
+  if len(rows) >= epochs and (directory / "summary.json").exists():
+    return "finished"
+  if not directory.exists() or not rundir.run_entries(directory):
+    return "fresh"
+  return "resume" if any((directory / name).exists() for name in rundir.CHECKPOINTS) else "restart"
+
+
+def run_command(config: ExperimentConfig, agent: str, seed: int, state: str) -> list[str]:
+  """The training script's command line of one run."""
+  script, agent_args = AGENTS[agent]
+  cmd = [sys.executable, "-m", f"wdodge.train.{script}", config.preset, "--seed", str(seed)]
+  cmd += ["--run.dir", str(config.out / run_name(agent, seed)), "--run.no-progress"]
+  cmd += ["--run.overwrite"] if state == "restart" else ["--run.resume"]
+  cmd += ["--run.epochs", str(target_epochs(config))]
+  if config.max_minutes is not None:
+    cmd += ["--run.max-minutes", str(config.max_minutes)]
+  if config.device is not None:
+    cmd += ["--device", config.device]
+  if config.num_worlds is not None:
+    cmd += ["--num-worlds", str(config.num_worlds)]
+  if script == "train_high":
+    cmd += ["--feudal.low-checkpoint", str(config.low), "--feudal.k", str(config.k)]
+  return cmd + [*agent_args, *shlex.split(config.env_args), *shlex.split(config.extra)]
+
+
+def card_name(device: str | None) -> str:
+  """The CUDA card's name, or the CPU's with its core count."""
+  if device is not None and device.startswith("cuda"):
+    import torch  # noqa: PLC0415
+
+    if torch.cuda.is_available():
+      return torch.cuda.get_device_name(torch.device(device))
+    return "CUDA device (none visible)"
+  cpu = platform.processor() or platform.machine()
+  try:
+    models = [line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name")]
+    cpu = f"{models[0]} ({len(models)} cores)" if models else cpu
+  except OSError:
+    pass
+  return cpu
+
+
+class Launcher:
+  """Runs the training commands, parallel at a time, and appends each launch to launches.jsonl."""
+
+  def __init__(self, config: ExperimentConfig):
+    self.config = config
+    self.card = card_name(config.device)
+    self.lock = threading.Lock()
+
+  def launch(self, name: str, cmd: list[str], delay: float) -> int:
+    time.sleep(delay)
+    directory = self.config.out / name
+    before = len(logs.read_csv(directory / logs.CSV_NAME))
+    started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    start = time.perf_counter()
+    with open(self.config.out / f"{name}.log", "a") as log:
+      rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, check=False).returncode
+    after = len(logs.read_csv(directory / logs.CSV_NAME))
+    record = {"run": name, "started": started, "wall_s": time.perf_counter() - start, "rc": rc,
+              "epochs_before": before, "epochs_after": after, "host": socket.gethostname(), "card": self.card,
+              "parallel": self.config.parallel, "cmd": cmd}  # fmt: skip
+    with self.lock, open(self.config.out / "launches.jsonl", "a") as f:
+      f.write(json.dumps(record) + "\n")
+    print(f"{name}: rc {rc}, epochs {before} -> {record['epochs_after']} in {record['wall_s']:.0f} s", flush=True)
+    return rc
+
+  def run_all(self, jobs: list[tuple[str, list[str]]]) -> list[int]:
+    if not jobs:
+      return []
+    with ThreadPoolExecutor(self.config.parallel) as pool:
+      delays = [self.config.stagger_s * i if i < self.config.parallel else 0.0 for i in range(len(jobs))]
+      return list(pool.map(lambda job, delay: self.launch(*job, delay), jobs, delays))
+
+
+def train(config: ExperimentConfig, launcher: Launcher | None = None) -> list[int]:
+  """Launches every unfinished run (skipping the finished ones); returns their exit codes."""
+  config.out.mkdir(parents=True, exist_ok=True)
+  epochs = target_epochs(config)
+  jobs = []
+  for seed in config.seeds:  # seed-major: the first wave holds every agent of the first seeds
+    for agent in config.agents:
+      name = run_name(agent, seed)
+      state = run_state(config.out / name, epochs)
+      print(f"{name}: {state}", flush=True)
+      if state != "finished":
+        jobs.append((name, run_command(config, agent, seed, state)))
+  return (launcher or Launcher(config)).run_all(jobs)
+
+
+# ---- the summary ---------------------------------------------------------------------------
+
+
+def read_json(path: pathlib.Path) -> dict | None:
+  return json.loads(path.read_text()) if path.exists() else None
+
+
+def launches(out: pathlib.Path) -> dict[str, list[dict]]:
+  by_run: dict[str, list[dict]] = {}
+  path = out / "launches.jsonl"
+  for line in path.read_text().splitlines() if path.exists() else []:
+    record = json.loads(line)
+    by_run.setdefault(record["run"], []).append(record)
+  return by_run
+
+
+def pretrain_seconds(config: ExperimentConfig) -> float | None:
+  summary = read_json(config.low_summary or config.low.with_name("low_summary.json"))
+  return None if summary is None else float(summary["wall_s"])
+
+
+def run_summary(config: ExperimentConfig, agent: str, seed: int, pretrain_s: float | None, runs_launched) -> dict:
+  """One run: its final numbers (logs.summarize's, the last 10 epochs), how it ran and its time to dodge."""
+  name = run_name(agent, seed)
+  directory = config.out / name
+  rows = logs.read_csv(directory / logs.CSV_NAME)
+  summary = read_json(directory / "summary.json") or {}
+  run_config = read_json(directory / "config.json") or {}
+  offset = pretrain_s if AGENTS[agent][0] == "train_high" else 0.0
+  times = {}
+  for rate in RATES:
+    seconds = run_stats.time_to_rate(rows, rate, config.window)
+    with_low = None if seconds is None or offset is None else seconds + offset
+    times[f"{rate:g}"] = {"train_s": seconds, "with_pretraining_s": with_low}
+  own = runs_launched.get(name, [])
+  return {
+    "seed": seed,
+    "dir": str(directory),
+    "finished": run_state(directory, target_epochs(config)) == "finished",
+    "epochs": len(rows),
+    "env_samples": int(rows[-1]["env_samples"]) if rows else 0,
+    "device": run_config.get("device"),
+    "num_worlds": run_config.get("num_worlds"),
+    "wall_s": summary.get("wall_s"),
+    "env_sps": summary.get("env_sps"),
+    **{key: summary.get(key) for key in (*METRICS, "balls", "episodes", "bad_resets")},
+    "time_to_dodge": times,
+    "launches": len(own),
+    "launch_wall_s": sum(r["wall_s"] for r in own),
+    "cards": sorted({r["card"] for r in own}),
+  }
+
+
+def agent_summary(runs: list[dict]) -> dict:
+  def value(run, name):
+    return math.nan if run[name] is None else run[name]
+
+  stats = {name: run_stats.mean_ci([value(r, name) for r in runs]) for name in METRICS}
+  times = {
+    rate: {kind: run_stats.median_range([r["time_to_dodge"][rate][kind] for r in runs])
+           for kind in ("train_s", "with_pretraining_s")}
+    for rate in runs[0]["time_to_dodge"]
+  }  # fmt: skip
+  return {
+    "seeds": [r["seed"] for r in runs],
+    "finished": all(r["finished"] for r in runs),
+    "epochs": sorted({r["epochs"] for r in runs}),
+    **stats,
+    "time_to_dodge": times,
+    "runs": runs,
+  }
+
+
+def summarize(config: ExperimentConfig) -> dict:
+  pretrain_s = pretrain_seconds(config)
+  runs_launched = launches(config.out)
+  agents = {}
+  for agent in config.agents:
+    runs = [run_summary(config, agent, seed, pretrain_s, runs_launched) for seed in config.seeds]
+    agents[agent] = agent_summary(runs)
+  cards = sorted({card for a in agents.values() for r in a["runs"] for card in r["cards"]})
+  return {
+    "preset": config.preset,
+    "task": config.task,
+    "config": json.loads(json.dumps(dataclasses.asdict(config), default=str)),
+    "target_epochs": target_epochs(config),
+    "cards": cards,
+    "low_level": {"path": str(config.low), "pretrain_s": pretrain_s, "card": config.low_card},
+    "statistics": "return, dodged, hits: each seed's episode-weighted mean over its last 10 epochs; mean over "
+    "seeds and its 95 % Student-t interval (n - 1 dof). time_to_dodge: the epochs' summed wall_s at the end of "
+    f"the first {config.window}-epoch window whose balls dodged over balls shot reach the rate (no start-up, "
+    "checkpoint or evaluation time; with_pretraining_s adds the low level's); median, min and max over seeds.",
+    "agents": agents,
+  }
+
+
+# ---- figures, the evaluation and frames ----------------------------------------------------
+
+
+def figures(config: ExperimentConfig) -> list[pathlib.Path]:
+  """Figure 3: return and balls dodged against epoch, env samples and wall-clock time."""
+  groups = {}
+  for agent in config.agents:
+    runs = [logs.read_csv(config.out / run_name(agent, seed) / logs.CSV_NAME) for seed in config.seeds]
+    runs = [rows for rows in runs if rows]
+    if runs:
+      groups[agent] = runs
+  if not groups:
+    return []
+  title = f"{config.task}, {config.preset} preset: mean over seeds, 95 % t-band ({config.window}-epoch windows)"
+  paths = []
+  for x in ("epoch", "env_samples", "wall_s"):
+    path = config.out / f"fig3_{x}.png"
+    plot_runs.figure(groups, ("return", "dodged"), x, path, config.window, title)
+    paths.append(path)
+  return paths
+
+
+def feudal_policies(config: ExperimentConfig, agent: str) -> list[tuple[int, pathlib.Path]]:
+  if agent not in config.agents:
+    return []
+  found = [(seed, config.out / run_name(agent, seed) / "policy.pt") for seed in config.seeds]
+  return [(seed, path) for seed, path in found if path.exists()]
+
+
+def per_seed_reaction(flights_by_seed: list[list[list[dict]]]) -> dict:
+  """Each training seed's mean over its counted flights, then the mean and t-interval over seeds."""
+  out = {}
+  for key in ("hit", "reaction_time", "reaction_distance"):
+    means = []
+    for episodes in flights_by_seed:
+      values = np.array([f[key] for ep in episodes for f in ep if f["counted"]], dtype=float)
+      means.append(float(np.nanmean(values)) if np.isfinite(values).any() else math.nan)
+    out[key] = run_stats.mean_ci(means)
+  return out
+
+
+def reaction(config: ExperimentConfig) -> dict | None:
+  """Figure 4: wdodge.eval of every seed's feudal checkpoints, full against partial observation."""
+  from wdodge import eval as wdodge_eval  # noqa: PLC0415  (builds envs)
+
+  full, partial = feudal_policies(config, "feudal_full"), feudal_policies(config, "feudal_partial")
+  observations = tuple(name for name, found in (("full", full), ("partial", partial)) if found)
+  if not observations:
+    return None
+  eval_config = wdodge_eval.EvalConfig(
+    task=config.task, controllers=("feudal",), low=config.low, high=tuple(p for _, p in full or partial),
+    high_partial=tuple(p for _, p in partial), observations=observations, k=config.k,
+    num_worlds=config.eval_worlds, seeds=config.eval_seeds, device=config.device or "cpu", out=config.out / "eval",
+  )  # fmt: skip
+  result = wdodge_eval.evaluate(eval_config)
+  seeds = {"feudal": [s for s, _ in full or partial], "feudal/partial": [s for s, _ in partial]}
+  return {
+    label: {"training_seeds": seeds[label], "pooled_bootstrap": stats,
+            "over_seeds": per_seed_reaction(result["_flights"][label])}
+    for label, stats in result["results"].items()
+  }  # fmt: skip
+
+
+def frame_strips(config: ExperimentConfig, steps: int = 120, every: int = 10) -> list[pathlib.Path]:
+  """A PNG strip of every every-th frame of the first steps of one episode of each feudal agent
+  (its first seed's checkpoint, env seed eval_seeds[0])."""
+  import imageio.v3 as iio  # noqa: PLC0415
+
+  import wdodge  # noqa: PLC0415
+  from wdodge import render  # noqa: PLC0415
+  from wdodge.feudal import FeudalPolicy, FrozenLowLevel  # noqa: PLC0415
+  from wdodge.sac.policy import FrozenPolicy  # noqa: PLC0415
+
+  paths = []
+  for agent in ("feudal_full", "feudal_partial"):
+    policies = feudal_policies(config, agent)
+    if not policies:
+      continue
+    device = config.device or "cpu"
+    env = wdodge.make(config.task, 1, device, config.eval_seeds[0], partial=agent.endswith("partial"))
+    low = FrozenLowLevel.from_checkpoint(config.low, env.device, state_size=env.state_size)
+    policy = FeudalPolicy(FrozenPolicy.from_checkpoint(policies[0][1], env.device), low, config.k)
+    qpos = render.record_qpos(env, policy, steps)
+    frames = render.render(env.mjm, qpos[::every], height=240, width=320)
+    path = config.out / f"frames_{agent}.png"
+    iio.imwrite(path, np.concatenate(frames, axis=1))
+    paths.append(path)
+  return paths
+
+
+def report(summary: dict) -> str:
+  lines = []
+  for agent, stats in summary["agents"].items():
+    ci = {name: f"{s['mean']:.2f} [{s['lo']:.2f}, {s['hi']:.2f}]" for name, s in ((m, stats[m]) for m in METRICS)}
+    t95 = stats["time_to_dodge"]["0.95"]["train_s"]
+    t95_line = f"{t95['median']:.0f} s ({t95['n']} seeds)" if t95["median"] is not None else "not reached"
+    lines.append(f"{agent:>15}: return {ci['return']}, dodged {ci['dodged']}, epochs {stats['epochs']}, "
+                 f"seeds {stats['seeds']}, 95 % dodged after {t95_line}")  # fmt: skip
+  return "\n".join(lines)
+
+
+def run(config: ExperimentConfig) -> dict:
+  """Trains (continues) the runs, then writes summary.json, the figures and the evaluation."""
+  if config.train:
+    train(config)
+  summary = summarize(config)
+  summary["figures"] = [str(p) for p in figures(config)]
+  if config.evaluate:
+    summary["reaction"] = reaction(config)
+  if config.frames:
+    summary["frames"] = [str(p) for p in frame_strips(config)]
+  config.out.mkdir(parents=True, exist_ok=True)
+  logs.write_json(summary, config.out / "summary.json")
+  print(report(summary), flush=True)
+  return summary
+
+
+def main(args: Sequence[str] | None = None) -> dict:
+  return run(tyro.extras.overridable_config_cli(PRESETS, args=args))
+
+
+if __name__ == "__main__":
+  main()

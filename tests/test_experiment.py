@@ -1,0 +1,158 @@
+"""bench/experiment.py and its statistics: intervals over seeds, time to dodge, and which runs
+a re-run continues."""
+
+import csv
+import json
+import math
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+BENCH = pathlib.Path(__file__).resolve().parents[1] / "bench"
+sys.path.insert(0, str(BENCH))
+
+import experiment  # noqa: E402
+import run_stats  # noqa: E402
+
+FIELDS = ("epoch", "env_samples", "episodes", "return", "dodged", "balls", "wall_s")
+
+
+def write_progress(path: pathlib.Path, rows: list[dict]) -> None:
+  path.parent.mkdir(parents=True, exist_ok=True)
+  with open(path, "w", newline="") as f:
+    writer = csv.DictWriter(f, fieldnames=FIELDS)
+    writer.writeheader()
+    writer.writerows(rows)
+
+
+def synthetic_rows() -> list[dict]:
+  """14 epochs; an episode ends in every even epoch (10 balls each); the first epoch takes 5 s, the others 1 s."""
+  dodged = {0: 5, 2: 8, 4: 9, 6: 9, 8: 10, 10: 10, 12: 10}
+  rows = []
+  for epoch in range(14):
+    ended = epoch in dodged
+    rows.append({
+      "epoch": epoch, "env_samples": 100 * (epoch + 1), "episodes": 1.0 if ended else 0.0,
+      "return": -5.0 * (10 - dodged[epoch]) if ended else math.nan, "dodged": dodged.get(epoch, math.nan),
+      "balls": 10.0 if ended else math.nan, "wall_s": 5.0 if epoch == 0 else 1.0,
+    })  # fmt: skip
+  return rows
+
+
+def test_t_interval_by_hand():
+  stats = run_stats.mean_ci([1.0, 2.0, 3.0])  # sd 1, t(0.975, 2) = 4.303
+  assert stats["mean"] == 2.0 and stats["n"] == 3
+  assert stats["hi"] - 2.0 == pytest.approx(4.303 / math.sqrt(3)) and stats["lo"] == pytest.approx(2.0 - 4.303 / 3**0.5)
+  lone = run_stats.mean_ci([4.0, math.nan])
+  assert lone["mean"] == 4.0 and lone["n"] == 1 and math.isnan(lone["lo"])
+  assert run_stats.t975(40) == pytest.approx(2.021, abs=1e-3)  # past the table
+  with pytest.raises(ValueError, match="df must be an int >= 1"):
+    run_stats.t975(0)
+
+
+def test_band_over_seeds_by_hand():
+  # Two seeds on the same x: mean (1, 3), sd sqrt(2) at both points, half width t(0.975, 1) sqrt(2) / sqrt(2).
+  x = np.array([0.0, 1.0])
+  stats = run_stats.band([(x, np.array([0.0, 2.0])), (x, np.array([2.0, 4.0]))], points=3)
+  np.testing.assert_allclose(stats["x"], [0.0, 0.5, 1.0])
+  np.testing.assert_allclose(stats["mean"], [1.0, 2.0, 3.0])
+  np.testing.assert_allclose(stats["hi"] - stats["mean"], 12.706)
+  # Seeds on other x ranges meet on the range both cover, NaN points left out.
+  stats = run_stats.band([(np.array([0.0, 2.0, 4.0]), np.array([0.0, math.nan, 4.0])),
+                          (np.array([1.0, 3.0]), np.array([1.0, 3.0]))], points=3)  # fmt: skip
+  np.testing.assert_allclose(stats["x"], [1.0, 2.0, 3.0])
+  np.testing.assert_allclose(stats["mean"], [1.0, 2.0, 3.0])
+
+
+def test_window_means_weigh_episodes():
+  rows = [{"episodes": 1, "dodged": 4.0}, {"episodes": 0, "dodged": math.nan}, {"episodes": 3, "dodged": 8.0}]
+  np.testing.assert_allclose(run_stats.window_means(rows, "dodged", 2), [4.0, 4.0, 8.0])
+  np.testing.assert_allclose(run_stats.window_means(rows, "dodged", 3), [4.0, 4.0, 7.0])  # (4 + 3 * 8) / 4
+  assert np.isnan(run_stats.window_means(rows, "dodged", 3, full=True)[:2]).all()
+
+
+def test_time_to_dodge_on_a_synthetic_progress_csv(tmp_path):
+  write_progress(tmp_path / "progress.csv", synthetic_rows())
+  rows = experiment.logs.read_csv(tmp_path / "progress.csv")
+  # Full 10-epoch windows from epoch 9: ending at 9, 41 of 50 dodged; at 10, 46 of 50 (0.92);
+  # at 12, 48 of 50 (0.96). Epoch 8 alone dodged all 10, but its window is not full.
+  assert run_stats.time_to_rate(rows, 0.9) == 15.0  # 5 s + 10 epochs of 1 s
+  assert run_stats.time_to_rate(rows, 0.95) == 17.0
+  assert run_stats.time_to_rate(rows, 0.95, offset_s=100.0) == 117.0
+  assert run_stats.time_to_rate(rows, 0.99) is None
+  assert run_stats.time_to_rate(rows, 0.9, window=1) == 9.0  # epoch 4 alone: 9 of 10, after 5 + 4 s
+  assert run_stats.median_range([17.0, None, 30.0, 20.0]) == {
+    "median": 20.0, "min": 17.0, "max": 30.0, "n": 3, "values": [17.0, None, 30.0, 20.0]
+  }  # fmt: skip
+
+
+class RecordingLauncher:
+  def __init__(self):
+    self.jobs = []
+
+  def run_all(self, jobs):
+    self.jobs = jobs
+    return [0] * len(jobs)
+
+
+def test_a_rerun_skips_finished_runs_and_continues_unfinished_ones(tmp_path):
+  config = experiment.ExperimentConfig(out=tmp_path, agents=("e2e_full", "feudal_full"), seeds=(0, 1), epochs=3)
+  rows = synthetic_rows()
+  write_progress(tmp_path / "e2e_full-seed0" / "progress.csv", rows[:3])  # finished
+  (tmp_path / "e2e_full-seed0" / "summary.json").write_text("{}")
+  write_progress(tmp_path / "e2e_full-seed1" / "progress.csv", rows[:1])  # a checkpoint at epoch 1
+  (tmp_path / "e2e_full-seed1" / "checkpoint.pt").write_bytes(b"")
+  write_progress(tmp_path / "feudal_full-seed1" / "progress.csv", rows[:1])  # ended before its first checkpoint
+  launcher = RecordingLauncher()
+  experiment.train(config, launcher)
+  commands = dict(launcher.jobs)
+  assert sorted(commands) == ["e2e_full-seed1", "feudal_full-seed0", "feudal_full-seed1"]
+  assert "--run.resume" in commands["e2e_full-seed1"] and "--run.resume" in commands["feudal_full-seed0"]
+  assert "--run.overwrite" in commands["feudal_full-seed1"] and "--run.resume" not in commands["feudal_full-seed1"]
+  assert commands["feudal_full-seed0"][2] == "wdodge.train.train_high" and "--feudal.low-checkpoint" in commands[
+    "feudal_full-seed0"]  # fmt: skip
+  assert commands["e2e_full-seed1"][commands["e2e_full-seed1"].index("--run.epochs") + 1] == "3"
+  # More epochs asked: the finished run is unfinished again.
+  experiment.train(experiment.ExperimentConfig(out=tmp_path, agents=("e2e_full",), seeds=(0,), epochs=4), launcher)
+  assert [name for name, _ in launcher.jobs] == ["e2e_full-seed0"]
+
+
+TINY = ("--run.samples-per-epoch 8 --sac.learning-starts 4 --sac.batch-size 4 --sac.hidden-sizes 8 8 "
+        "--sac.buffer-size 64 --env.max-episode-steps 4")
+
+
+def test_experiment_resumes_an_unfinished_run_and_summarises(tmp_path):
+  from wdodge.train import train_e2e
+
+  run_dir = tmp_path / "e2e_full-seed0"
+  args = ["paper", "--num-worlds", "2", "--run.dir", str(run_dir), "--run.no-progress", *TINY.split()]
+  train_e2e.main([*args, "--run.epochs", "1"])  # an unfinished run of the experiment below, in this process
+
+  def go():
+    config = experiment.ExperimentConfig(
+      out=tmp_path, agents=("e2e_full",), seeds=(0,), epochs=2, device="cpu", num_worlds=2, extra=TINY,
+      evaluate=False, window=1,
+    )  # fmt: skip
+    return experiment.run(config)
+
+  summary = go()  # resumes it from its checkpoint at epoch 1
+  go()  # finished: not launched again
+  launches = [json.loads(line) for line in (tmp_path / "launches.jsonl").read_text().splitlines()]
+  assert [(r["epochs_before"], r["epochs_after"], r["rc"]) for r in launches] == [(1, 2, 0)]
+  assert "--run.resume" in launches[0]["cmd"]
+  assert len((run_dir / "resumes.jsonl").read_text().splitlines()) == 1
+  agent = summary["agents"]["e2e_full"]
+  assert agent["finished"] and agent["epochs"] == [2] and agent["runs"][0]["num_worlds"] == 2
+  assert agent["runs"][0]["device"] == "cpu" and agent["runs"][0]["launches"] == 1
+  assert all((tmp_path / f"fig3_{x}.png").exists() for x in ("epoch", "env_samples", "wall_s"))
+
+
+def test_experiment_refuses_bad_input(tmp_path):
+  with pytest.raises(ValueError, match="agents must be among"):
+    experiment.ExperimentConfig(agents=("feudal",))
+  with pytest.raises(ValueError, match="parallel must be an int >= 1"):
+    experiment.ExperimentConfig(parallel=0)
+  with pytest.raises(ValueError, match="seeds must be distinct"):
+    experiment.ExperimentConfig(seeds=(1, 1))
