@@ -415,9 +415,16 @@ def reaction(config: ExperimentConfig) -> dict | None:
   }  # fmt: skip
 
 
-def frame_strips(config: ExperimentConfig, steps: int = 120, every: int = 10) -> list[pathlib.Path]:
-  """A PNG strip of every every-th frame of the first steps of one episode of each feudal agent
-  (its first seed's checkpoint, env seed eval_seeds[0])."""
+def tile(frames: list[np.ndarray], columns: int) -> np.ndarray:
+  """Frames (h, w, 3) as rows of columns frames, the last row padded white."""
+  rows = -(-len(frames) // columns)
+  frames = frames + [np.full_like(frames[0], 255)] * (rows * columns - len(frames))
+  return np.concatenate([np.concatenate(frames[r * columns : (r + 1) * columns], axis=1) for r in range(rows)])
+
+
+def frame_strips(config: ExperimentConfig, steps: int = 110, every: int = 10) -> list[pathlib.Path]:
+  """A PNG of every every-th frame (0.5 s at 10) of the first steps of one episode of each feudal
+  agent, in rows of six (its first seed's checkpoint, env seed eval_seeds[0])."""
   import imageio.v3 as iio  # noqa: PLC0415
 
   import wdodge  # noqa: PLC0415
@@ -437,7 +444,7 @@ def frame_strips(config: ExperimentConfig, steps: int = 120, every: int = 10) ->
     qpos = render.record_qpos(env, policy, steps)
     frames = render.render(env.mjm, qpos[::every], height=240, width=320)
     path = config.out / f"frames_{agent}.png"
-    iio.imwrite(path, np.concatenate(frames, axis=1))
+    iio.imwrite(path, tile(frames, 6))
     paths.append(path)
   return paths
 

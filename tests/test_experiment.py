@@ -156,3 +156,11 @@ def test_experiment_refuses_bad_input(tmp_path):
     experiment.ExperimentConfig(parallel=0)
   with pytest.raises(ValueError, match="seeds must be distinct"):
     experiment.ExperimentConfig(seeds=(1, 1))
+
+
+def test_frames_tile_in_rows_padded_white():
+  frames = [np.full((2, 3, 3), i, dtype=np.uint8) for i in range(3)]
+  grid = experiment.tile(frames, 2)
+  assert grid.shape == (4, 6, 3)
+  assert (grid[:2, :3] == 0).all() and (grid[:2, 3:] == 1).all() and (grid[2:, :3] == 2).all()
+  assert (grid[2:, 3:] == 255).all()
