@@ -199,13 +199,12 @@ def card_name(device: str | None) -> str:
     if torch.cuda.is_available():
       return torch.cuda.get_device_name(torch.device(device))
     return "CUDA device (none visible)"
-  cpu = platform.processor() or platform.machine()
   try:
-    models = [line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name")]
-    cpu = f"{models[0]} ({len(models)} cores)" if models else cpu
+    lines = pathlib.Path("/proc/cpuinfo").read_text().splitlines()
   except OSError:
-    pass
-  return cpu
+    lines = []
+  models = [line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")]
+  return f"{models[0]} ({len(models)} cores)" if models else platform.processor() or platform.machine()
 
 
 class Launcher:
@@ -233,16 +232,18 @@ class Launcher:
     print(f"{name}: rc {rc}, epochs {before} -> {record['epochs_after']} in {record['wall_s']:.0f} s", flush=True)
     return rc
 
-  def run_all(self, jobs: list[tuple[str, list[str]]]) -> list[int]:
+  def run_all(self, jobs: list[tuple[str, list[str]]]) -> dict[str, int]:
+    """Runs (name, command) jobs; returns each one's exit status."""
     if not jobs:
-      return []
+      return {}
     with ThreadPoolExecutor(self.config.parallel) as pool:
       delays = [self.config.stagger_s * i if i < self.config.parallel else 0.0 for i in range(len(jobs))]
-      return list(pool.map(lambda job, delay: self.launch(*job, delay), jobs, delays))
+      codes = pool.map(lambda job, delay: self.launch(*job, delay), jobs, delays)
+      return {name: rc for (name, _), rc in zip(jobs, codes)}
 
 
-def train(config: ExperimentConfig, launcher: Launcher | None = None) -> list[int]:
-  """Launches every unfinished run (skipping the finished ones); returns their exit codes."""
+def train(config: ExperimentConfig, launcher: Launcher | None = None) -> dict[str, int]:
+  """Launches every unfinished run (skipping the finished ones); returns their exit statuses."""
   config.out.mkdir(parents=True, exist_ok=True)
   epochs = target_epochs(config)
   jobs = []
@@ -462,9 +463,9 @@ def report(summary: dict) -> str:
 
 def run(config: ExperimentConfig) -> dict:
   """Trains (continues) the runs, then writes summary.json, the figures and the evaluation."""
-  if config.train:
-    train(config)
+  codes = train(config) if config.train else {}
   summary = summarize(config)
+  summary["failed_launches"] = {name: rc for name, rc in codes.items() if rc != 0}
   summary["figures"] = [str(p) for p in figures(config)]
   if config.evaluate:
     summary["reaction"] = reaction(config)
@@ -481,4 +482,6 @@ def main(args: Sequence[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-  main()
+  failed = main()["failed_launches"]
+  if failed:  # the summary is written all the same; the logs say why
+    raise SystemExit(f"error: launches failed (exit status): {failed}; see <out>/<run>.log")

@@ -94,7 +94,7 @@ class RecordingLauncher:
 
   def run_all(self, jobs):
     self.jobs = jobs
-    return [0] * len(jobs)
+    return {name: 0 for name, _ in jobs}
 
 
 def test_a_rerun_skips_finished_runs_and_continues_unfinished_ones(tmp_path):
@@ -138,6 +138,7 @@ def test_experiment_resumes_an_unfinished_run_and_summarises(tmp_path):
     return experiment.run(config)
 
   summary = go()  # resumes it from its checkpoint at epoch 1
+  assert summary["failed_launches"] == {}
   go()  # finished: not launched again
   launches = [json.loads(line) for line in (tmp_path / "launches.jsonl").read_text().splitlines()]
   assert [(r["epochs_before"], r["epochs_after"], r["rc"]) for r in launches] == [(1, 2, 0)]
