@@ -54,6 +54,7 @@ AGENTS = {
 REACT_ENV = "--env.num-balls 3 --env.lead-aim --env.ball-speed 5 7 --env.spawn-distance 3 5"
 RATES = (0.9, 0.95)
 METRICS = ("return", "dodged", "hits")
+EPISODE_METRICS = ("return", "hits", "balls", "dodged")  # the dodge-ball task's progress.csv columns
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,6 +107,9 @@ class ExperimentConfig:
   """A frame strip of one episode of each feudal agent (OpenGL: MUJOCO_GL=egl or osmesa)."""
   window: int = 10
   """Epochs of the episode-weighted windows of the figures and of the time to dodge."""
+  at_epoch: int | None = None
+  """Summarise each run over its first at_epoch epochs, into summary_at<at_epoch>.json (seeds
+  that ran to different epochs compared at one); None: all its epochs, into summary.json."""
 
   def __post_init__(self):
     unknown = sorted(set(self.agents) - set(AGENTS))
@@ -113,6 +117,8 @@ class ExperimentConfig:
       raise ValueError(f"agents must be among {list(AGENTS)}, got {list(self.agents)}")
     if not self.seeds or len(set(self.seeds)) != len(self.seeds):
       raise ValueError(f"seeds must be distinct and at least one, got {list(self.seeds)}")
+    if self.at_epoch is not None and not (isinstance(self.at_epoch, int) and self.at_epoch >= 1):
+      raise ValueError(f"at_epoch must be an int >= 1 or None, got {self.at_epoch!r}")
     for name in ("parallel", "k", "eval_worlds", "window"):
       value = getattr(self, name)
       if not (isinstance(value, int) and value >= 1):
@@ -279,11 +285,12 @@ def pretrain_seconds(config: ExperimentConfig) -> float | None:
 
 
 def run_summary(config: ExperimentConfig, agent: str, seed: int, pretrain_s: float | None, runs_launched) -> dict:
-  """One run: its final numbers (logs.summarize's, the last 10 epochs), how it ran and its time to dodge."""
+  """One run: its final numbers (logs.summarize, the last 10 epochs, as its summary.json), how it ran
+  and its time to dodge; over its first at_epoch epochs where that is set."""
   name = run_name(agent, seed)
   directory = config.out / name
-  rows = logs.read_csv(directory / logs.CSV_NAME)
-  summary = read_json(directory / "summary.json") or {}
+  rows = logs.read_csv(directory / logs.CSV_NAME)[: config.at_epoch]
+  summary = logs.summarize(rows, EPISODE_METRICS) if rows else {}
   run_config = read_json(directory / "config.json") or {}
   offset = pretrain_s if AGENTS[agent][0] == "train_high" else 0.0
   times = {}
@@ -472,7 +479,8 @@ def run(config: ExperimentConfig) -> dict:
   if config.frames:
     summary["frames"] = [str(p) for p in frame_strips(config)]
   config.out.mkdir(parents=True, exist_ok=True)
-  logs.write_json(summary, config.out / "summary.json")
+  name = "summary.json" if config.at_epoch is None else f"summary_at{config.at_epoch}.json"
+  logs.write_json(summary, config.out / name)
   print(report(summary), flush=True)
   return summary
 

@@ -16,7 +16,7 @@ sys.path.insert(0, str(BENCH))
 import experiment  # noqa: E402
 import run_stats  # noqa: E402
 
-FIELDS = ("epoch", "env_samples", "episodes", "return", "dodged", "balls", "wall_s")
+FIELDS = ("epoch", "env_samples", "updates", "episodes", "return", "hits", "dodged", "balls", "wall_s")
 
 
 def write_progress(path: pathlib.Path, rows: list[dict]) -> None:
@@ -34,8 +34,9 @@ def synthetic_rows() -> list[dict]:
   for epoch in range(14):
     ended = epoch in dodged
     rows.append({
-      "epoch": epoch, "env_samples": 100 * (epoch + 1), "episodes": 1.0 if ended else 0.0,
+      "epoch": epoch, "env_samples": 100 * (epoch + 1), "updates": 10 * epoch, "episodes": 1.0 if ended else 0.0,
       "return": -5.0 * (10 - dodged[epoch]) if ended else math.nan, "dodged": dodged.get(epoch, math.nan),
+      "hits": 10 - dodged[epoch] if ended else math.nan,
       "balls": 10.0 if ended else math.nan, "wall_s": 5.0 if epoch == 0 else 1.0,
     })  # fmt: skip
   return rows
@@ -165,3 +166,17 @@ def test_frames_tile_in_rows_padded_white():
   assert grid.shape == (4, 6, 3)
   assert (grid[:2, :3] == 0).all() and (grid[:2, 3:] == 1).all() and (grid[2:, :3] == 2).all()
   assert (grid[2:, 3:] == 255).all()
+
+
+def test_summary_at_an_epoch_by_hand(tmp_path):
+  write_progress(tmp_path / "feudal_full-seed3" / "progress.csv", synthetic_rows())
+  config = experiment.ExperimentConfig(out=tmp_path, agents=("feudal_full",), seeds=(3,), epochs=14, at_epoch=12,
+                                       low_summary=tmp_path / "low_summary.json")  # fmt: skip
+  (tmp_path / "low_summary.json").write_text(json.dumps({"wall_s": 100.0}))
+  agent = experiment.summarize(config)["agents"]["feudal_full"]
+  # The last 10 of the first 12 epochs: episodes at epochs 2 to 10, dodged 8, 9, 9, 10, 10.
+  assert agent["epochs"] == [12] and agent["dodged"]["mean"] == pytest.approx(9.2)
+  assert agent["return"]["mean"] == pytest.approx(-4.0) and agent["runs"][0]["env_samples"] == 1200
+  assert agent["time_to_dodge"]["0.9"]["train_s"]["median"] == 15.0
+  assert agent["time_to_dodge"]["0.9"]["with_pretraining_s"]["median"] == 115.0
+  assert agent["time_to_dodge"]["0.95"]["train_s"]["median"] is None  # 0.96 comes at epoch 12, the 13th
