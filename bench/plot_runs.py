@@ -10,6 +10,7 @@ Runs that share a label are seeds of one agent.
 import dataclasses
 import pathlib
 
+import numpy as np
 import run_stats
 import tyro
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -58,17 +59,26 @@ def check_columns(groups: dict[str, list[list[dict]]], names: tuple[str, ...]) -
 
 
 def draw(ax, groups: dict[str, list[list[dict]]], metric: str, x: str, window: int) -> None:
-  """One line per label: a lone run as it is, several as their mean with a 95 % t-band."""
+  """One line per label: a lone run as it is, several as their mean with a 95 % t-band. The y
+  axis spans the lines (a band of few seeds can reach far past them: it is cut at the axes)."""
+  lines = []
   for label, runs in groups.items():
     curves = [(run_stats.x_values(rows, x), run_stats.window_means(rows, metric, window)) for rows in runs]
     if len(curves) == 1:
       xs, ys = curves[0]
       finite = ys == ys
       ax.plot(xs[finite], ys[finite], label=label)
+      lines.append(ys[finite])
       continue
     stats = run_stats.band(curves)
+    lines.append(stats["mean"])
     (line,) = ax.plot(stats["x"], stats["mean"], label=f"{label} ({len(curves)} seeds)")
     ax.fill_between(stats["x"], stats["lo"], stats["hi"], color=line.get_color(), alpha=0.2, linewidth=0)
+  values = np.concatenate(lines) if lines else np.zeros(0)
+  if len(values):
+    low, high = float(values.min()), float(values.max())
+    pad = 0.15 * (high - low) or 1.0
+    ax.set_ylim(low - pad, high + pad)
   ax.set(xlabel=X_LABELS.get(x, x), ylabel=metric)
   ax.grid(alpha=0.3)
 
