@@ -11,6 +11,8 @@ import contextlib
 import dataclasses
 import os
 import warnings
+from collections.abc import Callable, Mapping
+from types import MappingProxyType
 
 import mujoco
 import mujoco_warp as mjw
@@ -148,7 +150,7 @@ class BatchedEnv:
   # What each ended episode reports, as info["episode_<name>"], and metrics of their means:
   # the learner's logs carry these as declared, knowing nothing of the task (Brax's metrics).
   episode_metrics: tuple[str, ...] = ("return", "length")
-  derived_metrics: dict = {}
+  derived_metrics: Mapping[str, Callable[[dict], float]] = MappingProxyType({})  # read-only: shared by the class
 
   config_type: type[SimConfig]
 

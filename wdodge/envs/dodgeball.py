@@ -1,5 +1,6 @@
 """DodgeBall-v0: the robot must dodge balls shot at it, each every ``respawn_period`` steps."""
 
+from types import MappingProxyType
 
 import mujoco
 import numpy as np
@@ -42,7 +43,7 @@ class DodgeBallEnv(BatchedEnv):
 
   task_id = "DodgeBall-v0"
   episode_metrics = ("return", "length", "hits", "balls")
-  derived_metrics = {"dodged": lambda means: means["balls"] - means["hits"]}
+  derived_metrics = MappingProxyType({"dodged": lambda means: means["balls"] - means["hits"]})
   config_type = DodgeBallConfig
 
   def _model(self, config: DodgeBallConfig) -> mujoco.MjModel:
