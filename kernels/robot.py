@@ -22,6 +22,15 @@ class RobotLayout:
   noise_nq: int  # (and on every qvel of the robot)
 
 
+def make_layout(root_qposadr: int, root_dofadr: int, nq: int, nv: int, noise_root: bool = True) -> RobotLayout:
+  """A RobotLayout; ``noise_root`` False leaves the free joint's 7 qpos out of the reset noise."""
+  layout = RobotLayout()
+  layout.root_qposadr, layout.root_dofadr, layout.nq, layout.nv = root_qposadr, root_dofadr, nq, nv
+  layout.noise_qposadr = root_qposadr if noise_root else root_qposadr + 7
+  layout.noise_nq = nq if noise_root else nq - 7
+  return layout
+
+
 @wp.func
 def state_size(robot: RobotLayout) -> int:
   """Width of s_o: qpos without the root's x, y, then qvel."""

@@ -44,18 +44,12 @@ def warp_rng():
   return WarpRng
 
 
-def _layout(root_qposadr=0, root_dofadr=0, nq=15, nv=14, noise_root=True):
-  """A RobotLayout: the ant's by default (first in the model, 15 qpos, 14 dofs)."""
-  from wdodge.kernels.robot import RobotLayout  # noqa: PLC0415
-
-  layout = RobotLayout()
-  layout.root_qposadr, layout.root_dofadr, layout.nq, layout.nv = root_qposadr, root_dofadr, nq, nv
-  layout.noise_qposadr = root_qposadr if noise_root else root_qposadr + 7
-  layout.noise_nq = nq if noise_root else nq - 7
-  return layout
-
-
 @pytest.fixture
 def robot_layout():
-  """Factory of kernels.robot.RobotLayout values (keywords as its fields; the ant's by default)."""
-  return _layout
+  """Factory of kernels.robot.RobotLayout values: make_layout with the ant's (first in the
+  model, 15 qpos, 14 dofs) as defaults."""
+  from wdodge.kernels.robot import make_layout  # noqa: PLC0415  (conftest imports no wdodge at collection)
+
+  return lambda root_qposadr=0, root_dofadr=0, nq=15, nv=14, noise_root=True: make_layout(
+    root_qposadr, root_dofadr, nq, nv, noise_root
+  )

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import warp as wp
 
+from wdodge.envs.base import struct as _struct
 from wdodge.kernels import episode, rng
 
 _DEVICE = "cpu"
@@ -25,13 +26,6 @@ def _f(x) -> wp.array:
 
 def _b(x) -> wp.array:
   return wp.array(x, dtype=wp.bool, device=_DEVICE)
-
-
-def _struct(struct_type, **arrays):
-  value = struct_type()
-  for name, array in arrays.items():
-    setattr(value, name, array)
-  return value
 
 
 # ---- check_overflow ------------------------------------------------------------------------

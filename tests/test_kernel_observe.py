@@ -4,7 +4,7 @@ import numpy as np
 import warp as wp
 
 from wdodge.kernels.dodgeball import observe
-from wdodge.kernels.robot import RobotLayout
+from wdodge.kernels.robot import make_layout
 
 _DEVICE = "cpu"
 _BALL_QPOSADR, _BALL_DOFADR = 15, 14
@@ -19,10 +19,8 @@ def _reference(qpos, qvel, radius):
   return np.concatenate([qpos[:, 2:15], qvel[:, 0:14], ball], axis=1), visible
 
 
-def _ant() -> RobotLayout:
-  layout = RobotLayout()
-  layout.root_qposadr, layout.root_dofadr, layout.nq, layout.nv = 0, 0, 15, 14
-  return layout
+def _ant():
+  return make_layout(0, 0, 15, 14)
 
 
 def _observe(qpos, qvel, radius, robot=None, ball=(_BALL_QPOSADR, _BALL_DOFADR), status=None):

@@ -6,7 +6,7 @@ import importlib.resources
 import mujoco
 import numpy as np
 
-from wdodge.kernels.robot import RobotLayout
+from wdodge.kernels.robot import RobotLayout, make_layout
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,11 +59,7 @@ class Robot:
     nv = sum(_joint_width(mjm.jnt_type[j], qpos=False) for j in joints)
     if not (joints == np.arange(joints[0], joints[0] + len(joints))).all() or mjm.jnt_qposadr[joints[0]] != qposadr:
       raise ValueError(f"{self.name}: the robot's joints must be contiguous in qpos, root first")
-    layout = RobotLayout()
-    layout.root_qposadr, layout.root_dofadr, layout.nq, layout.nv = qposadr, dofadr, nq, nv
-    layout.noise_qposadr = qposadr if self.noise_root else qposadr + 7
-    layout.noise_nq = nq if self.noise_root else nq - 7
-    return layout
+    return make_layout(qposadr, dofadr, nq, nv, self.noise_root)
 
   def state_size(self, mjm: mujoco.MjModel) -> int:
     """Width of s_o, the robot's own state in every task's obs: qpos without the root's x, y, then qvel."""
