@@ -10,6 +10,7 @@
 #   MINUTES=4 bash bench/gpu_session.sh go1_high  # the Go1: the feudal agent over runs/go1_low
 #   MINUTES=7 bash bench/gpu_session.sh react     # feudal (full, partial) and end-to-end on DodgeBallReact-v0
 #   bash bench/gpu_session.sh eval                # wdodge.eval of the react runs against the built-ins, both presets
+#   EVAL_TASKS=DodgeBallReact-v0 EVAL_SEEDS="11 12" ...  # one preset, two env seeds
 #   bash bench/gpu_session.sh balls               # the env step with 1, 3 and 8 balls against bare mujoco-warp
 #   MINUTES=4 bash bench/gpu_session.sh ddp       # train_high gpu plain, then under torchrun --nproc-per-node 1
 #   MINUTES=2 GPUS="1 2 4 8" bash bench/gpu_session.sh scaling  # train_high gpu data-parallel on n GPUs (multi-GPU host)
@@ -112,8 +113,9 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     # The react stage's policies (runs/react_*) against the built-ins on both presets, full and partial obs.
     nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     low=${LOW:-bench/training-h200/low_policy.pt}
-    for task in DodgeBallReact-v0 DodgeBall-v0; do
-      python -m wdodge.eval --task "$task" --device cuda --num-worlds 1024 --seeds 11 12 13 --low "$low" \
+    read -ra seeds <<<"${EVAL_SEEDS:-11 12 13}"
+    for task in ${EVAL_TASKS:-DodgeBallReact-v0 DodgeBall-v0}; do
+      python -m wdodge.eval --task "$task" --device cuda --num-worlds 1024 --seeds "${seeds[@]}" --low "$low" \
         --controllers still steady random feudal flat --observations full partial \
         --high runs/react_high/policy.pt --high-partial runs/react_high_partial/policy.pt \
         --flat runs/react_e2e_partial/policy.pt --out "$OUT/eval_$task"

@@ -313,6 +313,8 @@ def run_epoch(learner: Learner, schedule: UpdateSchedule, counters: Counters, st
       metric_sums += torch.stack([metrics[name] for name in METRICS])
       updates += 1
   counters.updates += updates
+  # Every rank makes the same updates on its own batch: the logged losses are the ranks' mean.
+  metric_sums = distributed.sum_(metric_sums) / distributed.world_size()
   means = (metric_sums / max(updates, 1)).tolist()  # host syncs: here and in stats.read, once per epoch
   wall = time.perf_counter() - start
   row = learner.collector.stats.read()
