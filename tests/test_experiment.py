@@ -180,3 +180,15 @@ def test_summary_at_an_epoch_by_hand(tmp_path):
   assert agent["time_to_dodge"]["0.9"]["train_s"]["median"] == 15.0
   assert agent["time_to_dodge"]["0.9"]["with_pretraining_s"]["median"] == 115.0
   assert agent["time_to_dodge"]["0.95"]["train_s"]["median"] is None  # 0.96 comes at epoch 12, the 13th
+
+
+def test_a_resummary_keeps_the_last_evaluation(tmp_path):
+  write_progress(tmp_path / "feudal_full-seed3" / "progress.csv", synthetic_rows())
+  config = experiment.ExperimentConfig(out=tmp_path, agents=("feudal_full",), seeds=(3,), epochs=14, train=False,
+                                       evaluate=False, window=1)  # fmt: skip
+  reaction = {"feudal_full": {"hit": {"mean": 0.25}}}
+  (tmp_path / "summary.json").write_text(json.dumps({"reaction": reaction, "frames": ["strip.png"], "agents": {}}))
+  summary = experiment.run(config)
+  written = json.loads((tmp_path / "summary.json").read_text())
+  assert summary["reaction"] == written["reaction"] == reaction and written["frames"] == ["strip.png"]
+  assert written["agents"]["feudal_full"]["seeds"] == [3]  # the agents themselves are summarised anew
