@@ -18,9 +18,19 @@
 #   MINUTES=6 bash bench/gpu_session.sh experiment  # bench/experiment.py gpu: feudal full and partial, seeds 0-2, one card
 #   PRESET=react AGENTS="e2e_full e2e_partial" SEEDS="0 1" PARALLEL=4 ...  # another preset, agents, seeds, sharing
 # EXTRA="--device cpu ..." adds flags to every training run.
+# Several stages in one call run one after the other, each into its own $OUT/STAGE/:
+#   MINUTES=3 bash bench/gpu_session.sh balls react eval
 set -uo pipefail
 STAGE=${1:-check}
 OUT=${OUT:-runs/gpu}
+STAGES=" check low dodge react eval balls experiment compile speed go1_low go1_high ddp scaling sweep "
+for stage in "${@:-$STAGE}"; do
+  [[ $STAGES == *" $stage "* ]] || { echo "stage must be one of${STAGES% }, got $stage" >&2; exit 2; }
+done
+if [ $# -gt 1 ]; then
+  for stage in "$@"; do OUT="$OUT/$stage" bash "$0" "$stage"; done
+  exit 0
+fi
 MINUTES=${MINUTES:-7}
 mkdir -p "$OUT"
 export PYTHONUNBUFFERED=1
@@ -190,8 +200,6 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     # The arithmetic options inside a captured update: graph against eager (CUDA only, ~20 s).
     python -m pytest -q -p no:cacheprovider tests/test_sac_graphed.py tests/test_sac_arithmetic.py 2>&1 | tail -3
     ;;
-  *) echo "stage must be check, low, dodge, react, eval, balls, experiment, compile, speed, go1_low, go1_high, ddp," \
-       "scaling or sweep, got $STAGE" >&2; exit 2 ;;
 esac 2>&1 | grep -v "^Module " | tee "$OUT/stage_$STAGE.log"
 tail -n 3 "$OUT"/*.log
 # A device call brings back at most 8 files: the logs and results travel as one archive.
