@@ -5,13 +5,14 @@ plain run."""
 
 import os
 import socket
+from types import SimpleNamespace
 
 import pytest
 import torch
 import torch.multiprocessing as mp
 from test_train_scripts import tiny_args
 
-from wdodge.sac import SAC, Batch, SACConfig, distributed
+from wdodge.sac import SAC, Batch, SACConfig, UpdateSchedule, distributed
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.networks import Actor, gaussian_log_prob, tanh_log_det_jacobian
 from wdodge.train import common, logs, pretrain_low, rundir
@@ -77,7 +78,17 @@ def two_rank_worker(rank: int, out: str, runs: list[list[str]]) -> None:
   agent = trained_agent([Batch(*(field[rows] for field in batch)) for batch in union_batches(2)])
   torch.save(distributed.agent_tensors(agent), f"{out}/rank{rank}.pt")
   Actor.sample = sample
+  torch.save(epoch_row(rank), f"{out}/row{rank}.pt")
   train_worker(rank, runs)
+
+
+def epoch_row(rank: int) -> dict:
+  """common.run_epoch's row over a stand-in learner whose every update reports rank + 1 as each loss."""
+  metrics = {name: torch.tensor(rank + 1.0) for name in common.METRICS}
+  collector = SimpleNamespace(step=lambda random_actions: None, stats=SimpleNamespace(read=dict))
+  agent = SimpleNamespace(config=SimpleNamespace(learning_starts=0), device=torch.device("cpu"))
+  learner = SimpleNamespace(agent=agent, collector=collector, num_worlds=1, update=lambda: metrics)
+  return common.run_epoch(learner, UpdateSchedule(1.0, 0), common.Counters(), steps=3)
 
 
 def train_worker(rank: int, runs: list[list[str]]) -> None:
@@ -107,6 +118,13 @@ def test_data_parallel_update_is_the_update_on_the_union(two_ranks, monkeypatch)
   # Rank 0's half alone trains another agent: the average is what made them equal.
   alone = distributed.agent_tensors(trained_agent([Batch(*(f[:HALF] for f in b)) for b in union_batches(2)]))
   assert not all(torch.allclose(a, b, rtol=1e-5, atol=1e-6) for a, b in zip(rank0, alone))
+
+
+def test_logged_losses_are_the_ranks_mean(two_ranks):
+  rows = [torch.load(two_ranks / f"row{r}.pt") for r in (0, 1)]
+  for name in common.METRICS:  # rank 0 saw 1.0 and rank 1 2.0 in each of their 3 updates
+    assert rows[0][name] == rows[1][name] == pytest.approx(1.5)
+  assert rows[0]["ups"] > 0 and rows[0]["env_sps"] > 0
 
 
 def tensors(state) -> dict[str, torch.Tensor]:
