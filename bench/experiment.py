@@ -471,13 +471,13 @@ def report(summary: dict) -> str:
 def run(config: ExperimentConfig) -> dict:
   """Trains (continues) the runs, then writes summary.json, the figures and the evaluation."""
   codes = train(config) if config.train else {}
-  name = "summary.json" if config.at_epoch is None else f"summary_at{config.at_epoch}.json"
+  path = config.out / ("summary.json" if config.at_epoch is None else f"summary_at{config.at_epoch}.json")
   summary = summarize(config)
   summary["failed_launches"] = {name: rc for name, rc in codes.items() if rc != 0}
   summary["figures"] = [str(p) for p in figures(config)]
   # A re-summary (--no-evaluate, --no-frames: more seeds or agents) keeps the last summary's
   # evaluation and frame strips rather than dropping results that took long to make.
-  previous = json.loads((config.out / name).read_text()) if (config.out / name).exists() else {}
+  previous = json.loads(path.read_text()) if path.exists() else {}
   for key in ("reaction", "frames"):
     if key in previous:
       summary[key] = previous[key]
@@ -486,7 +486,7 @@ def run(config: ExperimentConfig) -> dict:
   if config.frames:
     summary["frames"] = [str(p) for p in frame_strips(config)]
   config.out.mkdir(parents=True, exist_ok=True)
-  logs.write_json(summary, config.out / name)
+  logs.write_json(summary, path)
   print(report(summary), flush=True)
   return summary
 
