@@ -151,12 +151,13 @@ def test_replay_checkpoint_holds_only_filled_rows(tmp_path):
   assert saved.shape[0] == filled and saved.untyped_storage().nbytes() == saved.numel() * 4
 
 
-def test_resumed_run_of_a_wdodge_task_matches_the_uninterrupted_one(tmp_path):
-  """The open episodes come back with the checkpoint: epochs 2-3 of a run resumed after
-  epoch 2 are those of the run that never stopped."""
+@pytest.mark.parametrize("n_step", [1, 3])
+def test_resumed_run_of_a_wdodge_task_matches_the_uninterrupted_one(tmp_path, n_step):
+  """The open episodes (and the pending n-step transitions) come back with the checkpoint:
+  epochs 2-3 of a run resumed after epoch 2 are those of the run that never stopped."""
   import wdodge  # noqa: PLC0415
 
-  config = SACConfig(batch_size=32, buffer_size=2_000, learning_starts=64, hidden_sizes=(32, 32))
+  config = SACConfig(batch_size=32, buffer_size=2_000, learning_starts=64, hidden_sizes=(32, 32), n_step=n_step)
 
   def learner():
     torch.manual_seed(0)

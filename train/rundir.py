@@ -53,6 +53,7 @@ FIXED = {
   "sac.utd_ratio": "the update schedule counts the updates owed since the run's first sample at one ratio",
   "sac.learning_starts": "the update schedule counts the updates owed since the run's first sample",
   "sac.cuda_graph": "the optimisers' capturable state is set when they are built",
+  "sac.n_step": "the buffer's transitions and the pending ones were summed over n steps",
   "feudal.low_checkpoint": "the high level was trained over that low level",
 }
 ENV_FIXED = "it is built into the model or the captured step; only per-world env.params change live"

@@ -10,7 +10,8 @@ end, whichever comes first. A closed window is one high-level transition
 (obs at the decision, a, reward sum, obs after the window, bootstrap), discounted by the
 high level's gamma once per transition whatever its length. Windows closed by a
 termination do not bootstrap; windows closed by a truncation or by k do. Windows of a
-world reset as bad (info["bad_reset"]) are dropped.
+world reset as bad (info["bad_reset"]) are dropped. With sac.n_step > 1, n closed windows
+of a world make one transition (wdodge.sac.nstep).
 """
 
 import os
@@ -27,6 +28,7 @@ from wdodge.sac.collect import (
   uniform_actions,
   valid_rows,
 )
+from wdodge.sac.nstep import NStepWriter
 from wdodge.sac.policy import FrozenPolicy
 
 GOAL_SIZE = 2
@@ -117,6 +119,7 @@ class FeudalCollector:
         f"{state_size} and {env.action_size} actuators"
       )
     self.env, self.high, self.low, self.replay, self.k = env, high, low, replay, k
+    self.writer = NStepWriter(replay, high.config.n_step, high.config.discount, env.num_worlds)
     self.stats = EpisodeStats.for_env(env)
     n, device = env.num_worlds, env.device
     self.window_obs = torch.zeros(n, env.obs_size, device=device)
@@ -130,20 +133,25 @@ class FeudalCollector:
     self.obs = self.env.reset(seed=seed).clone()
     self.reward_sum.zero_()
     self.steps.zero_()
+    self.writer.clear()
 
   _WINDOW = ("window_obs", "action", "goal", "reward_sum", "steps")
 
   def state_dict(self) -> dict | None:
-    """The open episodes and windows, so that a resumed run goes on with them."""
+    """The open episodes and windows and the pending n-step transitions, so that a resumed
+    run goes on with them."""
     env = env_state(self.env)
     if env is None:
       return None
-    return {"env": env, **{name: getattr(self, name).clone() for name in self._WINDOW}}
+    windows = {name: getattr(self, name).clone() for name in self._WINDOW}
+    return {"env": env, **windows, "n_step": self.writer.state_dict()}
 
   def load_state_dict(self, state: dict) -> None:
     self.obs = restore_env(self.env, state["env"])
     for name in self._WINDOW:
       setattr(self, name, state[name].to(self.env.device))
+    if "n_step" in state:
+      self.writer.load_state_dict(state["n_step"])
 
   def _decide(self, random_actions: bool) -> None:
     """Opens a window in every world whose previous one closed."""
@@ -167,7 +175,8 @@ class FeudalCollector:
     store = close & keep
     bootstrap = (~terminated).float()
     next_window_obs = final_next_obs(next_obs, done, info)
-    self.replay.add(self.window_obs, self.action, self.reward_sum, next_window_obs, bootstrap, mask=store)
+    window = (self.window_obs, self.action, self.reward_sum, next_window_obs, bootstrap)
+    self.writer.add(*window, store, done & keep, ~keep)
     self.high.observe(self.window_obs, store)
     self.stats.add(info, done)
     self.reward_sum = torch.where(close, 0.0, self.reward_sum)

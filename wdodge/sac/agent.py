@@ -68,6 +68,9 @@ class SACConfig:
   fused_critic: bool = False
   """Run the twin critics as one network of stacked weights (networks.FusedTwinQ): the same
   Q values and updates, half the launches. Checkpoints keep the two-critic layout either way."""
+  n_step: int = 1
+  """Transitions of a world summed into one replay transition (nstep.NStepWriter): the critic
+  regresses on n discounted rewards and gamma^n V(s_t+n). 1 is the paper's one-step SAC."""
 
   def __post_init__(self):
     sizes = self.hidden_sizes
@@ -78,7 +81,7 @@ class SACConfig:
       check(math.isfinite(value) and value > 0, name, "a finite float > 0", value)
     check(0.0 <= self.discount <= 1.0, "discount", "in [0, 1]", self.discount)
     check(0.0 < self.tau <= 1.0, "tau", "in (0, 1]", self.tau)
-    check_counts(self, "batch_size", "buffer_size")
+    check_counts(self, "batch_size", "buffer_size", "n_step")
     check(self.learning_starts >= 0, "learning_starts", "an int >= 0", self.learning_starts)
     entropy = self.target_entropy
     check(entropy is None or math.isfinite(entropy), "target_entropy", "a finite float or None", entropy)

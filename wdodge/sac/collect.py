@@ -15,6 +15,7 @@ import torch
 
 from wdodge.sac import distributed
 from wdodge.sac.agent import SAC
+from wdodge.sac.nstep import NStepWriter
 from wdodge.sac.replay import ReplayBuffer
 
 BASE_METRICS = ("return", "length")  # what every env's episodes report, as info["episode_<name>"]
@@ -150,19 +151,24 @@ class FlatCollector:
     self.env = env
     self.agent = agent
     self.replay = replay
+    self.writer = NStepWriter(replay, agent.config.n_step, agent.config.discount, env.num_worlds)
     self.stats = EpisodeStats.for_env(env)
     self.obs: torch.Tensor | None = None
 
   def reset(self, seed: int) -> None:
     self.obs = self.env.reset(seed=seed).clone()
+    self.writer.clear()
 
   def state_dict(self) -> dict | None:
-    """The open episodes (the env's snapshot), so that a resumed run goes on with them."""
+    """The open episodes (the env's snapshot) and the pending n-step transitions, so that a
+    resumed run goes on with them."""
     env = env_state(self.env)
-    return None if env is None else {"env": env}
+    return None if env is None else {"env": env, "n_step": self.writer.state_dict()}
 
   def load_state_dict(self, state: dict) -> None:
     self.obs = restore_env(self.env, state["env"])
+    if "n_step" in state:
+      self.writer.load_state_dict(state["n_step"])
 
   def step(self, random_actions: bool) -> None:
     """Steps every world once; random_actions draws U(-1, 1) instead of the policy."""
@@ -176,7 +182,7 @@ class FlatCollector:
     keep = valid_rows(info, reward)
     # Bootstrap through truncation (time limit) but not through termination.
     bootstrap = (~terminated).float()
-    self.replay.add(obs, action, reward, final_next_obs(next_obs, done, info), bootstrap, mask=keep)
+    self.writer.add(obs, action, reward, final_next_obs(next_obs, done, info), bootstrap, keep, done, ~keep)
     self.agent.observe(obs, keep)
     self.stats.add(info, done)
     self.obs = next_obs.clone()
