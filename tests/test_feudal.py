@@ -138,14 +138,13 @@ class ScriptedEnv:
     return self._obs(), reward, terminated, truncated | bad_reset, info
 
 
-@pytest.fixture
-def scripted_run(tmp_path):
+def run_scripted(tmp_path, n_step: int = 1):
   """Six steps of the scripted env with k = 3: the collector, the env and per-step records."""
   torch.manual_seed(0)
   low_level_checkpoint(tmp_path / "low.pt")
   low = FrozenLowLevel.from_checkpoint(tmp_path / "low.pt", "cpu")
   env = ScriptedEnv()
-  high = SAC(OBS_SIZE, 2, SACConfig(hidden_sizes=(16,)), "cpu")
+  high = SAC(OBS_SIZE, 2, SACConfig(hidden_sizes=(16,), n_step=n_step), "cpu")
   replay = ReplayBuffer(100, OBS_SIZE, 2, "cpu")
   collector = FeudalCollector(env, high, low, replay, k=3)
   collector.reset(seed=0)
@@ -156,6 +155,11 @@ def scripted_run(tmp_path):
     actions.append(collector.action.clone())
     goals.append(collector.goal.clone())
   return collector, env, replay, low, actions, goals, obs_seen
+
+
+@pytest.fixture
+def scripted_run(tmp_path):
+  return run_scripted(tmp_path)
 
 
 def test_windows_close_after_k_steps_or_at_episode_end(scripted_run):
@@ -177,6 +181,29 @@ def test_windows_close_after_k_steps_or_at_episode_end(scripted_run):
     assert tuple(s["next_obs"][row, :2].tolist()) == next_obs
     assert s["reward"][row] == reward_sum
     assert s["bootstrap"][row] == bootstrap
+    torch.testing.assert_close(s["action"][row], actions[t - 1][world])
+
+
+def test_two_window_returns_by_hand(tmp_path):
+  """n_step = 2: world 2's first window waits for its second (truncated at t = 4), then both
+  are written; world 1's terminated window is written alone; world 0's pending window goes
+  with its NaN reset; world 1's window closed at t = 5 is still pending."""
+  _, _, replay, _, actions, _, _ = run_scripted(tmp_path, n_step=2)
+  gamma = SACConfig().discount
+  # (world, decision step, decision obs, next obs, reward sum, bootstrap)
+  expected = [
+    (1, 1, (0, 0), (2, 2), 11 + 12, 0.0),
+    (2, 1, (0, 0), (4, 4), 21 + 22 + 23 + gamma * 24, gamma),
+    (2, 4, (3, 3), (4, 4), 24, 1.0),
+  ]
+  assert len(replay) == len(expected)
+  s = replay.storage
+  for row, (world, t, obs, next_obs, reward_sum, bootstrap) in enumerate(expected):
+    assert s["obs"][row, 2] == world
+    assert tuple(s["obs"][row, :2].tolist()) == obs
+    assert tuple(s["next_obs"][row, :2].tolist()) == next_obs
+    assert s["reward"][row].item() == pytest.approx(reward_sum)
+    assert s["bootstrap"][row].item() == pytest.approx(bootstrap)
     torch.testing.assert_close(s["action"][row], actions[t - 1][world])
 
 
