@@ -162,6 +162,20 @@ def scripted_run(tmp_path):
   return run_scripted(tmp_path)
 
 
+def assert_rows(replay: ReplayBuffer, actions: list[torch.Tensor], expected: list[tuple]) -> None:
+  """The buffer holds exactly ``expected``, in order: (world, a step t of the window's action,
+  decision obs (t, episode step), next obs, reward sum, bootstrap)."""
+  assert len(replay) == len(expected)
+  s = replay.storage
+  for row, (world, t, obs, next_obs, reward_sum, bootstrap) in enumerate(expected):
+    assert s["obs"][row, 2] == world
+    assert tuple(s["obs"][row, :2].tolist()) == obs
+    assert tuple(s["next_obs"][row, :2].tolist()) == next_obs
+    assert s["reward"][row].item() == pytest.approx(reward_sum)
+    assert s["bootstrap"][row].item() == pytest.approx(bootstrap)
+    torch.testing.assert_close(s["action"][row], actions[t - 1][world])
+
+
 def test_windows_close_after_k_steps_or_at_episode_end(scripted_run):
   _, _, replay, _, actions, _, _ = scripted_run
   # Closed windows, in insertion order: (world, closing step t, decision obs (t, episode step),
@@ -173,15 +187,7 @@ def test_windows_close_after_k_steps_or_at_episode_end(scripted_run):
     (2, 4, (3, 3), (4, 4), 24, 1.0),  # truncated after 1 step: final obs, bootstrap
     (1, 5, (2, 0), (5, 3), 13 + 14 + 15, 1.0),  # opened on the reset obs of t = 2
   ]
-  assert len(replay) == len(expected)
-  s = replay.storage
-  for row, (world, t, obs, next_obs, reward_sum, bootstrap) in enumerate(expected):
-    assert s["obs"][row, 2] == world
-    assert tuple(s["obs"][row, :2].tolist()) == obs
-    assert tuple(s["next_obs"][row, :2].tolist()) == next_obs
-    assert s["reward"][row] == reward_sum
-    assert s["bootstrap"][row] == bootstrap
-    torch.testing.assert_close(s["action"][row], actions[t - 1][world])
+  assert_rows(replay, actions, expected)
 
 
 def test_two_window_returns_by_hand(tmp_path):
@@ -196,15 +202,7 @@ def test_two_window_returns_by_hand(tmp_path):
     (2, 1, (0, 0), (4, 4), 21 + 22 + 23 + gamma * 24, gamma),
     (2, 4, (3, 3), (4, 4), 24, 1.0),
   ]
-  assert len(replay) == len(expected)
-  s = replay.storage
-  for row, (world, t, obs, next_obs, reward_sum, bootstrap) in enumerate(expected):
-    assert s["obs"][row, 2] == world
-    assert tuple(s["obs"][row, :2].tolist()) == obs
-    assert tuple(s["next_obs"][row, :2].tolist()) == next_obs
-    assert s["reward"][row].item() == pytest.approx(reward_sum)
-    assert s["bootstrap"][row].item() == pytest.approx(bootstrap)
-    torch.testing.assert_close(s["action"][row], actions[t - 1][world])
+  assert_rows(replay, actions, expected)
 
 
 def test_subgoal_is_held_for_the_window_and_drives_the_low_level(scripted_run):
