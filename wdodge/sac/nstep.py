@@ -11,7 +11,7 @@ r + gamma * bootstrap * V(s') discounts V(s_t+m) by gamma^m. As in most n-step S
 DDPG code (no importance weights), the intermediate actions are the behaviour policy's and the
 entropy bonus is taken at s_t+m only. Pending transitions of a world reset for a fault are
 dropped: their successor states are gone. Everything stays on the device: per-world ring
-slots, masks and n + 1 masked buffer writes a step.
+slots, masks and n masked buffer writes a step.
 """
 
 import torch
