@@ -385,6 +385,7 @@ def _measured_gpu(config: SpeedConfig, table: dict) -> list[dict]:
     wp.synchronize_device(device)
     before = wp.get_mempool_used_mem_current(device)
     env = _make("DodgeBall-v0", n, config, {})
+    env.reset(seed=config.seed)
     env.step(torch.zeros(n, env.action_size, device=env.device))
     wp.synchronize_device(device)
     used = wp.get_mempool_used_mem_current(device) - before
