@@ -13,6 +13,8 @@
 #   EVAL_TASKS=DodgeBallReact-v0 EVAL_SEEDS="11 12" ...  # one preset, two env seeds
 #   bash bench/gpu_session.sh balls               # the env step with 1, 3 and 8 balls against bare mujoco-warp
 #   MINUTES=4 bash bench/gpu_session.sh ddp       # train_high gpu plain, then under torchrun --nproc-per-node 1
+#   MINUTES=3 bash bench/gpu_session.sh arith     # train_high gpu at float32, then at --sac.precision tf32
+#   PRECISIONS="float32 tf32 bf16" ...           # other precisions, in this order
 #   MINUTES=2 GPUS="1 2 4 8" bash bench/gpu_session.sh scaling  # train_high gpu data-parallel on n GPUs (multi-GPU host)
 #   MINUTES=8 SEEDS="0 1 2 3" PER_DEVICE=1 bash bench/gpu_session.sh sweep  # independent seeds over the GPUs
 #   MINUTES=6 bash bench/gpu_session.sh experiment  # bench/experiment.py gpu: feudal full and partial, seeds 0-2, one card
@@ -23,7 +25,7 @@
 set -uo pipefail
 STAGE=${1:-check}
 OUT=${OUT:-runs/gpu}
-STAGES=" check low dodge react eval balls experiment compile speed go1_low go1_high ddp scaling sweep "
+STAGES=" check low dodge react eval balls experiment compile speed arith go1_low go1_high ddp scaling sweep "
 for stage in "${@:-$STAGE}"; do
   [[ $STAGES == *" $stage "* ]] || { echo "stage must be one of${STAGES% }, got $stage" >&2; exit 2; }
 done
@@ -141,6 +143,24 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     LAUNCH="torchrun --standalone --nproc-per-node 1 -m" train ddp_torchrun1 train_high "${low[@]}"
     python bench/bench_ddp.py --runs plain:1:runs/ddp_plain torchrun:1:runs/ddp_torchrun1 --card "$card" \
       --out "$OUT/ddp.jsonl" | tee "$OUT/ddp.md"
+    ;;
+  arith)
+    # One run per precision, one after the other (not at once: they would share the card), MINUTES
+    # each; their rates, minutes to 90 % dodged and curves against env samples and wall time.
+    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
+    card=$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1)
+    low=(--feudal.low-checkpoint "${LOW:-bench/training-h200/low_policy.pt}")
+    specs=() curves=()
+    for precision in ${PRECISIONS:-float32 tf32}; do
+      train "arith_$precision" train_high "${low[@]}" --sac.precision "$precision" &&
+        specs+=("$precision:1:runs/arith_$precision") curves+=("$precision=runs/arith_$precision/progress.csv")
+    done
+    [ ${#specs[@]} -gt 0 ] || { echo "no arith run finished" >&2; exit 1; }
+    python bench/bench_ddp.py --runs "${specs[@]}" --card "$card" --out "$OUT/arith.jsonl" | tee "$OUT/arith.md"
+    for x in env_samples wall_s; do
+      python bench/plot_runs.py --runs "${curves[@]}" --metrics dodged --x "$x" --out "$OUT/arith_$x.png" \
+        --title "train_high gpu by --sac.precision ($card)"
+    done
     ;;
   scaling)
     # train_high gpu data-parallel on n GPUs of this host for each n of GPUS (MINUTES each:
