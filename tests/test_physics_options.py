@@ -97,3 +97,25 @@ def test_bad_physics_and_unknown_geoms_are_refused():
   with pytest.raises(ValueError, match=r"physics.floor_geoms must be names of the robot's geoms .*'ball_geom'"):
     wdodge.make("DodgeBall-v0", num_worlds=1, physics=PhysicsConfig(floor_geoms=("torso_geom", "ball_geom")))
   assert dataclasses.replace(wdodge.DodgeBallConfig(), physics="fast").physics.preset == "fast"
+
+
+def test_a_set_iteration_cap_steps_without_its_warning(capfd, monkeypatch):
+  import mujoco_warp as mjw  # noqa: PLC0415
+
+  limits = mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS
+  cap = PhysicsConfig(iterations=1, ls_iterations=1)
+  assert wdodge.make("DodgeBall-v0", num_worlds=1).model.opt.warn_overflow == mjw.OverflowType.ALL
+  capped = wdodge.make("DodgeBall-v0", num_worlds=2, physics=cap)
+  assert capped.model.opt.warn_overflow == mjw.OverflowType.ALL & ~limits  # the other warnings stay
+  capfd.readouterr()
+  _rollout(capped, steps=3)
+  assert "iterations limit reached" not in capfd.readouterr().out
+  apply_to_warp = physics.apply_to_warp
+
+  def as_mujoco_warp_leaves_it(model, config):
+    apply_to_warp(model, config)
+    model.opt.warn_overflow = mjw.OverflowType.ALL
+
+  monkeypatch.setattr(physics, "apply_to_warp", as_mujoco_warp_leaves_it)
+  _rollout(wdodge.make("DodgeBall-v0", num_worlds=2, physics=cap), steps=3)
+  assert "iterations limit reached" in capfd.readouterr().out  # the check can fail: the warning on prints

@@ -136,10 +136,16 @@ def _keep_off_floor(mjm: mujoco.MjModel, floor_geoms: tuple[str, ...], robot_geo
 
 def apply_to_warp(model, physics: PhysicsConfig) -> None:
   """Writes mujoco-warp's own options into its ``model`` (a mujoco_warp.Model, after
-  put_model, before any step)."""
+  put_model, before any step), and silences the iteration-limit warnings of a set cap."""
   import mujoco_warp as mjw  # noqa: PLC0415  (configs import this module: keep it light)
 
-  model.opt.broadphase = mjw.BroadphaseType[physics.resolved()["broadphase"].upper()]
+  options = physics.resolved()
+  model.opt.broadphase = mjw.BroadphaseType[options["broadphase"].upper()]
+  if options["iterations"] is not None or options["ls_iterations"] is not None:
+    # A chosen cap is reached on purpose, and mujoco-warp's warning for it is a printf from
+    # every world at every step (on a GPU it slows the step more than the cap saves).
+    # The fault counts still see what matters: dropped contacts and NaN physics.
+    model.opt.warn_overflow &= ~(mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS)
 
 
 def describe(model) -> dict:
