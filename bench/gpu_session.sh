@@ -41,6 +41,9 @@ export PYTHONUNBUFFERED=1
 python -c "import wdodge.kernels, wdodge.train" 2>/dev/null || for p in kernels mjcf train; do ln -sfn "$PWD/$p" "wdodge/$p"; done
 budget=(--run.max-minutes "$MINUTES" --run.no-progress --run.resume --run.checkpoint-every 10)
 SHIPPED_LOW=bench/training-cpu
+# The ant's frozen low level (dodge picks its own, the Go1 stages theirs): $LOW, else the H200's.
+FROZEN_LOW=${LOW:-bench/training-h200/low_policy.pt}
+card() { nvidia-smi --query-gpu=name --format=csv,noheader | head -1; }
 
 # train NAME SCRIPT ARGS...: one run in runs/NAME, its log and results copied to $OUT; LAUNCH
 # ("torchrun --standalone --nproc-per-node N -m") runs it data-parallel, else "python -m".
@@ -107,7 +110,7 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     # DodgeBallReact-v0's fields as --env flags (the training scripts build DodgeBall-v0 from
     # --env); keep them in step with the DodgeBallReact-v0 entry of wdodge/envs/__init__.py TASKS.
     react=(--env.num-balls 3 --env.lead-aim --env.ball-speed 5 7 --env.spawn-distance 3 5)
-    low=(--feudal.low-checkpoint "${LOW:-bench/training-h200/low_policy.pt}")
+    low=(--feudal.low-checkpoint "$FROZEN_LOW")
     train react_high train_high --feudal.k 5 "${react[@]}" "${low[@]}" &
     (sleep 10 && train react_high_partial train_high --feudal.k 5 --env.partial "${react[@]}" "${low[@]}") &
     (sleep 20 && train react_e2e_partial train_e2e --env.partial "${react[@]}") &
@@ -124,7 +127,7 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
   eval)
     # The react stage's policies (runs/react_*) against the built-ins on both presets, full and partial obs.
     nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
-    low=${LOW:-bench/training-h200/low_policy.pt}
+    low=$FROZEN_LOW
     read -ra seeds <<<"${EVAL_SEEDS:-11 12 13}"
     for task in ${EVAL_TASKS:-DodgeBallReact-v0 DodgeBall-v0}; do
       python -m wdodge.eval --task "$task" --device cuda --num-worlds 1024 --seeds "${seeds[@]}" --low "$low" \
@@ -137,8 +140,8 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     # One GPU: the plain run and the same run as one torchrun rank, one after the other (not
     # at once: they would share the GPU), MINUTES each; bench_ddp.py tabulates their rates.
     nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
-    card=$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1)
-    low=(--feudal.low-checkpoint "${LOW:-bench/training-h200/low_policy.pt}")
+    card=$(card)
+    low=(--feudal.low-checkpoint "$FROZEN_LOW")
     train ddp_plain train_high "${low[@]}"
     LAUNCH="torchrun --standalone --nproc-per-node 1 -m" train ddp_torchrun1 train_high "${low[@]}"
     python bench/bench_ddp.py --runs plain:1:runs/ddp_plain torchrun:1:runs/ddp_torchrun1 --card "$card" \
@@ -148,8 +151,8 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     # One run per precision, one after the other (not at once: they would share the card), MINUTES
     # each; their rates, minutes to 90 % dodged and curves against env samples and wall time.
     nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
-    card=$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1)
-    low=(--feudal.low-checkpoint "${LOW:-bench/training-h200/low_policy.pt}")
+    card=$(card)
+    low=(--feudal.low-checkpoint "$FROZEN_LOW")
     specs=() curves=()
     for precision in ${PRECISIONS:-float32 tf32}; do
       train "arith_$precision" train_high "${low[@]}" --sac.precision "$precision" &&
@@ -166,9 +169,9 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     # train_high gpu data-parallel on n GPUs of this host for each n of GPUS (MINUTES each:
     # 1 2 4 8 at MINUTES=2 fits one call); 4,096 worlds and batches of 8,192 on every rank.
     nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
-    card=$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1)
+    card=$(card)
     count=$(nvidia-smi -L | wc -l)
-    low=(--feudal.low-checkpoint "${LOW:-bench/training-h200/low_policy.pt}")
+    low=(--feudal.low-checkpoint "$FROZEN_LOW")
     specs=()
     for n in ${GPUS:-1 2 4 8}; do
       if [ "$n" -gt "$count" ]; then echo "skipping $n GPUs: this host has $count"; continue; fi
@@ -184,7 +187,7 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     ;;
   sweep)
     # Independent seeds of train_high gpu, PER_DEVICE at a time on each GPU, one summary.
-    low=(--feudal.low-checkpoint "${LOW:-bench/training-h200/low_policy.pt}")
+    low=(--feudal.low-checkpoint "$FROZEN_LOW")
     read -ra seeds <<<"${SEEDS:-0 1 2 3}"
     python -m wdodge.train.sweep train_high gpu --seeds "${seeds[@]}" --per-device "${PER_DEVICE:-1}" \
       --dir runs/sweep_high -- "${budget[@]}" "${low[@]}"
@@ -201,7 +204,7 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     extra=()
     [ -n "${EXTRA:-}" ] && extra=(--extra="$EXTRA")
     python bench/experiment.py "${PRESET:-gpu}" --out "$exp" --agents "${agents[@]}" --seeds "${seeds[@]}" \
-      --parallel "${PARALLEL:-6}" --max-minutes "$MINUTES" --low "${LOW:-bench/training-h200/low_policy.pt}" "${extra[@]}"
+      --parallel "${PARALLEL:-6}" --max-minutes "$MINUTES" --low "$FROZEN_LOW" "${extra[@]}"
     cp "$exp"/summary.json "$exp"/launches.jsonl "$exp"/*.png "$exp"/*.log "$OUT/" 2>/dev/null
     [ -d "$exp/eval" ] && cp -r "$exp/eval" "$OUT/eval"
     for run in "$exp"/*-seed*/; do
