@@ -14,7 +14,7 @@
 #   bash bench/gpu_session.sh balls               # the env step with 1, 3 and 8 balls against bare mujoco-warp
 #   MINUTES=4 bash bench/gpu_session.sh ddp       # train_high gpu plain, then under torchrun --nproc-per-node 1
 #   MINUTES=3 bash bench/gpu_session.sh arith     # train_high gpu at float32, then at --sac.precision tf32
-#   PRECISIONS="float32 tf32 bf16" ...           # other precisions, in this order
+#   VARIANTS="tf32_w16k bf16" ...                # other variants (the arith stage's table), in this order
 #   MINUTES=2 GPUS="1 2 4 8" bash bench/gpu_session.sh scaling  # train_high gpu data-parallel on n GPUs (multi-GPU host)
 #   MINUTES=8 SEEDS="0 1 2 3" PER_DEVICE=1 bash bench/gpu_session.sh sweep  # independent seeds over the GPUs
 #   MINUTES=6 bash bench/gpu_session.sh experiment  # bench/experiment.py gpu: feudal full and partial, seeds 0-2, one card
@@ -148,21 +148,31 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
       --out "$OUT/ddp.jsonl" | tee "$OUT/ddp.md"
     ;;
   arith)
-    # One run per precision, one after the other (not at once: they would share the card), MINUTES
+    # One run per variant, one after the other (not at once: they would share the card), MINUTES
     # each; their rates, minutes to 90 % dodged and curves against env samples and wall time.
+    # The w8k and w16k variants collect the epoch's 4,096,000 env samples over more worlds in
+    # fewer steps, at the same updates per sample (4 and 8 updates per step).
+    declare -A variants=(
+      [float32]="--sac.precision float32" [tf32]="--sac.precision tf32" [bf16]="--sac.precision bf16"
+      [tf32_w8k]="--sac.precision tf32 --num-worlds 8192 --run.samples-per-epoch 4096000"
+      [tf32_w16k]="--sac.precision tf32 --num-worlds 16384 --run.samples-per-epoch 4096000"
+    )
     nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     card=$(card)
     low=(--feudal.low-checkpoint "$FROZEN_LOW")
+    # Compile the env's kernels first, so that no variant's first epoch pays for it.
+    python bench/bench_env.py --device cuda:0 --num-worlds 4096 --seconds 0.5 --out "$OUT/warmup.jsonl" >/dev/null
     specs=() curves=()
-    for precision in ${PRECISIONS:-float32 tf32}; do
-      train "arith_$precision" train_high "${low[@]}" --sac.precision "$precision" &&
-        specs+=("$precision:1:runs/arith_$precision") curves+=("$precision=runs/arith_$precision/progress.csv")
+    for name in ${VARIANTS:-float32 tf32}; do
+      read -ra run_args <<<"${variants[$name]:?unknown variant $name}"
+      train "arith_$name" train_high "${low[@]}" "${run_args[@]}" &&
+        specs+=("$name:1:runs/arith_$name") curves+=("$name=runs/arith_$name/progress.csv")
     done
     [ ${#specs[@]} -gt 0 ] || { echo "no arith run finished" >&2; exit 1; }
     python bench/bench_ddp.py --runs "${specs[@]}" --card "$card" --out "$OUT/arith.jsonl" | tee "$OUT/arith.md"
     for x in env_samples wall_s; do
       python bench/plot_runs.py --runs "${curves[@]}" --metrics dodged --x "$x" --out "$OUT/arith_$x.png" \
-        --title "train_high gpu by --sac.precision ($card)"
+        --title "train_high gpu by variant ($card)"
     done
     ;;
   scaling)
