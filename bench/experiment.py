@@ -224,7 +224,8 @@ class Launcher:
   def launch(self, name: str, cmd: list[str], delay: float) -> int:
     time.sleep(delay)
     directory = self.config.out / name
-    before = len(logs.read_csv(directory / logs.CSV_NAME))
+    # A restart (--run.overwrite) begins at epoch 0, whatever rows its directory held.
+    before = 0 if "--run.overwrite" in cmd else len(logs.read_csv(directory / logs.CSV_NAME))
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     start = time.perf_counter()
     with open(self.config.out / f"{name}.log", "a") as log:

@@ -120,6 +120,19 @@ def test_a_rerun_skips_finished_runs_and_continues_unfinished_ones(tmp_path):
   assert [name for name, _ in launcher.jobs] == ["e2e_full-seed0"]
 
 
+def test_a_restart_is_recorded_from_epoch_0(tmp_path):
+  config = experiment.ExperimentConfig(out=tmp_path, agents=("e2e_full",), seeds=(0,), epochs=2)
+  progress = tmp_path / "e2e_full-seed0" / "progress.csv"
+  write_progress(progress, synthetic_rows()[:5])  # an earlier run's rows, no checkpoint
+  # Stands in for the training script: --run.overwrite replaces the rows with its own two.
+  rewrite = f"import shutil; shutil.copy({str(tmp_path / 'two.csv')!r}, {str(progress)!r})"
+  write_progress(tmp_path / "two.csv", synthetic_rows()[:2])
+  cmd = [sys.executable, "-c", rewrite, "--run.overwrite"]
+  assert experiment.Launcher(config).launch("e2e_full-seed0", cmd, 0.0) == 0
+  record = json.loads((tmp_path / "launches.jsonl").read_text())
+  assert (record["epochs_before"], record["epochs_after"]) == (0, 2)
+
+
 TINY = ("--run.samples-per-epoch 8 --sac.learning-starts 4 --sac.batch-size 4 --sac.hidden-sizes 8 8 "
         "--sac.buffer-size 64 --env.max-episode-steps 4")
 
