@@ -58,9 +58,10 @@ train() {
   return "$rc"
 }
 
+# Every stage's log starts with the card it ran on.
+nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv 2>&1 | tee "$OUT/stage_$STAGE.log"
 case "$STAGE" in
   check)
-    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     python bench/gpu_check.py --out "$OUT/gpu_check.json"
     python bench/bench_env.py --device cuda:0 --num-worlds 1024 8192 32768 131072 --seconds 1.5 --out "$OUT/bench.jsonl"
     # The contact and constraint buffers of earlier releases (16 and 64 a world), against the model's bound above.
@@ -70,7 +71,6 @@ case "$STAGE" in
     python bench/bench_update.py --device cuda --batch-sizes 256 8192 32768 --modes eager graph --out "$OUT/update.jsonl"
     ;;
   low)
-    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     train low pretrain_low || train low pretrain_low --sac.no-cuda-graph
     ;;
   dodge)
@@ -99,7 +99,6 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     wait
     ;;
   go1_low)
-    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     python bench/bench_env.py --device cuda:0 --robot go1 --num-worlds 8192 32768 --seconds 1.5 --out "$OUT/bench_go1.jsonl"
     train go1_low pretrain_low --env.robot go1
     ;;
@@ -118,7 +117,6 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     ;;
   balls)
     # The env step against bare mujoco-warp on the same model, with 1, 3 and 8 balls.
-    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     for b in 1 3 8; do
       python bench/bench_env.py --device cuda:0 --task DodgeBallReact-v0 --num-balls "$b" \
         --num-worlds 8192 32768 131072 --seconds 1.5 --out "$OUT/bench_balls.jsonl"
@@ -126,7 +124,6 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     ;;
   eval)
     # The react stage's policies (runs/react_*) against the built-ins on both presets, full and partial obs.
-    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     low=$FROZEN_LOW
     read -ra seeds <<<"${EVAL_SEEDS:-11 12 13}"
     for task in ${EVAL_TASKS:-DodgeBallReact-v0 DodgeBall-v0}; do
@@ -139,7 +136,6 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
   ddp)
     # One GPU: the plain run and the same run as one torchrun rank, one after the other (not
     # at once: they would share the GPU), MINUTES each; bench_ddp.py tabulates their rates.
-    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     card=$(card)
     low=(--feudal.low-checkpoint "$FROZEN_LOW")
     train ddp_plain train_high "${low[@]}"
@@ -157,7 +153,6 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
       [tf32_w8k]="--sac.precision tf32 --num-worlds 8192 --run.samples-per-epoch 4096000"
       [tf32_w16k]="--sac.precision tf32 --num-worlds 16384 --run.samples-per-epoch 4096000"
     )
-    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     card=$(card)
     low=(--feudal.low-checkpoint "$FROZEN_LOW")
     # Compile the env's kernels first, so that no variant's first epoch pays for it.
@@ -178,7 +173,6 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
   scaling)
     # train_high gpu data-parallel on n GPUs of this host for each n of GPUS (MINUTES each:
     # 1 2 4 8 at MINUTES=2 fits one call); 4,096 worlds and batches of 8,192 on every rank.
-    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     card=$(card)
     count=$(nvidia-smi -L | wc -l)
     low=(--feudal.low-checkpoint "$FROZEN_LOW")
@@ -207,7 +201,6 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     # Every run of the experiment shares the card (PARALLEL at once, staggered starts), for
     # MINUTES each; then its summary, figures and the reaction evaluation. What comes back:
     # summary.json, the figures, eval/, launches.jsonl and each run's log, CSV, summary, config and policy.
-    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     exp=runs/experiment-${PRESET:-gpu}
     read -ra agents <<<"${AGENTS:-feudal_full feudal_partial}"
     read -ra seeds <<<"${SEEDS:-0 1 2}"
@@ -227,13 +220,12 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
       --out "$OUT/update.jsonl"
     ;;
   speed)
-    nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv
     # shellcheck disable=SC2086  # SPEED_FLAGS: more flags, word-split (a CPU dry run: "--device cpu --quick")
     python bench/bench_speed.py --device cuda:0 --out "$OUT/speed" ${SPEED_FLAGS:-}
     # The arithmetic options inside a captured update: graph against eager (CUDA only, ~20 s).
     python -m pytest -q -p no:cacheprovider tests/test_sac_graphed.py tests/test_sac_arithmetic.py 2>&1 | tail -3
     ;;
-esac 2>&1 | grep -v "^Module " | tee "$OUT/stage_$STAGE.log"
+esac 2>&1 | grep -v "^Module " | tee -a "$OUT/stage_$STAGE.log"
 tail -n 3 "$OUT"/*.log
 # A device call brings back at most 8 files: the logs and results travel as one archive.
 tar -czf "/tmp/$STAGE.tgz" -C "$OUT" --exclude "stage_$STAGE.log" . && find "$OUT" -mindepth 1 ! -name "stage_$STAGE.log" -delete \
