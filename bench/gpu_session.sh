@@ -201,13 +201,14 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     # Every run of the experiment shares the card (PARALLEL at once, staggered starts), for
     # MINUTES each; then its summary, figures and the reaction evaluation. What comes back:
     # summary.json, the figures, eval/, launches.jsonl and each run's log, CSV, summary, config and policy.
+    # DEVICE (cuda) runs the training and the evaluation, which would otherwise run on the CPU.
     exp=runs/experiment-${PRESET:-gpu}
     read -ra agents <<<"${AGENTS:-feudal_full feudal_partial}"
     read -ra seeds <<<"${SEEDS:-0 1 2}"
     extra=()
     [ -n "${EXTRA:-}" ] && extra=(--extra="$EXTRA")
     python bench/experiment.py "${PRESET:-gpu}" --out "$exp" --agents "${agents[@]}" --seeds "${seeds[@]}" \
-      --parallel "${PARALLEL:-6}" --max-minutes "$MINUTES" --low "$FROZEN_LOW" "${extra[@]}"
+      --parallel "${PARALLEL:-6}" --max-minutes "$MINUTES" --low "$FROZEN_LOW" --device "${DEVICE:-cuda}" "${extra[@]}"
     cp "$exp"/summary.json "$exp"/launches.jsonl "$exp"/*.png "$exp"/*.log "$OUT/" 2>/dev/null
     [ -d "$exp/eval" ] && cp -r "$exp/eval" "$OUT/eval"
     for run in "$exp"/*-seed*/; do
