@@ -32,6 +32,19 @@ def test_zero_subgoal_maps_to_default_direction():
   torch.testing.assert_close(goal, torch.tensor([[1.0, 0.0], [1.0, 0.0]]))
 
 
+def test_angle_subgoal_by_hand():
+  # a = angle / pi, counterclockwise from +x: 0, 90, -90, 180 and 45 degrees.
+  goal = subgoal(torch.tensor([[0.0], [0.5], [-0.5], [1.0], [0.25]]))
+  r = math.sqrt(0.5)
+  expected = torch.tensor([[1.0, 0.0], [0.0, 1.0], [0.0, -1.0], [-1.0, 0.0], [r, r]])
+  torch.testing.assert_close(goal, expected, atol=1e-6, rtol=0)
+
+
+def test_subgoal_rejects_other_action_sizes():
+  with pytest.raises(ValueError, match="size 2 .* or 1 .*got 3"):
+    subgoal(torch.zeros(4, 3))
+
+
 def low_level_checkpoint(path, normalize: bool = True, seed: int = 0) -> SAC:
   """Writes a checkpoint of an (untrained) low-level SAC with moved normaliser statistics."""
   torch.manual_seed(seed)
@@ -138,14 +151,14 @@ class ScriptedEnv:
     return self._obs(), reward, terminated, truncated | bad_reset, info
 
 
-def run_scripted(tmp_path, n_step: int = 1):
+def run_scripted(tmp_path, n_step: int = 1, action_size: int = 2):
   """Six steps of the scripted env with k = 3: the collector, the env and per-step records."""
   torch.manual_seed(0)
   low_level_checkpoint(tmp_path / "low.pt")
   low = FrozenLowLevel.from_checkpoint(tmp_path / "low.pt", "cpu")
   env = ScriptedEnv()
-  high = SAC(OBS_SIZE, 2, SACConfig(hidden_sizes=(16,), n_step=n_step), "cpu")
-  replay = ReplayBuffer(100, OBS_SIZE, 2, "cpu")
+  high = SAC(OBS_SIZE, action_size, SACConfig(hidden_sizes=(16,), n_step=n_step), "cpu")
+  replay = ReplayBuffer(100, OBS_SIZE, action_size, "cpu")
   collector = FeudalCollector(env, high, low, replay, k=3)
   collector.reset(seed=0)
   actions, goals, obs_seen = [], [], []
@@ -157,9 +170,9 @@ def run_scripted(tmp_path, n_step: int = 1):
   return collector, env, replay, low, actions, goals, obs_seen
 
 
-@pytest.fixture
-def scripted_run(tmp_path):
-  return run_scripted(tmp_path)
+@pytest.fixture(params=[2, 1], ids=["vector", "angle"])
+def scripted_run(tmp_path, request):
+  return run_scripted(tmp_path, action_size=request.param)
 
 
 def assert_rows(replay: ReplayBuffer, actions: list[torch.Tensor], expected: list[tuple]) -> None:

@@ -9,9 +9,12 @@ import subprocess
 import sys
 
 import pytest
+import torch
 
 import wdodge
+from wdodge.feudal import FeudalPolicy, FrozenLowLevel
 from wdodge.sac import checkpoint as ckpt
+from wdodge.sac.policy import FrozenPolicy
 from wdodge.train import common, logs, pretrain_low, rundir, train_e2e, train_high
 
 
@@ -61,6 +64,19 @@ def test_train_high_end_to_end_and_resumed(low_run, tmp_path, capsys):
   assert "per episode: hits " in capsys.readouterr().out and "dodged" in summary  # the metrics the env declares
   config = json.loads((tmp_path / "config.json").read_text())
   assert config["feudal"]["k"] == 4 and config["env"]["partial"] is False
+
+
+def test_train_high_with_the_angle_subgoal_plays_through_the_feudal_policy(low_run, tmp_path):
+  low_dir, _ = low_run
+  low_path = low_dir / common.POLICY
+  feudal = ["--feudal.low-checkpoint", str(low_path), "--feudal.k", "4", "--feudal.subgoal", "angle"]
+  train_high.main(tiny_args(tmp_path, epochs=1) + feudal)
+  high = FrozenPolicy.from_checkpoint(tmp_path / common.POLICY, "cpu")
+  assert high.action_size == 1
+  low = FrozenLowLevel.from_checkpoint(low_path, "cpu")
+  policy = FeudalPolicy(high, low, k=4)
+  policy(torch.randn(5, high.obs_size))
+  torch.testing.assert_close(policy.goal.norm(dim=-1), torch.ones(5))
 
 
 def test_train_e2e_partial_end_to_end(tmp_path):
@@ -178,5 +194,7 @@ def test_bad_values_are_rejected_with_the_field_and_range(args, message, capsys)
 def test_bad_values_raise_value_error_in_code():
   with pytest.raises(ValueError, match="k must be an int >= 1, got 0"):
     train_high.FeudalConfig(k=0)
+  with pytest.raises(ValueError, match="feudal.subgoal must be 'vector' or 'angle', got 'polar'"):
+    train_high.FeudalConfig(subgoal="polar")
   with pytest.raises(ValueError, match=r"sac.buffer_size must be >= num_worlds \(8\)"):
     train_e2e.Config(num_worlds=8, sac=dataclasses.replace(common.GPU_SAC, buffer_size=4))

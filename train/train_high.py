@@ -8,12 +8,13 @@ see wdodge.feudal for how windows, rewards and episode ends are handled.
 
 import dataclasses
 from collections.abc import Sequence
+from typing import Literal
 
 import tyro
 
 import wdodge
-from wdodge.checks import check_counts
-from wdodge.feudal import GOAL_SIZE, FeudalCollector, FrozenLowLevel
+from wdodge.checks import check, check_counts
+from wdodge.feudal import SUBGOAL_ACTION_SIZES, FeudalCollector, FrozenLowLevel
 from wdodge.sac import SAC, ReplayBuffer
 from wdodge.train import common
 
@@ -29,9 +30,13 @@ class FeudalConfig:
   Of 5, 10 and 20, 5 dodged best (bench/RESULTS.md)."""
   low_deterministic: bool = True
   """Drive the low level with its mean action (False: sample from it)."""
+  subgoal: Literal["vector", "angle"] = "vector"
+  """The high level's action: "vector" (2-D, normalised to the direction; the paper's) or "angle"
+  (1-D, the direction's angle / pi). The low level is the same for both (wdodge.feudal)."""
 
   def __post_init__(self):
     check_counts(self, "k")
+    check(self.subgoal in SUBGOAL_ACTION_SIZES, "feudal.subgoal", "'vector' or 'angle'", self.subgoal)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,8 +67,9 @@ def feudal_learner(config: Config, where: common.Placement) -> common.Learner:
   low = FrozenLowLevel.from_checkpoint(
     config.feudal.low_checkpoint, env.device, config.feudal.low_deterministic, state_size=env.state_size
   )
-  high = SAC(env.obs_size, GOAL_SIZE, config.sac, env.device)
-  replay = ReplayBuffer(config.sac.buffer_size, env.obs_size, GOAL_SIZE, env.device)
+  action_size = SUBGOAL_ACTION_SIZES[config.feudal.subgoal]
+  high = SAC(env.obs_size, action_size, config.sac, env.device)
+  replay = ReplayBuffer(config.sac.buffer_size, env.obs_size, action_size, env.device)
   collector = FeudalCollector(env, high, low, replay, config.feudal.k)
   return common.Learner(high, replay, collector, env.num_worlds)
 

@@ -1,8 +1,9 @@
 """Feudal agent: a high-level SAC picks a walking direction, a frozen low level walks it.
 
 The low level is a SAC policy pretrained on Direction-v0 (obs [s_o, g (2)] -> motor
-commands: 27 and 8 for the ant). The high level is a SAC policy on DodgeBall-v0 whose 2-D action a is turned
-into the subgoal g = a / |a| (world frame, as in Direction-v0), held for k env steps.
+commands: 27 and 8 for the ant). The high level is a SAC policy on DodgeBall-v0 whose action a is turned
+into the subgoal g, a unit direction in the world frame as in Direction-v0, held for k env steps:
+g = a / |a| for the paper's 2-D action ("vector"), g = (cos pi a, sin pi a) for a 1-D one ("angle").
 
 High-level transitions are per world and asynchronous: a window opens with a decision,
 collects the sum of the env rewards, and closes after k env steps or at the episode's
@@ -33,15 +34,27 @@ from wdodge.sac.policy import FrozenPolicy
 
 GOAL_SIZE = 2
 MIN_ACTION_NORM = 1e-6
+# The high level's action size by subgoal form. "angle" drops the vector's length, which the
+# subgoal ignores: SAC would otherwise spend entropy and critic capacity on a dimension with no effect.
+SUBGOAL_ACTION_SIZES = {"vector": 2, "angle": 1}
+
+
+def check_subgoal_action_size(size: int) -> None:
+  if size not in SUBGOAL_ACTION_SIZES.values():
+    raise ValueError(f"the high level's action is the subgoal: size 2 (a vector) or 1 (an angle / pi), got {size}")
 
 
 def subgoal(action: torch.Tensor) -> torch.Tensor:
-  """Unit direction g (B, 2) from high-level actions (B, 2).
+  """Unit direction g (B, 2) from high-level actions: (B, 2) vectors or (B, 1) angles / pi.
 
-  An action shorter than MIN_ACTION_NORM has no direction; it maps to the default
+  A vector shorter than MIN_ACTION_NORM has no direction; it maps to the default
   direction (1, 0), +x in the world frame, so g is always a unit vector as in the low
-  level's training.
+  level's training. An angle a in [-1, 1] is the direction pi a from +x, counterclockwise.
   """
+  check_subgoal_action_size(action.shape[-1])
+  if action.shape[-1] == 1:
+    angle = torch.pi * action
+    return torch.cat([torch.cos(angle), torch.sin(angle)], dim=-1)
   norm = action.norm(dim=-1, keepdim=True)
   default = torch.zeros_like(action)
   default[..., 0] = 1.0  # built on the device: no host-to-device copy per step
@@ -81,8 +94,7 @@ class FeudalPolicy:
   walked by the low level. Every world decides on the same steps (all start together)."""
 
   def __init__(self, high: FrozenPolicy, low: FrozenLowLevel, k: int):
-    if high.action_size != GOAL_SIZE:
-      raise ValueError(f"the high level's action is the subgoal (size {GOAL_SIZE}), got {high.action_size}")
+    check_subgoal_action_size(high.action_size)
     self.high, self.low, self.k = high, low, k
     self.steps = 0
     self.goal: torch.Tensor | None = None
@@ -101,7 +113,7 @@ class FeudalCollector:
   Per-world window state (N = num_worlds):
     obs: current env obs (N, obs_size)
     window_obs: obs at the window's decision (N, obs_size)
-    action: the high-level action of the window (N, 2), in [-1, 1]
+    action: the high-level action of the window (N, 2 or 1), in [-1, 1]
     goal: its unit direction g (N, 2)
     reward_sum: env reward summed over the window so far (N,)
     steps: env steps taken in the window so far (N,) int64; 0 means a decision is due
@@ -110,8 +122,7 @@ class FeudalCollector:
   def __init__(self, env: BatchedEnv, high: SAC, low: FrozenLowLevel, replay: ReplayBuffer, k: int):
     if k < 1:
       raise ValueError(f"k must be an int >= 1, got {k!r}")
-    if high.action_size != GOAL_SIZE:
-      raise ValueError(f"the high level's action is the subgoal (size {GOAL_SIZE}), got {high.action_size}")
+    check_subgoal_action_size(high.action_size)
     state_size = getattr(env, "state_size", low.state_size)
     if low.state_size != state_size or low.action_size != env.action_size:
       raise ValueError(
@@ -123,7 +134,7 @@ class FeudalCollector:
     self.stats = EpisodeStats.for_env(env)
     n, device = env.num_worlds, env.device
     self.window_obs = torch.zeros(n, env.obs_size, device=device)
-    self.action = torch.zeros(n, GOAL_SIZE, device=device)
+    self.action = torch.zeros(n, high.action_size, device=device)
     self.goal = torch.zeros(n, GOAL_SIZE, device=device)
     self.reward_sum = torch.zeros(n, device=device)
     self.steps = torch.zeros(n, dtype=torch.long, device=device)
@@ -157,13 +168,13 @@ class FeudalCollector:
     """Opens a window in every world whose previous one closed."""
     due = (self.steps == 0)[:, None]
     n = self.env.num_worlds
-    new = uniform_actions(n, GOAL_SIZE, self.env.device) if random_actions else self.high.act(self.obs)
+    new = uniform_actions(n, self.high.action_size, self.env.device) if random_actions else self.high.act(self.obs)
     self.action = torch.where(due, new, self.action)
     self.goal = torch.where(due, subgoal(new), self.goal)
     self.window_obs = torch.where(due, self.obs, self.window_obs)
 
   def step(self, random_actions: bool) -> None:
-    """One env step of every world; random_actions draws decisions U(-1, 1)^2."""
+    """One env step of every world; random_actions draws decisions U(-1, 1) in each action dimension."""
     self._decide(random_actions)
     motor = self.low(self.obs[:, : self.low.state_size], self.goal)
     next_obs, reward, terminated, truncated, info = self.env.step(motor)
