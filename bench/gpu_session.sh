@@ -147,11 +147,13 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     # One run per variant, one after the other (not at once: they would share the card), MINUTES
     # each; their rates, minutes to 90 % dodged and curves against env samples and wall time.
     # The w8k and w16k variants collect the epoch's 4,096,000 env samples over more worlds in
-    # fewer steps, at the same updates per sample (4 and 8 updates per step).
+    # fewer steps, at the same updates per sample (4 and 8 updates per step). tf32_u1 makes half the
+    # updates (1 a step): at the paper's protocol half the updates per sample ended level (REPRODUCTION.md).
     declare -A variants=(
       [float32]="--sac.precision float32" [tf32]="--sac.precision tf32" [bf16]="--sac.precision bf16"
       [tf32_w8k]="--sac.precision tf32 --num-worlds 8192 --run.samples-per-epoch 4096000"
       [tf32_w16k]="--sac.precision tf32 --num-worlds 16384 --run.samples-per-epoch 4096000"
+      [tf32_u1]="--sac.precision tf32 --sac.utd-ratio 0.000244140625"
     )
     card=$(card)
     low=(--feudal.low-checkpoint "$FROZEN_LOW")
