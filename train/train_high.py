@@ -36,7 +36,8 @@ class FeudalConfig:
 
   def __post_init__(self):
     check_counts(self, "k")
-    check(self.subgoal in SUBGOAL_ACTION_SIZES, "feudal.subgoal", "'vector' or 'angle'", self.subgoal)
+    forms = " or ".join(map(repr, SUBGOAL_ACTION_SIZES))
+    check(self.subgoal in SUBGOAL_ACTION_SIZES, "feudal.subgoal", forms, self.subgoal)
 
 
 @dataclasses.dataclass(frozen=True)
