@@ -37,7 +37,7 @@ class FeudalConfig:
   def __post_init__(self):
     check_counts(self, "k")
     forms = " or ".join(map(repr, SUBGOAL_ACTION_SIZES))
-    check(self.subgoal in SUBGOAL_ACTION_SIZES, "feudal.subgoal", forms, self.subgoal)
+    check(self.subgoal in SUBGOAL_ACTION_SIZES, "subgoal", forms, self.subgoal)
 
 
 @dataclasses.dataclass(frozen=True)
