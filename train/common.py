@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+import wdodge
 from wdodge.checks import check, check_counts
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule, UpdateStep, distributed
 from wdodge.sac import checkpoint as ckpt
@@ -95,6 +96,15 @@ GPU_SAC = SACConfig(
 GPU_DODGE_SAC = dataclasses.replace(GPU_SAC, utd_ratio=1 / 2048)
 # One 1,000-step dodge-ball episode of each of 4,096 worlds per epoch.
 GPU_DODGE_RUN = RunConfig(epochs=100, samples_per_epoch=4096 * 1000, checkpoint_every=5)
+
+
+def dodge_presets(config_type) -> dict:
+  """The paper and gpu presets of the dodge-ball scripts (train_high, train_e2e): one place, so
+  that a change to the large-batch settings reaches the feudal agent and its baseline alike."""
+  gpu = config_type(device="cuda", num_worlds=4096, env=wdodge.DodgeBallConfig(check_actions=False),
+                    sac=GPU_DODGE_SAC, run=GPU_DODGE_RUN)  # fmt: skip
+  gpu_doc = "Large batch: 4,096 worlds, batch 8,192, 2 CUDA-graphed updates per env step, 1,000 env steps per epoch."
+  return {"paper": (PAPER_PRESET, config_type()), "gpu": (gpu_doc, gpu)}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -50,17 +50,7 @@ class Config(common.ScriptConfig):
   """The hierarchy."""
 
 
-PRESETS = {
-  "paper": (
-    common.PAPER_PRESET,
-    Config(),
-  ),
-  "gpu": (
-    "Large batch: 4,096 worlds, batch 8,192, 2 CUDA-graphed updates per env step, 1,000 env steps per epoch.",
-    Config(device="cuda", num_worlds=4096, env=wdodge.DodgeBallConfig(check_actions=False),
-           sac=common.GPU_DODGE_SAC, run=common.GPU_DODGE_RUN),
-  ),
-}
+PRESETS = common.dodge_presets(Config)
 
 
 def feudal_learner(config: Config, where: common.Placement) -> common.Learner:
