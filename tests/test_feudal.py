@@ -41,7 +41,8 @@ def test_angle_subgoal_by_hand():
 
 
 def test_subgoal_rejects_other_action_sizes():
-  with pytest.raises(ValueError, match="size 2 .* or 1 .*got 3"):
+  message = r"action size \(the subgoal.s\) must be 2 \(a vector\) or 1 \(an angle / pi\), got 3"
+  with pytest.raises(ValueError, match=message):
     subgoal(torch.zeros(4, 3))
 
 

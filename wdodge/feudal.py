@@ -19,6 +19,7 @@ import os
 
 import torch
 
+from wdodge.checks import check
 from wdodge.sac import SAC, ReplayBuffer
 from wdodge.sac.collect import (
   BatchedEnv,
@@ -40,8 +41,8 @@ SUBGOAL_ACTION_SIZES = {"vector": 2, "angle": 1}
 
 
 def check_subgoal_action_size(size: int) -> None:
-  if size not in SUBGOAL_ACTION_SIZES.values():
-    raise ValueError(f"the high level's action is the subgoal: size 2 (a vector) or 1 (an angle / pi), got {size}")
+  ok = size in SUBGOAL_ACTION_SIZES.values()
+  check(ok, "the high level's action size (the subgoal's)", "2 (a vector) or 1 (an angle / pi)", size)
 
 
 def subgoal(action: torch.Tensor) -> torch.Tensor:
