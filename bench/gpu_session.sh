@@ -19,6 +19,7 @@
 #   MINUTES=8 SEEDS="0 1 2 3" PER_DEVICE=1 bash bench/gpu_session.sh sweep  # independent seeds over the GPUs
 #   MINUTES=6 bash bench/gpu_session.sh experiment  # bench/experiment.py gpu: feudal full and partial, seeds 0-2, one card
 #   PRESET=react AGENTS="e2e_full e2e_partial" SEEDS="0 1" PARALLEL=4 ...  # another preset, agents, seeds, sharing
+#   EVALUATE=0 ...                                # no reaction evaluation (a later call, or --no-train, makes it)
 # EXTRA="--device cpu ..." adds flags to every training run.
 # Several stages in one call run one after the other, each into its own $OUT/STAGE/:
 #   MINUTES=3 bash bench/gpu_session.sh balls react eval
@@ -209,6 +210,7 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     read -ra seeds <<<"${SEEDS:-0 1 2}"
     extra=()
     [ -n "${EXTRA:-}" ] && extra=(--extra="$EXTRA")
+    [ "${EVALUATE:-1}" = 0 ] && extra+=(--no-evaluate)
     python bench/experiment.py "${PRESET:-gpu}" --out "$exp" --agents "${agents[@]}" --seeds "${seeds[@]}" \
       --parallel "${PARALLEL:-6}" --max-minutes "$MINUTES" --low "$FROZEN_LOW" --device "${DEVICE:-cuda}" "${extra[@]}"
     cp "$exp"/summary.json "$exp"/launches.jsonl "$exp"/*.png "$exp"/*.log "$OUT/" 2>/dev/null
