@@ -19,7 +19,7 @@ import os
 
 import torch
 
-from wdodge.checks import check
+from wdodge.checks import check, is_int
 from wdodge.sac import SAC, ReplayBuffer
 from wdodge.sac.collect import (
   BatchedEnv,
@@ -121,8 +121,7 @@ class FeudalCollector:
   """
 
   def __init__(self, env: BatchedEnv, high: SAC, low: FrozenLowLevel, replay: ReplayBuffer, k: int):
-    if k < 1:
-      raise ValueError(f"k must be an int >= 1, got {k!r}")
+    check(is_int(k) and k >= 1, "k", "an int >= 1", k)
     check_subgoal_action_size(high.action_size)
     state_size = getattr(env, "state_size", low.state_size)
     if low.state_size != state_size or low.action_size != env.action_size:
