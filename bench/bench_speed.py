@@ -473,9 +473,11 @@ def markdown(result: dict) -> str:
   if result.get("physics"):
     sizes = [s["num_worlds"] for s in result["physics"][0]["speed"]]
     head = [f"physics steps/s at {n:,} (x default)" for n in sizes]
-    lines += ["| option | " + " | ".join(head) + " | hits, still | hits, steady walk | walk along goal (m/s) | "
-              "NaN resets, random | solver iterations, mean / max | beyond interval |",  # fmt: skip
-              "| --- | " + " | ".join("---:" for _ in head) + " | ---: | ---: | ---: | ---: | ---: | --- |"]
+    lines += [
+      "| option | " + " | ".join(head) + " | hits, still | hits, steady walk | walk along goal (m/s) | "
+      "NaN resets, random | solver iterations, mean / max | beyond interval |",  # fmt: skip
+      "| --- | " + " | ".join("---:" for _ in head) + " | ---: | ---: | ---: | ---: | ---: | --- |",
+    ]
     for row in result["physics"]:
       cells = [f"{s['physics_steps_per_s'] / 1e6:.2f} M (x{s['physics_speedup']:.2f})" for s in row["speed"]]
       nan = row["nan_resets_random"]

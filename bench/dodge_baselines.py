@@ -68,7 +68,7 @@ def controller(name: str, config: BaselinesConfig, env) -> Callable[[torch.Tenso
     feudal = FeudalPolicy(FrozenPolicy.from_checkpoint(config.high, env.device), low, config.k)
     return lambda obs, step: feudal(obs)
   goal = random_goals(n, env.device, None if name == "fixed" else config.k, config.seed)
-  return lambda obs, step: low(obs[:, : SO_SIZE], goal(step))
+  return lambda obs, step: low(obs[:, :SO_SIZE], goal(step))
 
 
 def episode_hits(env, act) -> tuple[float, float]:

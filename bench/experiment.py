@@ -144,7 +144,10 @@ PRESETS = {
   "react": (
     "DodgeBallReact-v0 (three led balls every 100 steps, 5-7 m/s from 3-5 m) at the gpu preset.",
     ExperimentConfig(
-      preset="gpu", task="DodgeBallReact-v0", env_args=REACT_ENV, out=pathlib.Path("runs/experiment-react"),
+      preset="gpu",
+      task="DodgeBallReact-v0",
+      env_args=REACT_ENV,
+      out=pathlib.Path("runs/experiment-react"),
       device="cuda",
     ),  # fmt: skip
   ),

@@ -102,6 +102,7 @@ def test_hits_count_once_per_ball_flight(three_balls):
 
 def test_lead_aim_hits_a_walker_that_aim_at_spawn_misses():
   """A torso carried at constant velocity: led shots hit it, the paper's aim at its position misses."""
+
   def hits(lead_aim):
     env = wdodge.make("DodgeBall-v0", num_worlds=8, seed=1, lead_aim=lead_aim, ball_speed=4.0, respawn_period=30,
                       reset_noise_scale=0.0)  # fmt: skip

@@ -133,8 +133,10 @@ def test_a_restart_is_recorded_from_epoch_0(tmp_path):
   assert (record["epochs_before"], record["epochs_after"]) == (0, 2)
 
 
-TINY = ("--run.samples-per-epoch 8 --sac.learning-starts 4 --sac.batch-size 4 --sac.hidden-sizes 8 8 "
-        "--sac.buffer-size 64 --env.max-episode-steps 4")
+TINY = (
+  "--run.samples-per-epoch 8 --sac.learning-starts 4 --sac.batch-size 4 --sac.hidden-sizes 8 8 "
+  "--sac.buffer-size 64 --env.max-episode-steps 4"
+)
 
 
 def test_experiment_resumes_an_unfinished_run_and_summarises(tmp_path):

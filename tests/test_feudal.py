@@ -92,7 +92,7 @@ def test_feudal_policy_holds_each_subgoal_for_k_steps(tmp_path):
     if t % 3 == 0:
       decided = subgoal(high_agent.act(obs, deterministic=True))
     goals.append(policy.goal.clone())
-    expected = low_agent.act(torch.cat([obs[:, : SO_SIZE], decided], dim=-1), deterministic=True)
+    expected = low_agent.act(torch.cat([obs[:, :SO_SIZE], decided], dim=-1), deterministic=True)
     torch.testing.assert_close(motor, expected)
   assert torch.equal(goals[0], goals[2]) and not torch.equal(goals[2], goals[3])
   assert torch.equal(goals[3], goals[5]) and not torch.equal(goals[5], goals[6])
@@ -224,7 +224,7 @@ def test_subgoal_is_held_for_the_window_and_drives_the_low_level(scripted_run):
   collector, env, _, low, actions, goals, obs_seen = scripted_run
   for t in range(6):
     torch.testing.assert_close(goals[t], subgoal(actions[t]))
-    torch.testing.assert_close(env.motor[t], low(obs_seen[t][:, : SO_SIZE], goals[t]))
+    torch.testing.assert_close(env.motor[t], low(obs_seen[t][:, :SO_SIZE], goals[t]))
   # World 0 decides before t = 1, 4 and 6 (after the NaN reset): held in between.
   world0 = [a[0] for a in actions]
   assert torch.equal(world0[0], world0[1]) and torch.equal(world0[1], world0[2])

@@ -42,9 +42,7 @@ def test_apply_action_matches_reference(per_world):
   bad = wp.array(prior, dtype=wp.bool, device=_DEVICE)
   offset = r.uniform(-0.5, 0.5, _NU).astype(np.float32) if per_world else np.zeros(_NU, np.float32)
   scale = r.uniform(0.2, 2.0, _NU).astype(np.float32) if per_world else np.ones(_NU, np.float32)
-  action.apply_action(
-    wp.array(ctrlrange, dtype=wp.vec2, device=_DEVICE), _f(offset), _f(scale), _f(act), ctrl, bad
-  )
+  action.apply_action(wp.array(ctrlrange, dtype=wp.vec2, device=_DEVICE), _f(offset), _f(scale), _f(act), ctrl, bad)
   finite = np.isfinite(act)
   target = offset + scale * np.where(finite, act, np.float32(0.0))
   expected = np.clip(target, rows[..., 0], rows[..., 1])

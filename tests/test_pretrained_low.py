@@ -20,7 +20,7 @@ def test_pretrained_low_level_walks_along_the_goal():
   obs = env.reset()
   progress = torch.zeros(env.num_worlds)
   for _ in range(99):  # one goal, no truncation
-    obs, reward, *_ = env.step(low(obs[:, : SO_SIZE], obs[:, SO_SIZE :]))
+    obs, reward, *_ = env.step(low(obs[:, :SO_SIZE], obs[:, SO_SIZE:]))
     progress += reward  # the reward is the torso's velocity along the goal (m/s)
   speed = progress / 99
   assert speed.mean() > 1.0 and speed.min() > 0.5, speed  # 1.3 to 2.0 m/s when committed

@@ -31,7 +31,7 @@ def test_trained_feudal_agent_dodges_better_than_a_steady_walk():
   high = FrozenPolicy.from_checkpoint(BENCH / "training-h100" / "high_k5_policy.pt", torch.device("cpu"))
   feudal_hits, balls = hits_in_one_episode(FeudalPolicy(high, low, k=5))
   steady = subgoal(torch.randn(16, 2, generator=torch.Generator().manual_seed(0)))
-  steady_hits, _ = hits_in_one_episode(lambda obs: low(obs[:, : SO_SIZE], steady))
+  steady_hits, _ = hits_in_one_episode(lambda obs: low(obs[:, :SO_SIZE], steady))
   assert balls == 4 * 16, balls
   # When committed: feudal 0 of 64, the steady walk 7, a motionless ant 62.
   assert feudal_hits <= 0.1 * balls and feudal_hits <= steady_hits / 2, (feudal_hits, steady_hits)

@@ -363,8 +363,10 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
         f"{_fmt(stats['reaction_distance'])} m, {_fmt(stats['reaction_time'])} s")  # fmt: skip
   summary = {
     "task": config.task,
-    "config": {k: (str(v) if isinstance(v, pathlib.Path) else [str(x) for x in v] if k in _PATHS else v)
-               for k, v in dataclasses.asdict(config).items()},  # fmt: skip
+    "config": {
+      k: (str(v) if isinstance(v, pathlib.Path) else [str(x) for x in v] if k in _PATHS else v)
+      for k, v in dataclasses.asdict(config).items()
+    },  # fmt: skip
     "results": results,
   }
   if config.out is not None:

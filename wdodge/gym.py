@@ -225,7 +225,6 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     param.copy_(torch.as_tensor(values, dtype=param.dtype, device=self.device).expand_as(param))
 
 
-
 class SingleWorldEnv(gymnasium.Env):
   """One world of a wdodge task as a plain Gymnasium Env with NumPy in and out.
 

@@ -1,7 +1,7 @@
 """Roll out a fixed policy in a batched task and report what happened.
 
-    python -m wdodge.rollout                       # random actions, DodgeBall-v0, CPU
-    python -m wdodge.rollout --policy still --partial --device cuda:0 --num-worlds 8192
+python -m wdodge.rollout                       # random actions, DodgeBall-v0, CPU
+python -m wdodge.rollout --policy still --partial --device cuda:0 --num-worlds 8192
 """
 
 import dataclasses

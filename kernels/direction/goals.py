@@ -29,6 +29,4 @@ def _sample_goals(
 def sample_goals(goal_period: wp.array, step_count: wp.array, rng: wp.array, goal: wp.array):
   """Draws a uniform unit direction where ``step_count`` is a multiple of ``goal_period``
   (so at every episode start, whose step count is 0)."""
-  wp.launch(
-    _sample_goals, dim=goal.shape[0], inputs=[goal_period, step_count], outputs=[rng, goal], device=goal.device
-  )
+  wp.launch(_sample_goals, dim=goal.shape[0], inputs=[goal_period, step_count], outputs=[rng, goal], device=goal.device)

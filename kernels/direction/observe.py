@@ -25,6 +25,4 @@ def _observe_direction(
 
 def observe_direction(robot: RobotLayout, qpos: wp.array, qvel: wp.array, goal: wp.array, obs: wp.array):
   """Writes [s_o, g (2)] into ``obs`` (nworld, state_size + 2)."""
-  wp.launch(
-    _observe_direction, dim=qpos.shape[0], inputs=[robot, qpos, qvel, goal], outputs=[obs], device=qpos.device
-  )
+  wp.launch(_observe_direction, dim=qpos.shape[0], inputs=[robot, qpos, qvel, goal], outputs=[obs], device=qpos.device)
