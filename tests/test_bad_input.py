@@ -1,5 +1,9 @@
 """Bad input gets a clear error naming the argument and what is accepted."""
 
+import dataclasses
+import json
+
+import numpy as np
 import pytest
 import torch
 
@@ -50,6 +54,11 @@ def test_good_action_after_bad_ones_still_steps(env):
     ({"spawn_distance": -5.0}, r"spawn_distance must be a finite number > 0"),
     ({"visibility_radius": 0.0}, r"visibility_radius must be a finite number > 0"),
     ({"spawn_height": (1.0, 0.5)}, r"spawn_height must be a pair \(lo, hi\)"),
+    ({"spawn_height": (-1.0, -0.5)}, r"spawn_height must be a pair \(lo, hi\) with lo >= ball_radius \(0.15\)"),
+    ({"ball_speed": 1e39}, r"ball_speed must be at most 3.403e\+38 in magnitude \(stored as float32\), got 1e\+39"),
+    ({"ball_speed": True}, r"ball_speed must be a finite number > 0, got True"),
+    ({"hit_reward": -1e40}, r"hit_reward must be at most 3.403e\+38 in magnitude"),
+    ({"respawn_phase": 5000}, r"respawn_phase must be < max_episode_steps \(1000\) for every ball.*got 5000"),
     ({"respawn_period": 0}, r"respawn_period must be an int >= 1"),
     ({"max_episode_steps": 0}, r"max_episode_steps must be an int >= 1"),
     ({"frame_skip": 0}, r"frame_skip must be an int >= 1"),
@@ -61,6 +70,21 @@ def test_good_action_after_bad_ones_still_steps(env):
 def test_bad_config(kwargs, match):
   with pytest.raises(ValueError, match=match):
     wdodge.make("DodgeBall-v0", **kwargs)
+
+
+def test_numpy_scalars_are_taken_as_python_numbers():
+  config = wdodge.DodgeBallConfig(
+    ball_speed=np.float32(2.5), respawn_period=np.int64(50), spawn_height=(np.float64(0.3), 0.9)
+  )
+  assert config.ball_speed == 2.5 and type(config.ball_speed) is float
+  assert type(config.respawn_period) is int and type(config.spawn_height[0]) is float
+  json.dumps(dataclasses.asdict(config))  # a run's config.json holds it
+
+
+def test_numpy_seed_resets_as_its_int(env):
+  first = env.reset(seed=np.int64(3)).clone()
+  assert env.seed == 3 and type(env.seed) is int
+  torch.testing.assert_close(env.reset(seed=3), first)
 
 
 def test_unknown_task_and_field():

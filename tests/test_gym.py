@@ -154,6 +154,28 @@ def test_vector_env_call_get_attr_set_attr(vec):
   assert vec.get_attr("ball_speed") == (2.0,) * 4
   with pytest.raises(ValueError, match=r"name must be one of the task parameters"):
     vec.set_attr("num_envs", 5)
+  # A world's value covers its balls (the per-ball schedule is (N, B)), never other worlds'.
+  vec.set_attr("respawn_period", [50, 60, 70, 80])
+  assert vec.env.params["respawn_period"].tolist() == [[50], [60], [70], [80]]
+  vec.set_attr("respawn_period", 100)
+
+
+@pytest.mark.parametrize(
+  "name, values, match",
+  [
+    ("ball_speed", -1.0, r"params\['ball_speed'\] must be a finite number > 0, got -1.0"),
+    ("ball_speed", [1.0, 2.0, float("nan"), 4.0], r"params\['ball_speed'\] must be a finite number > 0, got nan"),
+    ("ball_speed", [1.0, 2.0], r"values must be one value, or a list of 4 \(one per world\)"),
+    ("respawn_period", 0, r"params\['respawn_period'\] must be an int >= 1"),
+    ("respawn_period", 50.7, r"must be an int >= 1 and <= 2147483647, got 50.7"),
+    ("hit_reward", float("nan"), r"params\['hit_reward'\] must be a finite number, got nan"),
+  ],
+)
+def test_vector_env_set_attr_checks_like_set_params(vec, name, values, match):
+  before = {k: v.clone() for k, v in vec.env.params.items()}
+  with pytest.raises(ValueError, match=match):
+    vec.set_attr(name, values)
+  assert all(torch.equal(before[k], vec.env.params[k]) for k in before), "a refused value was written"
 
 
 @pytest.mark.parametrize(

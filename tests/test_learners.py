@@ -110,6 +110,17 @@ def test_sb3_step_matches_native_and_infos_carry_terminal_obs():
     np.testing.assert_array_equal(reward, step["reward"].numpy())
 
 
+def test_sb3_set_attr_writes_checked_values_in_the_indexed_worlds():
+  from wdodge.learners.sb3 import SB3VecEnv
+
+  env = SB3VecEnv("DodgeBall-v0", num_envs=NUM_ENVS)
+  env.set_attr("ball_speed", 3.0, indices=[0, 2])
+  assert env.get_attr("ball_speed") == [3.0, 2.0, 3.0, 2.0]
+  with pytest.raises(ValueError, match=r"params\['ball_speed'\] must be a finite number > 0, got -3.0"):
+    env.set_attr("ball_speed", -3.0, indices=[1])
+  assert env.get_attr("ball_speed")[1] == 2.0, "a refused value was written"
+
+
 # ---- rsl_rl ----------------------------------------------------------------------------------
 
 

@@ -3,6 +3,8 @@ value given: the one error style of envs, learner and training configs."""
 
 import math
 
+import numpy as np
+
 
 def check(ok: bool, name: str, accepted: str, value) -> None:
   """Raises ValueError naming the argument, the accepted range and the value given."""
@@ -11,6 +13,27 @@ def check(ok: bool, name: str, accepted: str, value) -> None:
 
 
 INT32_MAX = 2**31 - 1  # what a per-world int parameter can hold on the device
+FLOAT32_MAX = float(np.finfo(np.float32).max)  # beyond it a per-world float parameter is inf
+
+
+def plain(value):
+  """A NumPy scalar as the Python number it holds (tuples and lists of them too), so that
+  ``np.float32(2.0)`` or ``np.int64(3)`` passes the checks and the config stays JSON."""
+  if isinstance(value, np.generic):
+    return value.item()
+  if isinstance(value, (tuple, list)):
+    return type(value)(plain(v) for v in value)
+  return value
+
+
+def is_finite(value) -> bool:
+  """A finite int or float, not a bool (True is no speed or radius)."""
+  return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def check_float32(name: str, value) -> None:
+  """A finite number is also one a float32 holds (the per-world arrays are float32)."""
+  check(abs(value) <= FLOAT32_MAX, name, f"at most {FLOAT32_MAX:.4g} in magnitude (stored as float32)", value)
 
 
 def is_int(value) -> bool:
@@ -38,17 +61,17 @@ def check_finite(config, *names: str, positive: bool = False) -> None:
   """Each named field is a finite number (and > 0 if ``positive``)."""
   for name in names:
     value = getattr(config, name)
-    ok = isinstance(value, (int, float)) and math.isfinite(value) and (value > 0.0 or not positive)
+    ok = is_finite(value) and (value > 0.0 or not positive)
     check(ok, name, "a finite number > 0" if positive else "a finite number", value)
+    check_float32(name, value)
 
 
 def check_range(name: str, value) -> None:
   check(
-    isinstance(value, (tuple, list))
-    and len(value) == 2
-    and all(isinstance(v, (int, float)) and math.isfinite(v) for v in value)
-    and value[0] <= value[1],
+    isinstance(value, (tuple, list)) and len(value) == 2 and all(is_finite(v) for v in value) and value[0] <= value[1],
     name,
     "a pair (lo, hi) of finite numbers with lo <= hi",
     value,
   )
+  for v in value:
+    check_float32(name, v)

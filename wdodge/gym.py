@@ -216,13 +216,17 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     return self.call(name)
 
   def set_attr(self, name: str, values):
-    """Writes a task parameter (``env.params``; one value, or one per world), which the
-    captured step reads from then on."""
+    """Writes a task parameter (``env.params``) through ``env.set_params``, checked, which
+    the captured step reads from then on. As in Gymnasium, a list or tuple holds one value
+    per world (a world's scalar covers its balls, or its (lo, hi)); anything else is one
+    value for every world (a pair as an array: ``np.array([0.3, 0.9])``)."""
     check(name in self.env.params, "name", f"one of the task parameters {sorted(self.env.params)}", name)
-    param = self.env.params[name]
     if isinstance(values, (list, tuple)):
-      check(len(values) == self.num_envs, "values", f"one value or {self.num_envs} values", values)
-    param.copy_(torch.as_tensor(values, dtype=param.dtype, device=self.device).expand_as(param))
+      check(len(values) == self.num_envs, "values", f"one value, or a list of {self.num_envs} (one per world)", values)
+      values = np.asarray(values)
+      # A world's row: (N,) -> (N, 1) so that it broadcasts over the world's balls, never across worlds.
+      values = values.reshape(values.shape + (1,) * (self.env.params[name].ndim - values.ndim))
+    self.env.set_params(**{name: values})
 
 
 class SingleWorldEnv(gymnasium.Env):

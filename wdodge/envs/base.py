@@ -21,7 +21,7 @@ import torch
 import warp as wp
 
 from wdodge import models, robots
-from wdodge.checks import check, is_int
+from wdodge.checks import check, is_int, plain
 from wdodge.envs import params as rules
 from wdodge.envs import physics
 from wdodge.envs.config import SimConfig
@@ -166,6 +166,7 @@ class BatchedEnv:
     """``config`` (of the task's ``config_type``, its defaults if None) with ``fields``
     replacing what they name; ``verbose`` shows Warp's module-load lines while the env
     compiles and captures its step."""
+    num_worlds, seed = plain(num_worlds), plain(seed)
     check(is_int(num_worlds) and num_worlds >= 1, "num_worlds", "an int >= 1", num_worlds)
     check_seed(seed)
     config = task_config(self.config_type, config, fields)
@@ -402,6 +403,7 @@ class BatchedEnv:
     continue the streams. Returns obs (N, obs_size).
     """
     if seed is not None:
+      seed = plain(seed)
       check_seed(seed)
       self.seed = seed
     with wp.ScopedDevice(self._wp_device), wp.ScopedStream(self._stream()):

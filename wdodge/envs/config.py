@@ -9,7 +9,7 @@ import dataclasses
 import math
 from typing import Literal
 
-from wdodge.checks import INT32_MAX, check, check_bools, check_counts, check_finite, check_range, is_int
+from wdodge.checks import INT32_MAX, check, check_bools, check_counts, check_finite, check_range, is_int, plain
 from wdodge.envs.physics import PhysicsConfig, as_physics
 
 
@@ -58,6 +58,8 @@ class SimConfig:
   def __post_init__(self):
     from wdodge import robots  # noqa: PLC0415  (robots import the kernels; configs stay light to import)
 
+    for field in dataclasses.fields(self):
+      object.__setattr__(self, field.name, plain(getattr(self, field.name)))
     robots.get(self.robot)
     if self.frame_skip is not None:
       check_counts(self, "frame_skip", int32=True)
@@ -131,9 +133,16 @@ class DodgeBallConfig(SimConfig):
     check(self.aim_noise >= 0.0, "aim_noise", "a finite number >= 0", self.aim_noise)
     check(self.ball_gravity >= 0.0, "ball_gravity", "a finite number >= 0 (m/s^2)", self.ball_gravity)
     check_range("spawn_height", self.spawn_height)
+    check(self.spawn_height[0] >= self.ball_radius, "spawn_height",
+          f"a pair (lo, hi) with lo >= ball_radius ({self.ball_radius}): the ball starts above the floor",
+          self.spawn_height)  # fmt: skip
     check_per_ball(self, "respawn_period", lowest=1)
     if self.respawn_phase is not None:
       check_per_ball(self, "respawn_phase", lowest=0)
+      late = max(self.per_ball("respawn_phase"))
+      check(late < self.max_episode_steps, "respawn_phase",
+            f"< max_episode_steps ({self.max_episode_steps}) for every ball: a later first shot never comes",
+            self.respawn_phase)  # fmt: skip
     check_number_or_range(self, "ball_speed", positive=True)
     check_number_or_range(self, "spawn_distance", positive=True)
     radius = self.ball_radius

@@ -96,7 +96,7 @@ class DodgeBallEnv(BatchedEnv):
       "respawn_phase": rules.STEP,
       "spawn_distance": rules.above(self.config.ball_radius, "ball_radius"),
       "spawn_distance_spread": rules.NON_NEGATIVE,
-      "spawn_height": rules.PAIR,
+      "spawn_height": rules.pair_from(self.config.ball_radius, "ball_radius"),
       "spawn_arc": rules.ARC,
       "ball_speed": rules.POSITIVE,
       "ball_speed_spread": rules.NON_NEGATIVE,

@@ -10,9 +10,10 @@ import dataclasses
 import math
 from collections.abc import Callable
 
+import numpy as np
 import torch
 
-from wdodge.checks import INT32_MAX
+from wdodge.checks import FLOAT32_MAX, INT32_MAX
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,6 +51,15 @@ def above(bound: float, what: str) -> Rule:
   return Rule(f"a finite number > {what} ({bound})", lambda x: torch.isfinite(x) & (x > bound))
 
 
+def pair_from(bound: float, what: str) -> Rule:
+  """A pair (lo, hi) of finite numbers with bound <= lo <= hi."""
+  return Rule(
+    f"a pair (lo, hi) of finite numbers with {what} ({bound}) <= lo <= hi",
+    lambda x: torch.isfinite(x).all(-1) & (x[..., 0] >= bound) & (x[..., 0] <= x[..., 1]),
+    "pair",
+  )
+
+
 def within(lo: float, hi: float) -> Rule:
   return Rule(f"a finite number in [{lo}, {hi}]", lambda x: torch.isfinite(x) & (x >= lo) & (x <= hi))
 
@@ -62,11 +72,12 @@ def radius_or_inf() -> Rule:
 def stage(name: str, rule: Rule, view: torch.Tensor, worlds, value) -> torch.Tensor:
   """``value`` checked against ``rule`` and shaped like ``view[worlds]``, in ``view``'s dtype."""
   target = view if worlds is None else view[worlds]
-  value = torch.as_tensor(value, device=view.device)
-  if rule.kind == "bool" and value.dtype != torch.bool:
-    raise ValueError(f"params[{name!r}] must be {rule.accepted}, got dtype {value.dtype}")
-  if value.dtype.is_complex or (rule.kind == "int" and (value.dtype.is_floating_point or value.dtype == torch.bool)):
-    raise ValueError(f"params[{name!r}] must be {rule.accepted}, got dtype {value.dtype}")
+  # Through NumPy, Python floats stay float64 (torch would round 1e39 to inf before the check).
+  value = torch.as_tensor(value if isinstance(value, torch.Tensor) else np.asarray(value), device=view.device)
+  wrong_int = rule.kind == "int" and (value.dtype.is_floating_point or value.dtype == torch.bool)
+  if value.dtype.is_complex or wrong_int or (rule.kind == "bool" and value.dtype != torch.bool):
+    shown = f"{value.item()!r} (dtype {value.dtype})" if value.numel() == 1 else f"dtype {value.dtype}"
+    raise ValueError(f"params[{name!r}] must be {rule.accepted}, got {shown}")
   wide = value.to(torch.int64 if rule.kind == "int" else torch.bool if rule.kind == "bool" else torch.float64)
   try:
     wide = wide.expand(target.shape)
@@ -78,4 +89,11 @@ def stage(name: str, rule: Rule, view: torch.Tensor, worlds, value) -> torch.Ten
   if not bool(ok.all()):
     first = wide[~ok][0].tolist()
     raise ValueError(f"params[{name!r}] must be {rule.accepted}, got {first!r}")
-  return wide.to(view.dtype)
+  stored = wide.to(view.dtype)
+  # A finite float64 beyond float32's range would be stored as inf.
+  overflow = torch.isfinite(wide) & ~torch.isfinite(stored) if wide.dtype.is_floating_point else None
+  if overflow is not None and bool(overflow.any()):
+    first = wide[overflow][0].item()
+    accepted = f"at most {FLOAT32_MAX:.4g} in magnitude (stored as float32)"
+    raise ValueError(f"params[{name!r}] must be {accepted}, got {first!r}")
+  return stored

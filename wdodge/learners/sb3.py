@@ -71,12 +71,12 @@ class SB3VecEnv(_vec_env.VecEnv):
     return [getattr(self.env, attr_name)] * len(worlds)
 
   def set_attr(self, attr_name: str, value, indices=None):
-    """Writes a task parameter (``env.params``) in the worlds ``indices``."""
+    """Writes a task parameter (``env.params``) in the worlds ``indices``, checked by
+    ``env.set_params``: one value for each of them, as in SB3."""
     if attr_name not in self.env.params:
       raise ValueError(f"attr_name must be one of the task parameters {sorted(self.env.params)}, got {attr_name!r}")
-    param = self.env.params[attr_name]
     worlds = torch.as_tensor(list(self._get_indices(indices)), device=self.env.device)
-    param[worlds] = torch.as_tensor(value, dtype=param.dtype, device=self.env.device)
+    self.env.set_params(worlds, **{attr_name: value})
 
   def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
     """Calls the native env's method once (it acts on every world); one result per index."""
