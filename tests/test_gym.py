@@ -27,6 +27,19 @@ def test_single_world_env_passes_env_checker(env_id):
   assert obs.shape == env.observation_space.shape and obs.dtype == np.float32
 
 
+@pytest.mark.parametrize("limit", [400, -1])
+def test_gymnasium_make_max_episode_steps_sets_the_episode_length(limit):
+  # Direction-v0 is 300 steps of its own: Gymnasium's TimeLimit, not the env, ends episodes here.
+  env = gymnasium.make("wdodge/Direction-v0", max_episode_steps=limit)
+  env.reset(seed=0)
+  for t in range(1, 402):
+    _, _, terminated, truncated, _ = env.step(np.zeros(8, dtype=np.float32))
+    assert not terminated and truncated == (t == limit), f"step {t}"
+    if truncated:
+      break
+  env.close()
+
+
 def test_single_world_returns_last_obs_at_episode_end():
   # Built directly: gymnasium.make takes max_episode_steps for its own TimeLimit wrapper.
   env = SingleWorldEnv("Direction-v0", max_episode_steps=5)

@@ -18,7 +18,7 @@ import warp as wp
 from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
-from wdodge.checks import check
+from wdodge.checks import INT32_MAX, check
 from wdodge.envs import BatchedEnv, make
 from wdodge.kernels import rng
 
@@ -242,9 +242,23 @@ class SingleWorldEnv(gymnasium.Env):
     self, task: str = "DodgeBall-v0", device: str = "cpu", seed: int = 0, render_mode: str | None = None, **config
   ):
     check(render_mode in (None, "rgb_array"), "render_mode", "None or 'rgb_array'", render_mode)
+    self._spec = None
     self.env = make(task, num_worlds=1, device=device, seed=seed, **config)
     self.render_mode = render_mode
     self.observation_space, self.action_space = spaces_of(self.env)
+
+  @property
+  def spec(self) -> gymnasium.envs.registration.EnvSpec | None:
+    return self._spec
+
+  @spec.setter
+  def spec(self, value) -> None:
+    # gymnasium.make sets the spec once the env is built, then ends episodes with its own
+    # TimeLimit: the registered length, the caller's max_episode_steps, or none at -1. That
+    # number never reaches the env, so the env's own limit is lifted: TimeLimit's rules alone.
+    self._spec = value
+    if value is not None:
+      self.env.set_params(max_episode_steps=INT32_MAX)
 
   def reset(self, *, seed: int | None = None, options: dict | None = None):
     super().reset(seed=seed)
