@@ -156,7 +156,8 @@ def test_bad_config_is_refused():
     ev.EvalConfig(controllers=("still", "jump"))
   with pytest.raises(ValueError, match=r"low must name a low-level policy.pt for \['steady'\]"):
     ev.EvalConfig(controllers=("steady",))
-  with pytest.raises(ValueError, match=r"task must be a dodge-ball preset"):
+  presets = r"task must be a dodge-ball preset, one of \['DodgeBall-v0', 'DodgeBallReact-v0'\], got 'Direction-v0'"
+  with pytest.raises(ValueError, match=presets):
     ev.EvalConfig(task="Direction-v0", controllers=("still",))
   with pytest.raises(ValueError, match=r"reaction_speed must be > 0"):
     ev.EvalConfig(controllers=("still",), reaction_speed=0.0)

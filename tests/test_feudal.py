@@ -234,12 +234,14 @@ def test_subgoal_is_held_for_the_window_and_drives_the_low_level(scripted_run):
 
 
 @pytest.mark.parametrize("k", [0, -3, 2.5, True, "5"])
-def test_collector_rejects_bad_k(tmp_path, k):
+def test_collector_and_policy_reject_bad_k(tmp_path, k):
   low_level_checkpoint(tmp_path / "low.pt")
   low = FrozenLowLevel.from_checkpoint(tmp_path / "low.pt", "cpu")
   high = SAC(OBS_SIZE, 2, SACConfig(hidden_sizes=(8,)), "cpu")
   with pytest.raises(ValueError, match=re.escape(f"k must be an int >= 1, got {k!r}")):
     FeudalCollector(ScriptedEnv(), high, low, ReplayBuffer(10, OBS_SIZE, 2, "cpu"), k=k)
+  with pytest.raises(ValueError, match=re.escape(f"k must be an int >= 1, got {k!r}")):
+    FeudalPolicy(FrozenPolicy(high.actor, high.obs_norm), low, k=k)
 
 
 def test_low_level_stays_frozen_through_high_level_updates(tmp_path):

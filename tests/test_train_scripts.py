@@ -109,6 +109,19 @@ def test_the_command_line_gets_the_refusal_without_a_traceback(low_run):
   assert "Traceback" not in refused.stderr
 
 
+def test_a_missing_low_level_is_named_before_the_env_is_built_and_without_a_traceback(tmp_path, monkeypatch):
+  def no_env(*args, **kwargs):
+    raise AssertionError("the env was built before the low level was checked")
+
+  monkeypatch.setattr(wdodge, "make", no_env)
+  missing = tmp_path / "low" / "policy.pt"
+  args = tiny_args(tmp_path / "run") + ["--feudal.low-checkpoint", str(missing)]
+  with pytest.raises(SystemExit) as exit_info:
+    common.cli(lambda: train_high.main(args))
+  assert exit_info.value.code == f"error: feudal.low_checkpoint must be a pretrain_low run's policy.pt " \
+    f"(python -m wdodge.train.pretrain_low paper), got '{missing}'"  # fmt: skip
+
+
 def test_resume_applies_the_changes_allowed_on_the_command_line(low_run, tmp_path):
   shutil.copytree(low_run[0], tmp_path, dirs_exist_ok=True)
   args = tiny_args(tmp_path, epochs=3) + ["--run.resume", "--sac.actor-lr", "0.001", "--env.ctrl-cost-weight", "0.5"]

@@ -493,12 +493,12 @@ def train_dodge(make_learner: Callable[[], Learner], config, script: str, agent:
 
 
 def cli(main: Callable[[], object]) -> None:
-  """Runs a script's main from the command line: a run directory or checkpoint that the run
-  cannot use ends it with the error's message (exit status 1; said by rank 0 alone under
-  torchrun, where every rank stops), not a traceback."""
+  """Runs a script's main from the command line: a run directory, checkpoint or value that
+  the run cannot use (the checks' ValueError, a missing file) ends it with the error's message
+  (exit status 1; said by rank 0 alone under torchrun, where every rank stops), not a traceback."""
   try:
     main()
-  except (rundir.RunDirError, ckpt.CheckpointError) as error:
+  except (rundir.RunDirError, ckpt.CheckpointError, ValueError, FileNotFoundError) as error:
     raise SystemExit(f"error: {error}" if distributed.rank() == 0 else 1) from None
   finally:
     distributed.shutdown()

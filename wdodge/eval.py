@@ -98,7 +98,8 @@ class EvalConfig:
     if unknown:
       raise ValueError(f"controllers must be among {list(BUILT_INS + POLICIES)}, got {unknown}")
     if self.task not in wdodge.TASKS or not self.task.startswith("DodgeBall"):
-      raise ValueError(f"task must be a dodge-ball preset of {sorted(wdodge.TASKS)}, got {self.task!r}")
+      presets = sorted(t for t in wdodge.TASKS if t.startswith("DodgeBall"))
+      raise ValueError(f"task must be a dodge-ball preset, one of {presets}, got {self.task!r}")
     if set(self.observations) - {"full", "partial"} or not self.observations:
       raise ValueError(f"observations must be among ('full', 'partial'), got {self.observations}")
     needs_low = set(self.controllers) & {"steady", "random", "feudal"}

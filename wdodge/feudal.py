@@ -95,6 +95,7 @@ class FeudalPolicy:
   walked by the low level. Every world decides on the same steps (all start together)."""
 
   def __init__(self, high: FrozenPolicy, low: FrozenLowLevel, k: int):
+    check(is_int(k) and k >= 1, "k", "an int >= 1", k)
     check_subgoal_action_size(high.action_size)
     self.high, self.low, self.k = high, low, k
     self.steps = 0

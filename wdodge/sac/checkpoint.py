@@ -56,6 +56,8 @@ def load(path: str | os.PathLike) -> dict:
   cannot read raises CheckpointError naming it (FileNotFoundError if there is none).
   """
   path = Path(path)
+  if path.is_dir():
+    raise CheckpointError(f"checkpoint {path} is a directory: name its policy.pt or checkpoint.pt")
   size = path.stat().st_size
   if size == 0:
     raise CheckpointError(f"checkpoint {path} is empty (0 bytes)")

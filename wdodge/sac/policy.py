@@ -9,6 +9,8 @@ from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.networks import Actor
 from wdodge.sac.normalizer import RunningNormalizer
 
+_POLICY_KEYS = {"obs_size", "action_size", "config", "actor", "obs_norm"}
+
 
 class FrozenPolicy(nn.Module):
   """Raw obs (B, obs_size) -> actions (B, action_size) in [-1, 1]; eval mode, no gradients.
@@ -27,7 +29,12 @@ class FrozenPolicy(nn.Module):
   @classmethod
   def from_checkpoint(cls, path: str | os.PathLike, device: torch.device | str, deterministic: bool = True):
     """Loads the actor (and normaliser) of a training run's policy.pt or checkpoint.pt."""
-    state = ckpt.load(path)["agent"]
+    loaded = ckpt.load(path)
+    state = loaded.get("agent") if isinstance(loaded, dict) else None
+    if not isinstance(state, dict) or not _POLICY_KEYS <= state.keys():
+      raise ckpt.CheckpointError(
+        f"{path} is not a wdodge policy (a training run's policy.pt or checkpoint.pt): it holds no actor"
+      )
     actor = Actor(state["obs_size"], state["action_size"], tuple(state["config"]["hidden_sizes"]))
     actor.load_state_dict(state["actor"])
     obs_norm = None
