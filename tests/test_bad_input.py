@@ -81,6 +81,12 @@ def test_numpy_scalars_are_taken_as_python_numbers():
   json.dumps(dataclasses.asdict(config))  # a run's config.json holds it
 
 
+def test_cpu_device_by_torch_name():
+  from wdodge.envs.base import resolve_device
+
+  assert resolve_device("cpu:0").alias == resolve_device(torch.device("cpu", 0)).alias == "cpu"
+
+
 def test_numpy_seed_resets_as_its_int(env):
   first = env.reset(seed=np.int64(3)).clone()
   assert env.seed == 3 and type(env.seed) is int

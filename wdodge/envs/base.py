@@ -37,8 +37,9 @@ _NO_IDENTITY = object()
 
 def resolve_device(device: str | torch.device) -> wp.Device:
   """The Warp device for ``device`` ("cpu", "cuda", "cuda:N" or a torch.device)."""
+  name = str(device)
   try:
-    return wp.get_device(str(device))
+    return wp.get_device("cpu" if name == "cpu:0" else name)  # torch's name of the one CPU device
   except (ValueError, RuntimeError, TypeError):
     names = [d.alias for d in wp.get_devices()]
     raise ValueError(f"device must be one of {names}, got {device!r}") from None
