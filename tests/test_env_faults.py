@@ -148,6 +148,18 @@ def test_set_params_writes_selected_worlds(dodge):
   dodge.set_params(ball_speed=2.0, respawn_period=100)
 
 
+@pytest.mark.parametrize("worlds", [torch.tensor([0, 3]), [-1], torch.tensor([True, False]), [0.5], torch.zeros(2, 2)])
+def test_set_params_names_the_worlds_it_accepts(dodge, worlds):
+  accepted = r"worlds must be world indices in \[0, 3\), a bool mask of shape \(3,\) or a slice"
+  with pytest.raises(ValueError, match=accepted):
+    dodge.set_params(worlds, ball_speed=3.0)
+  assert dodge.params["ball_speed"].tolist() == [2.0] * 3
+  dodge.set_params([1], ball_speed=3.0)  # a list of ints, as a tensor would
+  assert dodge.params["ball_speed"].tolist() == [2.0, 3.0, 2.0]
+  dodge.set_params(slice(1, 3), ball_speed=2.0)
+  assert dodge.params["ball_speed"].tolist() == [2.0] * 3
+
+
 def test_raw_period_of_zero_does_not_crash():
   env = _env()
   env.params["respawn_period"][:] = 0

@@ -526,6 +526,8 @@ class BatchedEnv:
     every world, ``set_params(torch.arange(8), ball_speed=speeds)`` for some (an index
     tensor, bool mask or slice). A value is a scalar or a tensor that broadcasts to the
     selected worlds. Nothing is written unless every value passes its rule."""
+    if worlds is not None:
+      worlds = self._check_worlds(worlds)
     param_rules = self._param_rules()
     staged = []
     for name, value in values.items():
@@ -537,6 +539,20 @@ class BatchedEnv:
         view.copy_(value)
       else:
         view[worlds] = value
+
+  def _check_worlds(self, worlds):
+    """``worlds`` as an index of the env's worlds, or a ValueError that says what indexes them."""
+    n = self.num_worlds
+    accepted = f"world indices in [0, {n}), a bool mask of shape ({n},) or a slice"
+    if isinstance(worlds, slice):
+      return worlds
+    index = torch.as_tensor(worlds if isinstance(worlds, torch.Tensor) else np.asarray(worlds))
+    if index.dtype == torch.bool:
+      check(index.shape == (n,), "worlds", accepted, worlds)
+    else:
+      ok = not index.dtype.is_floating_point and not index.dtype.is_complex and index.ndim <= 1
+      check(ok and bool(((index >= 0) & (index < n)).all()), "worlds", accepted, worlds)
+    return index.to(self.device)
 
   def faults(self) -> dict[str, int]:
     """Bad worlds reset since the last reset(), by fault (one host sync)."""
