@@ -41,13 +41,17 @@ def is_int(value) -> bool:
   return isinstance(value, int) and not isinstance(value, bool)
 
 
+def check_count(name: str, value, int32: bool = False) -> None:
+  """``value`` is an int >= 1 (and <= INT32_MAX if ``int32``: it is stored as int32)."""
+  check(is_int(value) and value >= 1, name, "an int >= 1", value)
+  if int32:
+    check(value <= INT32_MAX, name, f"an int >= 1 and <= {INT32_MAX} (stored as int32)", value)
+
+
 def check_counts(config, *names: str, int32: bool = False) -> None:
-  """Each named field is an int >= 1 (and <= INT32_MAX if ``int32``: it is stored as int32)."""
+  """Each named field of ``config`` passes check_count."""
   for name in names:
-    value = getattr(config, name)
-    check(is_int(value) and value >= 1, name, "an int >= 1", value)
-    if int32:
-      check(value <= INT32_MAX, name, f"an int >= 1 and <= {INT32_MAX} (stored as int32)", value)
+    check_count(name, getattr(config, name), int32)
 
 
 def check_bools(config, *names: str) -> None:

@@ -19,7 +19,7 @@ import os
 
 import torch
 
-from wdodge.checks import check, is_int
+from wdodge.checks import check, check_count
 from wdodge.sac import SAC, ReplayBuffer
 from wdodge.sac.collect import (
   BatchedEnv,
@@ -95,7 +95,7 @@ class FeudalPolicy:
   walked by the low level. Every world decides on the same steps (all start together)."""
 
   def __init__(self, high: FrozenPolicy, low: FrozenLowLevel, k: int):
-    check(is_int(k) and k >= 1, "k", "an int >= 1", k)
+    check_count("k", k)
     check_subgoal_action_size(high.action_size)
     self.high, self.low, self.k = high, low, k
     self.steps = 0
@@ -122,7 +122,7 @@ class FeudalCollector:
   """
 
   def __init__(self, env: BatchedEnv, high: SAC, low: FrozenLowLevel, replay: ReplayBuffer, k: int):
-    check(is_int(k) and k >= 1, "k", "an int >= 1", k)
+    check_count("k", k)
     check_subgoal_action_size(high.action_size)
     state_size = getattr(env, "state_size", low.state_size)
     if low.state_size != state_size or low.action_size != env.action_size:

@@ -21,7 +21,7 @@ import torch
 import warp as wp
 
 from wdodge import models, robots
-from wdodge.checks import check, is_int, plain
+from wdodge.checks import check, check_count, is_int, plain
 from wdodge.envs import params as rules
 from wdodge.envs import physics
 from wdodge.envs.config import SimConfig
@@ -168,7 +168,7 @@ class BatchedEnv:
     replacing what they name; ``verbose`` shows Warp's module-load lines while the env
     compiles and captures its step."""
     num_worlds, seed = plain(num_worlds), plain(seed)
-    check(is_int(num_worlds) and num_worlds >= 1, "num_worlds", "an int >= 1", num_worlds)
+    check_count("num_worlds", num_worlds)
     check_seed(seed)
     config = task_config(self.config_type, config, fields)
     mjm = self._model(config)

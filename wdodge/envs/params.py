@@ -90,10 +90,9 @@ def stage(name: str, rule: Rule, view: torch.Tensor, worlds, value) -> torch.Ten
     first = wide[~ok][0].tolist()
     raise ValueError(f"params[{name!r}] must be {rule.accepted}, got {first!r}")
   stored = wide.to(view.dtype)
-  # A finite float64 beyond float32's range would be stored as inf.
-  overflow = torch.isfinite(wide) & ~torch.isfinite(stored) if wide.dtype.is_floating_point else None
-  if overflow is not None and bool(overflow.any()):
-    first = wide[overflow][0].item()
-    accepted = f"at most {FLOAT32_MAX:.4g} in magnitude (stored as float32)"
-    raise ValueError(f"params[{name!r}] must be {accepted}, got {first!r}")
+  if wide.dtype.is_floating_point:  # a finite float64 beyond float32's range would be stored as inf
+    overflow = torch.isfinite(wide) & ~torch.isfinite(stored)
+    if bool(overflow.any()):
+      accepted = f"at most {FLOAT32_MAX:.4g} in magnitude (stored as float32)"
+      raise ValueError(f"params[{name!r}] must be {accepted}, got {wide[overflow][0].item()!r}")
   return stored

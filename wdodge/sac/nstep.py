@@ -16,7 +16,7 @@ slots, masks and n masked buffer writes a step.
 
 import torch
 
-from wdodge.checks import check, is_int
+from wdodge.checks import check_count
 from wdodge.sac.replay import ReplayBuffer
 
 
@@ -29,7 +29,7 @@ class NStepWriter:
   """
 
   def __init__(self, replay: ReplayBuffer, n: int, discount: float, num_worlds: int):
-    check(is_int(n) and n >= 1, "n_step", "an int >= 1", n)
+    check_count("n_step", n)
     self.replay, self.n, self.discount = replay, n, discount
     slots, device = n - 1, replay.device
     obs_size, action_size = replay.storage["obs"].shape[1], replay.storage["action"].shape[1]
