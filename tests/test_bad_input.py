@@ -49,6 +49,7 @@ def test_good_action_after_bad_ones_still_steps(env):
     ({"num_worlds": 2.5}, r"num_worlds must be an int >= 1"),
     ({"ball_radius": 0.0}, r"ball_radius must be a finite number > 0, got 0.0"),
     ({"ball_radius": -1.0}, r"ball_radius must be a finite number > 0"),
+    ({"ball_radius": 1e-9}, r"ball_radius must be a radius >= 0.001 m"),
     ({"ball_speed": 0.0}, r"ball_speed must be a finite number > 0, got 0.0"),
     ({"ball_speed": float("nan")}, r"ball_speed must be a finite number > 0"),
     ({"spawn_distance": -5.0}, r"spawn_distance must be a finite number > 0"),

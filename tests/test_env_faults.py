@@ -224,7 +224,7 @@ def test_set_state_checks_everything_before_writing(dodge):
     (_corrupt(saved, "obs", saved["obs"][0]), r"state\['obs'\] must be a torch.float32 tensor of shape \(3, 33\)"),
     (_corrupt(saved, "qvel", saved["qvel"].double()), r"state\['qvel'\] must be a torch.float32 tensor"),
     (_corrupt(saved, "qpos", nan_qpos), r"state\['qpos'\] must be finite"),
-    (_corrupt(saved, "ball_speed", saved["ball_speed"] * 0), r"params\['ball_speed'\] must be a finite number > 0"),
+    (_corrupt(saved, "ball_speed", saved["ball_speed"] * 0), r"state\['ball_speed'\] must be a finite number > 0"),
     (_corrupt(saved, "identity", None), r"state must come from an env of the same task, size and config"),
   ]
   names = list(saved)

@@ -250,3 +250,18 @@ def test_adapter_without_its_library_names_the_extra(monkeypatch, adapter, libra
   monkeypatch.delitem(sys.modules, f"wdodge.learners.{adapter}", raising=False)
   with pytest.raises(ImportError, match=rf"pip install 'wdodge\[{extra}\]'"):
     importlib.import_module(f"wdodge.learners.{adapter}")
+
+
+def test_gymnasium_make_truncation_info_counts_the_episode_so_far():
+  # TimeLimit ends the episode, not the env: hits and balls_spawned carry its counts.
+  env = gymnasium.make(
+    "wdodge/DodgeBall-v0", max_episode_steps=40, respawn_period=10, spawn_distance=1.0, ball_speed=6.0
+  )
+  env.reset(seed=0)
+  total, truncated = 0.0, False
+  while not truncated:
+    _, reward, _, truncated, info = env.step(np.zeros(8, dtype=np.float32))
+    total += reward
+  assert info["hits"] > 0 and info["balls_spawned"] == 40 // 10 + 1  # at reset, then every 10 steps up to step 40
+  assert total == pytest.approx(-5.0 * info["hits"])
+  env.close()

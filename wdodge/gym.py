@@ -233,7 +233,9 @@ class SingleWorldEnv(gymnasium.Env):
   """One world of a wdodge task as a plain Gymnasium Env with NumPy in and out.
 
   When an episode ends, the returned obs is its last one; call ``reset()`` next, as with
-  any Gymnasium Env.
+  any Gymnasium Env. Built by ``gymnasium.make``, episodes end at its TimeLimit, which the
+  env never sees: info's ``hits`` and ``balls_spawned`` count the episode so far, while
+  ``episode_*`` entries only describe episodes the env itself ended.
   """
 
   metadata = {"render_modes": ["rgb_array"], "render_fps": 20}

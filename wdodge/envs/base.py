@@ -502,7 +502,7 @@ class BatchedEnv:
         got = f"{value.dtype} {tuple(value.shape)}" if isinstance(value, torch.Tensor) else type(value).__name__
         raise ValueError(f"state[{name!r}] must be a {view.dtype} tensor of shape {tuple(view.shape)}, got {got}")
       if name in self._params:
-        value = rules.stage(name, self._param_rules()[name], view, None, value.to(view.device))
+        value = rules.stage(f"state[{name!r}]", self._param_rules()[name], view, None, value.to(view.device))
       elif view.dtype.is_floating_point and not bool(torch.isfinite(value).all()):
         raise ValueError(f"state[{name!r}] must be finite, got NaN or inf")
       staged[name] = value
@@ -533,7 +533,8 @@ class BatchedEnv:
     for name, value in values.items():
       if name not in self.params:
         raise ValueError(f"set_params: name must be one of {sorted(self.params)}, got {name!r}")
-      staged.append((self.params[name], rules.stage(name, param_rules[name], self.params[name], worlds, value)))
+      view = self.params[name]
+      staged.append((view, rules.stage(f"params[{name!r}]", param_rules[name], view, worlds, value)))
     for view, value in staged:
       if worlds is None:
         view.copy_(value)

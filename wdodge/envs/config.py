@@ -12,6 +12,8 @@ from typing import Literal
 from wdodge.checks import INT32_MAX, check, check_bools, check_counts, check_finite, check_range, is_int, plain
 from wdodge.envs.physics import PhysicsConfig, as_physics
 
+MIN_BALL_RADIUS = 1e-3  # below ~1e-5 m the ball's mass and inertia fall under mjMINVAL and MuJoCo refuses the model
+
 
 @dataclasses.dataclass(frozen=True)
 class SimConfig:
@@ -95,7 +97,7 @@ class DodgeBallConfig(SimConfig):
   for every ball, one per ball, or None: staggered over the first ball's period, ball b
   at b * period // B (0 for one ball). Until then a ball waits, unseen, far above."""
   ball_radius: float = 0.15
-  """Ball radius (m); baked into the model."""
+  """Ball radius (m), at least 1 mm; baked into the model."""
   ball_speed: float | tuple[float, float] = 2.0
   """Ball speed (m/s) at its shot, or a range (lo, hi) drawn from uniformly per shot. Under
   ball_gravity: the aim point's distance over the flight time."""
@@ -129,6 +131,9 @@ class DodgeBallConfig(SimConfig):
     check_counts(self, "max_episode_steps", "num_balls", int32=True)
     check_bools(self, "partial", "lead_aim", "ball_collisions")
     check_finite(self, "ball_radius", "visibility_radius", positive=True)
+    check(self.ball_radius >= MIN_BALL_RADIUS, "ball_radius",
+          f"a radius >= {MIN_BALL_RADIUS} m: MuJoCo refuses a smaller ball's mass and inertia",
+          self.ball_radius)  # fmt: skip
     check_finite(self, "hit_reward", "aim_noise", "ball_gravity")
     check(self.aim_noise >= 0.0, "aim_noise", "a finite number >= 0", self.aim_noise)
     check(self.ball_gravity >= 0.0, "ball_gravity", "a finite number >= 0 (m/s^2)", self.ball_gravity)

@@ -69,30 +69,31 @@ def radius_or_inf() -> Rule:
   return Rule("a number > 0 (inf: everywhere)", lambda x: ~torch.isnan(x) & (x > 0))
 
 
-def stage(name: str, rule: Rule, view: torch.Tensor, worlds, value) -> torch.Tensor:
-  """``value`` checked against ``rule`` and shaped like ``view[worlds]``, in ``view``'s dtype."""
+def stage(label: str, rule: Rule, view: torch.Tensor, worlds, value) -> torch.Tensor:
+  """``value`` checked against ``rule`` and shaped like ``view[worlds]``, in ``view``'s dtype;
+  errors name it ``label`` (``params['ball_speed']``, ``state['ball_speed']``)."""
   target = view if worlds is None else view[worlds]
   # Through NumPy, Python floats stay float64 (torch would round 1e39 to inf before the check).
   value = torch.as_tensor(value if isinstance(value, torch.Tensor) else np.asarray(value), device=view.device)
   wrong_int = rule.kind == "int" and (value.dtype.is_floating_point or value.dtype == torch.bool)
   if value.dtype.is_complex or wrong_int or (rule.kind == "bool" and value.dtype != torch.bool):
     shown = f"{value.item()!r} (dtype {value.dtype})" if value.numel() == 1 else f"dtype {value.dtype}"
-    raise ValueError(f"params[{name!r}] must be {rule.accepted}, got {shown}")
+    raise ValueError(f"{label} must be {rule.accepted}, got {shown}")
   wide = value.to(torch.int64 if rule.kind == "int" else torch.bool if rule.kind == "bool" else torch.float64)
   try:
     wide = wide.expand(target.shape)
   except RuntimeError:
     raise ValueError(
-      f"params[{name!r}] must be a scalar or broadcast to shape {tuple(target.shape)}, got {tuple(value.shape)}"
+      f"{label} must be a scalar or broadcast to shape {tuple(target.shape)}, got {tuple(value.shape)}"
     ) from None
   ok = rule.ok(wide)
   if not bool(ok.all()):
     first = wide[~ok][0].tolist()
-    raise ValueError(f"params[{name!r}] must be {rule.accepted}, got {first!r}")
+    raise ValueError(f"{label} must be {rule.accepted}, got {first!r}")
   stored = wide.to(view.dtype)
   if wide.dtype.is_floating_point:  # a finite float64 beyond float32's range would be stored as inf
     overflow = torch.isfinite(wide) & ~torch.isfinite(stored)
     if bool(overflow.any()):
       accepted = f"at most {FLOAT32_MAX:.4g} in magnitude (stored as float32)"
-      raise ValueError(f"params[{name!r}] must be {accepted}, got {wide[overflow][0].item()!r}")
+      raise ValueError(f"{label} must be {accepted}, got {wide[overflow][0].item()!r}")
   return stored
