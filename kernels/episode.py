@@ -247,3 +247,22 @@ def begin_episode(
     outputs=[rng, qpos, qvel, episode],
     device=qpos.device,
   )
+
+
+@wp.kernel
+def _carry_obs(
+  # In:
+  done_in: wp.array(dtype=wp.bool),
+  obs_in: wp.array2d(dtype=float),
+  # Out:
+  final_obs_out: wp.array2d(dtype=float),
+):
+  worldid, i = wp.tid()
+  if not done_in[worldid]:
+    final_obs_out[worldid, i] = obs_in[worldid, i]
+
+
+def carry_obs(done: wp.array, obs: wp.array, final_obs: wp.array):
+  """Copies ``obs`` into ``final_obs`` (N, obs_size) in the worlds not ``done``: there the
+  step's successor obs is the one returned, shots of this step included."""
+  wp.launch(_carry_obs, dim=obs.shape, inputs=[done, obs], outputs=[final_obs], device=obs.device)

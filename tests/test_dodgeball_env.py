@@ -211,3 +211,16 @@ def test_set_state_replays_the_steps_that_followed_get_state(task):
   np.testing.assert_array_equal(torch.stack(first), torch.stack(again))  # through an episode end too
   with pytest.raises(ValueError, match=r"state must hold every field of get_state\(\); missing \['qpos'\]"):
     other.set_state({k: v for k, v in saved.items() if k != "qpos"})
+
+
+def test_final_obs_is_every_worlds_successor_obs():
+  # Shots at the end of step 10: worlds that go on show them in obs and in final_obs alike;
+  # worlds that ended at 10 show their last episode's ball in final_obs.
+  env = wdodge.make("DodgeBall-v0", 4, respawn_period=10, max_episode_steps=30)
+  env.reset(seed=3)
+  env.set_params(torch.tensor([0, 1]), max_episode_steps=10)
+  for _ in range(10):
+    obs, _, _, _, info = env.step(torch.zeros(4, 8))
+  assert info["ball_spawned"][:, 0].all() and info["done"].tolist() == [True, True, False, False]
+  torch.testing.assert_close(info["final_obs"][2:], obs[2:], rtol=0, atol=0)
+  assert (info["final_obs"][:2, 27:] != obs[:2, 27:]).any(1).all()

@@ -313,3 +313,15 @@ def test_begin_episode_noises_the_joints_alone_when_asked(warp_rng, robot_layout
   )
   np.testing.assert_allclose(qpos[:, 7:_ANT_NQ], expected, rtol=1e-6, atol=1e-6)
   assert np.isfinite(qvel.numpy()[:, :_ANT_NV]).all() and np.isnan(qvel.numpy()[:, _ANT_NV:]).all()
+
+
+# ---- carry_obs -------------------------------------------------------------------------------
+
+
+def test_carry_obs_matches_reference():
+  r = np.random.default_rng(3)
+  done = r.random(13) < 0.4
+  obs, final_obs = r.normal(size=(2, 13, 33)).astype(np.float32)
+  out = _f(final_obs)
+  episode.carry_obs(_b(done), _f(obs), out)
+  np.testing.assert_array_equal(out.numpy(), np.where(done[:, None], final_obs, obs))

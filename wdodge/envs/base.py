@@ -347,6 +347,7 @@ class BatchedEnv:
     wp.capture_if(self._any_done, on_true=self._reset_done)
     self._begin_segments()
     self._observe(self._obs[parity])
+    episode.carry_obs(self._done, self._obs[parity], self._final_obs)
 
   def _reset_done(self):
     self._on_episode_end()
@@ -419,7 +420,8 @@ class BatchedEnv:
 
     Returns (obs, reward, terminated, truncated, info). Worlds whose episode ended are
     reset inside the step: their ``obs`` is the next episode's first, and
-    ``info["final_obs"]`` holds every world's obs before any reset. The tensors alias env
+    ``info["final_obs"]`` their ended episode's last; elsewhere ``final_obs`` equals ``obs``,
+    so it is every world's successor obs (to bootstrap from). The tensors alias env
     buffers: ``obs`` stays valid until the step after next, the rest until the next step.
     """
     if self._needs_reset:
