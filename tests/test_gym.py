@@ -104,10 +104,15 @@ def test_vector_env_info_is_per_world_with_masks_and_no_done(vec):
   assert truncated.all()
   assert "done" not in info and "bad_resets" not in info
   assert vec.counters == {"bad_resets": 0, "nan_physics": 0, "overflow": 0, "bad_action": 0}
+  final = info.pop("final_info")
   for key, value in info.items():
     assert value.shape[0] == 4, key
-  assert {"_final_obs", "_episode_return", "_episode_length", "_episode_hits"} <= set(info)
+  assert {"_final_obs", "_episode_return", "_episode_length", "_episode_hits", "_final_info"} <= set(info)
   assert info["_final_obs"].all() and (info["episode_length"] == 5).all()
+  # SyncVectorEnv's final_info: the ended worlds' episode entries, with their masks.
+  assert set(final) == {key for key in info if key.lstrip("_").startswith("episode_")}
+  for key, value in final.items():
+    torch.testing.assert_close(value, info[key], rtol=0, atol=0)
 
 
 def test_vector_env_outputs_are_the_callers_not_env_buffers(vec):
@@ -262,6 +267,8 @@ def test_gymnasium_make_truncation_info_counts_the_episode_so_far():
   while not truncated:
     _, reward, _, truncated, info = env.step(np.zeros(8, dtype=np.float32))
     total += reward
-  assert info["hits"] > 0 and info["balls_spawned"] == 40 // 10 + 1  # at reset, then every 10 steps up to step 40
+  # Shots at reset, then every 10 steps up to step 40: the last one, at the limit the env
+  # never sees, has not flown.
+  assert info["hits"] > 0 and info["balls_spawned"] == 40 // 10 + 1 and info["ball_spawned"].sum() == 1
   assert total == pytest.approx(-5.0 * info["hits"])
   env.close()

@@ -54,7 +54,9 @@ class VectorEnv(gymnasium.vector.VectorEnv):
   first and ``info["final_obs"]`` (masked by ``info["_final_obs"]``) is the last one.
   Every info value is per world, (num_envs, ...): the native info less ``done``, with a
   ``_key`` mask (the worlds whose episode ended) for ``final_obs`` and the ``episode_*``
-  keys. Counters over all worlds (``bad_resets``) are ``counters``. All outputs are copies.
+  keys. ``info["final_info"]`` (masked by ``_final_info``) holds those ``episode_*``
+  entries again, as SyncVectorEnv's ended envs' last info. Counters over all worlds
+  (``bad_resets``) are ``counters``. All outputs are copies.
 
   Actions: (num_envs, action_size) float32, a torch tensor on ``device`` or a NumPy array;
   anything else gets the native env's error.
@@ -142,6 +144,10 @@ class VectorEnv(gymnasium.vector.VectorEnv):
       out[key] = value.clone()
       if key.startswith(_ENDED_PREFIXES):
         out[f"_{key}"] = ended
+    # SyncVectorEnv's same-step autoreset also gives each ended env's last info: here its
+    # episode's entries, the same (copied) tensors, for code written against it.
+    final = {key: value for key, value in out.items() if key.lstrip("_").startswith("episode_")}
+    out["final_info"], out["_final_info"] = final, ended
     return out
 
   # ---- reset arguments ---------------------------------------------------------------------
@@ -235,7 +241,10 @@ class SingleWorldEnv(gymnasium.Env):
   When an episode ends, the returned obs is its last one; call ``reset()`` next, as with
   any Gymnasium Env. Built by ``gymnasium.make``, episodes end at its TimeLimit, which the
   env never sees: info's ``hits`` and ``balls_spawned`` count the episode so far, while
-  ``episode_*`` entries only describe episodes the env itself ended.
+  ``episode_*`` entries only describe episodes the env itself ended. The env runs on past
+  that limit, so a ball shot at the end of the last step (step 1,000 of DodgeBall-v0) is
+  counted in ``balls_spawned`` and shown in the last obs, as it would be without a limit;
+  it has not flown, so balls dodged are ``balls_spawned - hits - ball_spawned.sum()``.
   """
 
   metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
