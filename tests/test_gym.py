@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
-from gymnasium.wrappers.vector import ArrayConversion, DictInfoToList
 
 import wdodge  # registers the ids
 import wdodge.gym
@@ -78,19 +77,6 @@ def test_vector_env_spaces_and_same_step_autoreset():
   assert truncated.all() and info["_final_obs"].all()
   assert not torch.equal(info["final_obs"], obs)
   assert isinstance(reward, torch.Tensor) and reward.shape == (3,)
-
-
-def test_vector_env_final_info_through_gymnasiums_vector_wrappers():
-  # DictInfoToList (after ArrayConversion to NumPy) gives each ended env its own final_info.
-  envs = gymnasium.make_vec(
-    "wdodge/DodgeBall-v0", num_envs=3, vectorization_mode="vector_entry_point", max_episode_steps=3
-  )
-  envs = DictInfoToList(ArrayConversion(envs, env_xp=torch, target_xp=np))
-  envs.reset(seed=1)
-  for _ in range(3):
-    *_, truncated, infos = envs.step(np.zeros((3, 8), np.float32))
-  assert truncated.all() and len(infos) == 3
-  assert all(info["final_info"]["episode_length"] == 3 for info in infos)
 
 
 # ---- VectorEnv conformance ------------------------------------------------------------------

@@ -233,6 +233,21 @@ def test_gymnasium_record_episode_statistics_through_array_conversion():
   assert len(env.return_queue) == 2 * NUM_ENVS
 
 
+def test_final_info_reaches_each_env_through_dict_info_to_list():
+  # SyncVectorEnv's final_info, after ArrayConversion to NumPy: each ended env's own.
+  from gymnasium.wrappers.vector import DictInfoToList
+  from gymnasium.wrappers.vector.array_conversion import ArrayConversion
+
+  from wdodge.gym import VectorEnv
+
+  env = DictInfoToList(ArrayConversion(VectorEnv(num_envs=3, max_episode_steps=3), env_xp=torch, target_xp=np))
+  env.reset(seed=1)
+  for _ in range(3):
+    *_, truncated, infos = env.step(np.zeros((3, 8), np.float32))
+  assert truncated.all() and len(infos) == 3
+  assert all(info["final_info"]["episode_length"] == 3 for info in infos)
+
+
 @pytest.mark.filterwarnings("ignore:.*infinity:UserWarning")
 def test_sb3_env_checker_passes_on_the_single_world_env():
   from stable_baselines3.common.env_checker import check_env
