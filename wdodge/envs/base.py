@@ -343,11 +343,16 @@ class BatchedEnv:
     episode.finish_step(
       m.nq, m.nv, self._root_qposadr + 2, self._rule, d.qpos, d.qvel, self._reward, self._episode, self._faults
     )
-    self._observe(self._final_obs)
-    wp.capture_if(self._any_done, on_true=self._reset_done)
+    wp.capture_if(self._any_done, on_true=self._end_episodes)
     self._begin_segments()
     self._observe(self._obs[parity])
+    # Where no episode ended, the successor obs is the one returned: one copy rather than a
+    # second observation of every world on each step.
     episode.carry_obs(self._done, self._obs[parity], self._final_obs)
+
+  def _end_episodes(self):
+    self._observe(self._final_obs)  # the ended episodes' last obs, before their reset
+    self._reset_done()
 
   def _reset_done(self):
     self._on_episode_end()
