@@ -14,6 +14,7 @@ def check(ok: bool, name: str, accepted: str, value) -> None:
 
 INT32_MAX = 2**31 - 1  # what a per-world int parameter can hold on the device
 FLOAT32_MAX = float(np.finfo(np.float32).max)  # beyond it a per-world float parameter is inf
+FLOAT32_ACCEPTED = f"at most {FLOAT32_MAX:.4g} in magnitude (stored as float32)"
 
 
 def plain(value):
@@ -33,7 +34,7 @@ def is_finite(value) -> bool:
 
 def check_float32(name: str, value) -> None:
   """A finite number is also one a float32 holds (the per-world arrays are float32)."""
-  check(abs(value) <= FLOAT32_MAX, name, f"at most {FLOAT32_MAX:.4g} in magnitude (stored as float32)", value)
+  check(abs(value) <= FLOAT32_MAX, name, FLOAT32_ACCEPTED, value)
 
 
 def is_int(value) -> bool:

@@ -13,7 +13,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from wdodge.checks import FLOAT32_MAX, INT32_MAX
+from wdodge.checks import FLOAT32_ACCEPTED, INT32_MAX
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,6 +94,5 @@ def stage(label: str, rule: Rule, view: torch.Tensor, worlds, value) -> torch.Te
   if wide.dtype.is_floating_point:  # a finite float64 beyond float32's range would be stored as inf
     overflow = torch.isfinite(wide) & ~torch.isfinite(stored)
     if bool(overflow.any()):
-      accepted = f"at most {FLOAT32_MAX:.4g} in magnitude (stored as float32)"
-      raise ValueError(f"{label} must be {accepted}, got {wide[overflow][0].item()!r}")
+      raise ValueError(f"{label} must be {FLOAT32_ACCEPTED}, got {wide[overflow][0].item()!r}")
   return stored
