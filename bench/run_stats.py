@@ -77,13 +77,18 @@ def x_values(rows: list[dict], x: str) -> np.ndarray:
   return _floats(rows, x)
 
 
+def first_window_at_rate(rows: list[dict], rate: float, window: int = 10) -> int | None:
+  """The index of the epoch ending the first full window of epochs whose balls dodged over balls shot
+  reaches rate; None if none does."""
+  reached = np.flatnonzero(dodge_rate(rows, window, full=True) >= rate)
+  return int(reached[0]) if len(reached) else None
+
+
 def time_to_rate(rows: list[dict], rate: float, window: int = 10, offset_s: float = 0.0) -> float | None:
   """Wall-clock seconds (the epochs' wall_s summed, plus offset_s) at the end of the first full
   window of epochs whose balls dodged over balls shot reaches rate; None if none does."""
-  reached = np.flatnonzero(dodge_rate(rows, window, full=True) >= rate)
-  if len(reached) == 0:
-    return None
-  return float(x_values(rows, "wall_s")[reached[0]] + offset_s)
+  epoch = first_window_at_rate(rows, rate, window)
+  return None if epoch is None else float(x_values(rows, "wall_s")[epoch] + offset_s)
 
 
 def band(curves: list[tuple[np.ndarray, np.ndarray]], points: int = 200) -> dict[str, np.ndarray]:

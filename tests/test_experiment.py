@@ -13,6 +13,7 @@ import pytest
 BENCH = pathlib.Path(__file__).resolve().parents[1] / "bench"
 sys.path.insert(0, str(BENCH))
 
+import bench_ddp  # noqa: E402
 import experiment  # noqa: E402
 import run_stats  # noqa: E402
 
@@ -87,6 +88,29 @@ def test_time_to_dodge_on_a_synthetic_progress_csv(tmp_path):
   assert run_stats.median_range([17.0, None, 30.0, 20.0]) == {
     "median": 20.0, "min": 17.0, "max": 30.0, "n": 3, "values": [17.0, None, 30.0, 20.0]
   }  # fmt: skip
+
+
+def test_scaling_table_reads_both_times_to_90(tmp_path, capsys, monkeypatch):
+  rows = [dict(r, env_sps=1000.0 * (1 + r["epoch"]), ups=2.0) for r in synthetic_rows()]
+  path = tmp_path / "run" / "progress.csv"
+  path.parent.mkdir()
+  with open(path, "w", newline="") as f:
+    writer = csv.DictWriter(f, fieldnames=(*FIELDS, "env_sps", "ups"))
+    writer.writeheader()
+    writer.writerows(rows)
+  runs = ["bench_ddp.py", "--runs", f"plain:1:{path.parent}"]
+  monkeypatch.setattr(sys, "argv", [*runs, "--out", str(tmp_path / "t.jsonl")])
+  bench_ddp.main()
+  row = json.loads((tmp_path / "t.jsonl").read_text())
+  # Epoch 4 alone dodged 9 of 10 after 9 s; the first full 10-epoch window at 90 % ends at epoch 10, after 15 s.
+  assert (row["minutes_to_90"], row["samples_to_90"]) == (pytest.approx(9 / 60), 500)
+  assert (row["minutes_to_90_window"], row["samples_to_90_window"], row["window"]) == (pytest.approx(15 / 60), 1100, 10)
+  assert row["env_sps"] == 8000.0  # the median of epochs 1-13, the first left out
+  assert "| plain | 1 | 8,000 | 2 | 0.1 | 500 | 0.2 | 1,100 |" in capsys.readouterr().out
+  monkeypatch.setattr(sys, "argv", [*runs, "--window", "0"])
+  with pytest.raises(SystemExit):
+    bench_ddp.main()
+  assert "--window must be >= 1, got 0" in capsys.readouterr().err
 
 
 class RecordingLauncher:
