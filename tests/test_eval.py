@@ -1,7 +1,9 @@
 """wdodge.eval on synthetic trajectories whose answers are known, and end to end on a short episode."""
 
+import dataclasses
 import json
 import math
+import pathlib
 
 import numpy as np
 import pytest
@@ -151,7 +153,7 @@ def test_fit_pads_missing_balls_and_refuses_other_sizes():
     ev._fit(obs, 13, Env)
 
 
-def test_bad_config_is_refused():
+def test_bad_config_is_refused(tmp_path):
   with pytest.raises(ValueError, match=r"controllers must be among"):
     ev.EvalConfig(controllers=("still", "jump"))
   with pytest.raises(ValueError, match=r"low must name a low-level policy.pt for \['steady'\]"):
@@ -161,12 +163,60 @@ def test_bad_config_is_refused():
     ev.EvalConfig(task="Direction-v0", controllers=("still",))
   with pytest.raises(ValueError, match=r"reaction_speed must be > 0"):
     ev.EvalConfig(controllers=("still",), reaction_speed=0.0)
+  with pytest.raises(ValueError, match=r"robot must be one of \['ant', 'go1'\], got 'spot'"):
+    ev.EvalConfig(controllers=("still",), robot="spot")
+  for steps in (0, -5, 1000):
+    with pytest.raises(ValueError, match=rf"episode_steps must be None or an int in \[1, 999\].*got {steps}"):
+      ev.EvalConfig(controllers=("still",), episode_steps=steps)
+  with pytest.raises(ValueError, match=r"arrival_margin must be an int >= 0 \(env steps\), got -1"):
+    ev.EvalConfig(controllers=("still",), arrival_margin=-1)
+  with pytest.raises(ValueError, match=r"paths must be an int >= 1, got 0"):
+    ev.EvalConfig(controllers=("still",), paths=0)
+  missing = tmp_path / "nope.pt"
+  with pytest.raises(ValueError, match=rf"high must name an existing policy.pt file, got '{missing}'"):
+    ev.EvalConfig(controllers=("feudal",), low=pathlib.Path(__file__), high=(missing,))
+  with pytest.raises(ValueError, match=rf"low must name an existing policy.pt file, got '{tmp_path}'"):
+    ev.EvalConfig(controllers=("steady",), low=tmp_path)
+
+
+def test_wrong_checkpoints_are_refused_before_any_run(tmp_path):
+  """A file for another robot, level or obs fails at once, naming its argument: no controller
+  before it has run (and its minutes been lost)."""
+  from wdodge.sac import SAC, SACConfig  # noqa: PLC0415
+  from wdodge.sac import checkpoint as ckpt  # noqa: PLC0415
+
+  ant = wdodge.make("DodgeBall-v0", num_worlds=1, seed=0)
+  paths = {}
+  for name, obs_size, action_size in (("low", ant.state_size + 2, 8), ("high", ant.obs_size, 2),
+                                      ("high_go1", 41, 2), ("flat", ant.obs_size, 8)):  # fmt: skip
+    agent = SAC(obs_size, action_size, SACConfig(hidden_sizes=(8,)), "cpu")
+    paths[name] = tmp_path / f"{name}.pt"
+    ckpt.save_atomic({"agent": agent.policy_state_dict()}, paths[name])
+  lines = []
+  base = dict(num_worlds=1, seeds=(0,), episode_steps=5, bootstrap=10, low=paths["low"])
+  cases = [
+    (dict(controllers=("still", "flat"), flat=(paths["high"],)),
+     rf"flat '{paths['high']}': the policy outputs 2 actions; flat needs the ant's \(8\)"),
+    (dict(controllers=("still", "feudal"), high=(paths["flat"],)),
+     rf"high '{paths['flat']}': the policy outputs 8 actions; feudal needs a 2-D subgoal \(2\)"),
+    (dict(controllers=("still", "feudal"), high=(paths["high"],), high_partial=(paths["high_go1"],),
+          observations=("full", "partial")),
+     rf"high_partial '{paths['high_go1']}': the policy takes obs of size 41; the env gives 33 \(1 balls\)"),
+    (dict(controllers=("steady",), low=pathlib.Path(__file__)), r"low: checkpoint .*test_eval.py"),
+    (dict(controllers=("steady",), robot="go1"), r"low: a low level for this robot takes obs of size 37"),
+  ]  # fmt: skip
+  for fields, message in cases:
+    with pytest.raises(ev.CheckpointMismatch, match=message):
+      ev.evaluate(ev.EvalConfig(**{**base, **fields}), log=lines.append)
+  assert lines == []
+  with pytest.raises(SystemExit, match=r"wdodge.eval: error: flat '.*high.pt': the policy outputs 2 actions"):
+    ev.main(ev.EvalConfig(**{**base, **cases[0][0]}))  # the command line: the message, no traceback
 
 
 def test_evaluate_end_to_end(tmp_path):
   """A short React-v0 episode: the flights' hits are the env's hit counters, and the files are written."""
   config = ev.EvalConfig(task="DodgeBallReact-v0", controllers=("still",), observations=("full", "partial"),
-                         num_worlds=3, seeds=(1,), episode_steps=70, bootstrap=50, out=tmp_path, paths=2)  # fmt: skip
+                         num_worlds=3, seeds=(1,), episode_steps=70, bootstrap=50, out=tmp_path, paths=5)  # fmt: skip
   summary = ev.evaluate(config, log=lambda line: None)
   env = wdodge.make("DodgeBallReact-v0", num_worlds=3, seed=1)
   env.reset()
@@ -182,6 +232,10 @@ def test_evaluate_end_to_end(tmp_path):
   assert saved["results"]["still"]["flights"] == len(counted) > 0
   for name in ("hit_rate.png", "reaction.png", "paths.png"):
     assert (tmp_path / name).stat().st_size > 1000
+  # Three steps: no flight lasts long enough to count, so no statistic has a value: null, not NaN.
+  ev.evaluate(dataclasses.replace(config, episode_steps=3, out=tmp_path / "short"), log=lambda line: None)
+  short = json.loads((tmp_path / "short" / "eval.json").read_text(), parse_constant=pytest.fail)
+  assert short["results"]["still"]["hit_rate"] == {"mean": None, "lo": None, "hi": None, "n": 0}
 
 
 def test_checkpoints_drive_the_env_and_several_are_training_seeds(tmp_path):

@@ -3,6 +3,7 @@
 import os
 
 import imageio.v3 as iio
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -37,11 +38,27 @@ def test_policy_checkpoints_are_checked_against_the_task(tmp_path):
   e2e = render.make_policy(render.RenderConfig(checkpoint=tmp_path / "e2e.pt"), env)
   obs = env.reset()
   torch.testing.assert_close(e2e(obs), agent.act(obs, deterministic=True))
-  with pytest.raises(ValueError, match="checkpoint takes obs of size 33; Direction-v0 has 29"):
+  with pytest.raises(ValueError, match=r"checkpoint takes obs of size 33; Direction-v0 \(ant\) has 29"):
     render.make_policy(render.RenderConfig(task="Direction-v0", checkpoint=tmp_path / "e2e.pt"),
                        wdodge.make("Direction-v0", num_worlds=1, seed=0))  # fmt: skip
   with pytest.raises(ValueError, match="high_checkpoint and low_checkpoint go together"):
     render.make_policy(render.RenderConfig(high_checkpoint=tmp_path / "e2e.pt"), env)
+  go1_high = SAC(41, 2, SACConfig(hidden_sizes=(8,)), "cpu")
+  ckpt.save_atomic({"agent": go1_high.policy_state_dict()}, tmp_path / "go1_high.pt")
+  feudal = render.RenderConfig(high_checkpoint=tmp_path / "go1_high.pt", low_checkpoint=tmp_path / "e2e.pt")
+  with pytest.raises(ValueError, match=r"high_checkpoint takes obs of size 41; DodgeBall-v0 \(ant\) has 33"):
+    render.make_policy(feudal, env)
+  with pytest.raises(ValueError, match="steps must be an int >= 1, got 0"):
+    render.RenderConfig(steps=0)
+
+
+def test_no_opengl_is_named_before_the_rollout(monkeypatch):
+  def no_context(*args):
+    raise mujoco.FatalError("an OpenGL platform library has not been loaded")
+
+  monkeypatch.setattr(mujoco, "Renderer", no_context)
+  with pytest.raises(RuntimeError, match="rendering needs an OpenGL context: set MUJOCO_GL=egl .GPU. or osmesa"):
+    render.check_gl(wdodge.make("DodgeBall-v0", num_worlds=1, seed=0).mjm)
 
 
 @pytest.mark.skipif(not os.environ.get("MUJOCO_GL"), reason="needs an OpenGL backend: set MUJOCO_GL (egl, osmesa)")

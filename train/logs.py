@@ -2,12 +2,12 @@
 the final summary."""
 
 import csv
-import json
 import math
 import os
 import warnings
 from pathlib import Path
 
+from wdodge.jsonfile import write_json  # noqa: F401  (the run files' JSON, re-exported)
 from wdodge.sac.collect import FAULT_KEYS
 
 CSV_NAME = "progress.csv"
@@ -124,19 +124,6 @@ def summarize(rows: list[dict], metrics: tuple[str, ...], last: int = 10) -> dic
     **{name: mean(name) for name in metrics},
     **faults,
   }
-
-
-def write_json(obj: dict, path: Path) -> None:
-  """Strict JSON (what every parser reads): NaN and infinities become null."""
-
-  def strict(value):
-    if isinstance(value, dict):
-      return {key: strict(v) for key, v in value.items()}
-    if isinstance(value, (list, tuple)):
-      return [strict(v) for v in value]
-    return None if isinstance(value, float) and not math.isfinite(value) else value
-
-  path.write_text(json.dumps(strict(obj), indent=2, allow_nan=False))
 
 
 def fault_line(counts: dict) -> str:

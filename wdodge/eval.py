@@ -34,8 +34,8 @@ Statistics: means with 95 % percentile-bootstrap intervals, resampling episodes 
 episode is one), and first the training seeds where a controller has several checkpoints.
 """
 
+import contextlib
 import dataclasses
-import json
 import pathlib
 from collections.abc import Callable
 
@@ -46,6 +46,9 @@ import tyro
 import wdodge
 from wdodge.envs.dodgeball import BALL_OBS
 from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, subgoal
+from wdodge.jsonfile import write_json
+from wdodge.robots import ROBOTS
+from wdodge.sac.checkpoint import CheckpointError
 from wdodge.sac.policy import FrozenPolicy
 
 BUILT_INS = ("still", "steady", "random")
@@ -58,6 +61,8 @@ ON_LINE = 1e-3  # m: a root this close to the line of flight has no side; its wh
 class EvalConfig:
   task: str = "DodgeBall-v0"
   """Task preset (wdodge.TASKS)."""
+  robot: str = "ant"
+  """The robot (wdodge.robots) the policies were trained on."""
   controllers: tuple[str, ...] = ("still", "steady", "random", "feudal")
   """Built-ins (still, steady, random) and policies (feudal: needs --high and --low; flat: --flat)."""
   low: pathlib.Path | None = None
@@ -78,7 +83,7 @@ class EvalConfig:
   seeds: tuple[int, ...] = (11, 12, 13)
   """Env seeds: one episode of every world each."""
   episode_steps: int | None = None
-  """Steps per episode; None: the task's max_episode_steps, less the last (which resets)."""
+  """Steps per episode, at most the task's max_episode_steps less the last (which resets); None: all those."""
   reaction_speed: float = 0.3
   """Away speed (m/s) that counts as getting out of the way."""
   reaction_steps: int = 3
@@ -88,7 +93,7 @@ class EvalConfig:
   bootstrap: int = 2000
   """Bootstrap resamples."""
   paths: int = 3
-  """Worlds per controller drawn in the top-down figure."""
+  """Worlds per controller drawn in the top-down figure (at most num_worlds)."""
   out: pathlib.Path | None = None
   """Folder for eval.json and the figures; None: print only."""
   device: str = "cpu"
@@ -100,6 +105,8 @@ class EvalConfig:
     if self.task not in wdodge.TASKS or not self.task.startswith("DodgeBall"):
       presets = sorted(t for t in wdodge.TASKS if t.startswith("DodgeBall"))
       raise ValueError(f"task must be a dodge-ball preset, one of {presets}, got {self.task!r}")
+    if self.robot not in ROBOTS:
+      raise ValueError(f"robot must be one of {sorted(ROBOTS)}, got {self.robot!r}")
     if set(self.observations) - {"full", "partial"} or not self.observations:
       raise ValueError(f"observations must be among ('full', 'partial'), got {self.observations}")
     needs_low = set(self.controllers) & {"steady", "random", "feudal"}
@@ -109,9 +116,20 @@ class EvalConfig:
       raise ValueError("high must name at least one high-level policy.pt for feudal")
     if "flat" in self.controllers and not self.flat:
       raise ValueError("flat must name at least one end-to-end policy.pt for flat")
-    for name in ("k", "num_worlds", "reaction_steps", "bootstrap"):
+    for name in ("k", "num_worlds", "reaction_steps", "bootstrap", "paths"):
       if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
         raise ValueError(f"{name} must be an int >= 1, got {getattr(self, name)!r}")
+    if not (isinstance(self.arrival_margin, int) and self.arrival_margin >= 0):
+      raise ValueError(f"arrival_margin must be an int >= 0 (env steps), got {self.arrival_margin!r}")
+    last = wdodge.TASKS[self.task].config.max_episode_steps - 1
+    if self.episode_steps is not None and not (isinstance(self.episode_steps, int) and 1 <= self.episode_steps <= last):
+      raise ValueError(f"episode_steps must be None or an int in [1, {last}] (one {self.task} episode), "
+                       f"got {self.episode_steps!r}")  # fmt: skip
+    for name in ("low", *_PATHS):
+      paths = getattr(self, name)
+      for path in (paths,) if name == "low" else paths:
+        if path is not None and not pathlib.Path(path).is_file():
+          raise ValueError(f"{name} must name an existing policy.pt file, got '{path}'")
     if not self.reaction_speed > 0.0:
       raise ValueError(f"reaction_speed must be > 0 (m/s), got {self.reaction_speed!r}")
     if not self.seeds:
@@ -176,6 +194,38 @@ def _fit(obs: torch.Tensor, policy_obs_size: int, env) -> torch.Tensor:
     return torch.cat([obs, obs.new_zeros(len(obs), extra)], dim=1)
   given = f"{obs.shape[1]} ({env.num_balls} balls)"
   raise ValueError(f"the policy takes obs of size {policy_obs_size}; the env gives {given}")
+
+
+def check_policies(config: EvalConfig, env) -> None:
+  """Loads every checkpoint the runs use and checks it fits ``env`` before any rollout, so
+  that a wrong file fails at once and names its argument, not after the runs before it."""
+  if set(config.controllers) & {"steady", "random", "feudal"}:
+    with _blame("low"):
+      FrozenLowLevel.from_checkpoint(config.low, env.device, state_size=env.state_size)
+  for name in _PATHS:
+    kind = "feudal" if name.startswith("high") else "flat"
+    if kind not in config.controllers:
+      continue
+    for path in getattr(config, name):
+      with _blame(f"{name} '{path}'"):
+        policy = FrozenPolicy.from_checkpoint(path, env.device)
+        wanted, what = (GOAL_SIZE, "a 2-D subgoal") if kind == "feudal" else (env.action_size, f"the {config.robot}'s")
+        if policy.action_size != wanted:
+          raise ValueError(f"the policy outputs {policy.action_size} actions; {kind} needs {what} ({wanted})")
+        _fit(torch.zeros(1, env.obs_size, device=env.device), policy.obs_size, env)
+
+
+class CheckpointMismatch(ValueError):
+  """A checkpoint argument names a file that is no policy, or one for another task, robot or level."""
+
+
+@contextlib.contextmanager
+def _blame(name: str):
+  """Names the argument in a checkpoint's error."""
+  try:
+    yield
+  except (CheckpointError, ValueError) as error:
+    raise CheckpointMismatch(f"{name}: {error}") from error
 
 
 # ---- rollouts ------------------------------------------------------------------------------
@@ -348,11 +398,13 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
   """Runs every controller under every observation variant and env seed; returns the
   statistics per label (``still``, ``feudal``, ``feudal/partial``, ..) and keeps each
   label's flights and first seed's frames (for figures) under ``_flights``/``_frames``."""
+  check_policies(config, wdodge.make(config.task, 1, config.device, robot=config.robot))
   results, kept_flights, kept_frames = {}, {}, {}
   for label, name, observation, checkpoint in runs(config):
     per_seed = []
     for seed in config.seeds:
-      env = wdodge.make(config.task, config.num_worlds, config.device, seed, partial=observation == "partial")
+      partial = observation == "partial"
+      env = wdodge.make(config.task, config.num_worlds, config.device, seed, partial=partial, robot=config.robot)
       steps = config.episode_steps or env.max_episode_steps - 1
       frames = rollout(env, make_controller(name, env, config, seed, checkpoint), steps)
       per_seed.append(flights(frames, config))
@@ -381,19 +433,22 @@ def _fmt(stat: dict) -> str:
 
 
 def write(summary: dict, flights_by_label: dict, frames_by_label: dict, config: EvalConfig) -> None:
-  """eval.json, flights.json (every counted flight) and the figures under config.out."""
+  """eval.json (strict JSON: a statistic without values is null) and the figures under config.out."""
   from wdodge import eval_plots  # noqa: PLC0415  (matplotlib only where figures are asked for)
 
   out = config.out
   out.mkdir(parents=True, exist_ok=True)
-  (out / "eval.json").write_text(json.dumps(summary, indent=1) + "\n")
+  write_json(summary, out / "eval.json")
   eval_plots.hit_rates(summary["results"], out / "hit_rate.png", summary["task"])
   eval_plots.reactions(flights_by_label, out / "reaction.png", summary["task"])
-  eval_plots.paths(frames_by_label, out / "paths.png", config.paths, summary["task"])
+  eval_plots.paths(frames_by_label, out / "paths.png", min(config.paths, config.num_worlds), summary["task"])
 
 
 def main(config: EvalConfig) -> None:
-  evaluate(config)
+  try:
+    evaluate(config)
+  except CheckpointMismatch as error:  # a wrong argument, not a bug: its message, no traceback
+    raise SystemExit(f"wdodge.eval: error: {error}") from None
 
 
 if __name__ == "__main__":

@@ -39,7 +39,8 @@ def reactions(flights_by_label: dict, path: pathlib.Path, task: str) -> None:
   axes[0].set_xlabel("ball distance at reaction (m)")
   axes[1].set_xlabel("reaction time after first seen (s)")
   axes[0].set_ylabel("density")
-  axes[1].legend(fontsize=7)
+  if axes[1].get_legend_handles_labels()[0]:  # no label reacted: an empty figure, no legend
+    axes[1].legend(fontsize=7)
   fig.suptitle(f"{task}: reactions")
   fig.tight_layout()
   fig.savefig(path, dpi=120)

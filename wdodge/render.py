@@ -89,33 +89,54 @@ class RenderConfig:
   seed: int = 0
   """Env seed."""
 
+  def __post_init__(self):
+    for name in ("k", "steps"):
+      if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
+        raise ValueError(f"{name} must be an int >= 1, got {getattr(self, name)!r}")
+
 
 def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
   from wdodge.feudal import FeudalPolicy, FrozenLowLevel  # noqa: PLC0415
-  from wdodge.sac.policy import FrozenPolicy  # noqa: PLC0415
 
   if (config.high_checkpoint is None) != (config.low_checkpoint is None):
     raise ValueError("high_checkpoint and low_checkpoint go together (the feudal agent)")
   if config.high_checkpoint is not None:
     if config.task != "DodgeBall-v0":
       raise ValueError(f"the feudal agent plays DodgeBall-v0, got task {config.task!r}")
-    high = FrozenPolicy.from_checkpoint(config.high_checkpoint, env.device)
+    high = _policy_for(env, config, "high_checkpoint")
     low = FrozenLowLevel.from_checkpoint(config.low_checkpoint, env.device, state_size=env.state_size)
     return FeudalPolicy(high, low, config.k)
   if config.checkpoint is not None:
-    policy = FrozenPolicy.from_checkpoint(config.checkpoint, env.device)
-    if policy.obs_size != env.obs_size:
-      raise ValueError(f"checkpoint takes obs of size {policy.obs_size}; {config.task} has {env.obs_size}")
-    return policy
+    return _policy_for(env, config, "checkpoint")
   if config.policy == "random":
     return lambda obs: torch.rand(1, env.action_size, device=env.device) * 2 - 1
   return lambda obs: torch.zeros(1, env.action_size, device=env.device)
+
+
+def _policy_for(env: BatchedEnv, config: RenderConfig, name: str):
+  from wdodge.sac.policy import FrozenPolicy  # noqa: PLC0415
+
+  policy = FrozenPolicy.from_checkpoint(getattr(config, name), env.device)
+  if policy.obs_size != env.obs_size:
+    has = f"{config.task} ({config.robot}) has {env.obs_size}"
+    raise ValueError(f"{name} takes obs of size {policy.obs_size}; {has}: was it trained on another task or robot?")
+  return policy
+
+
+def check_gl(mjm: mujoco.MjModel) -> None:
+  """Opens a renderer before the rollout, so that a machine without OpenGL learns it at once."""
+  try:
+    mujoco.Renderer(mjm, 8, 8).close()
+  except Exception as error:  # mujoco raises FatalError or RuntimeError, by backend
+    hint = "set MUJOCO_GL=egl (GPU) or osmesa (CPU, libosmesa6)"
+    raise RuntimeError(f"rendering needs an OpenGL context: {hint} ({error})") from error
 
 
 def main():
   config = tyro.cli(RenderConfig)
   task_config = {"partial": config.partial} if config.task == "DodgeBall-v0" else {}
   env = make(config.task, num_worlds=1, device=config.device, seed=config.seed, robot=config.robot, **task_config)
+  check_gl(env.mjm)
   qpos = record_qpos(env, make_policy(config, env), config.steps)
   path = save_video(render(env.mjm, qpos), config.out)
   print(f"wrote {path} ({len(qpos)} frames)")
