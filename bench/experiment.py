@@ -40,6 +40,7 @@ import plot_runs
 import run_stats
 import tyro
 
+from wdodge.jsonfile import write_json
 from wdodge.train import logs, rundir
 
 # agent: (training script, its flags)
@@ -490,7 +491,7 @@ def run(config: ExperimentConfig) -> dict:
   if config.frames:
     summary["frames"] = [str(p) for p in frame_strips(config)]
   config.out.mkdir(parents=True, exist_ok=True)
-  logs.write_json(summary, path)
+  write_json(summary, path)
   print(report(summary), flush=True)
   return summary
 

@@ -31,6 +31,7 @@ import torch
 
 import wdodge
 from wdodge.checks import check, check_counts
+from wdodge.jsonfile import write_json
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule, UpdateStep, distributed
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.collect import BatchedEnv, Collector, FlatCollector
@@ -477,7 +478,7 @@ def finish(directory: Path, metrics: tuple[str, ...], title: str) -> dict[str, f
   rows = logs.read_csv(directory / logs.CSV_NAME)
   logs.plot_returns(rows, directory / "return.png", title)
   summary = logs.summarize(rows, metrics)
-  logs.write_json(summary, directory / "summary.json")
+  write_json(summary, directory / "summary.json")
   print(logs.summary_line(summary, metrics), flush=True)
   return summary
 

@@ -7,7 +7,6 @@ import os
 import warnings
 from pathlib import Path
 
-from wdodge.jsonfile import write_json  # noqa: F401  (the run files' JSON, re-exported)
 from wdodge.sac.collect import FAULT_KEYS
 
 CSV_NAME = "progress.csv"

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import torch
 
-from wdodge.train import logs
+from wdodge.jsonfile import write_json
 
 SCRIPTS = ("pretrain_low", "train_high", "train_e2e")
 SUMMARY = "sweep_summary.json"
@@ -116,7 +116,7 @@ def main(args: Sequence[str] | None = None) -> dict:
   summaries = {seed: json.loads((directory / f"seed{seed}" / "summary.json").read_text()) for seed in options.seeds
                if seed not in failed}  # fmt: skip
   result = summarize(summaries)
-  logs.write_json(result, directory / SUMMARY)
+  write_json(result, directory / SUMMARY)
   for name, stats in result["over_seeds"].items():
     print(f"{name}: {stats['mean']:.4g} +- {stats['std']:.3g} over {stats['n']} seeds", flush=True)
   if failed:

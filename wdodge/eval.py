@@ -44,6 +44,7 @@ import torch
 import tyro
 
 import wdodge
+from wdodge.checks import check, check_counts, is_int
 from wdodge.envs.dodgeball import BALL_OBS
 from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, subgoal
 from wdodge.jsonfile import write_json
@@ -116,15 +117,12 @@ class EvalConfig:
       raise ValueError("high must name at least one high-level policy.pt for feudal")
     if "flat" in self.controllers and not self.flat:
       raise ValueError("flat must name at least one end-to-end policy.pt for flat")
-    for name in ("k", "num_worlds", "reaction_steps", "bootstrap", "paths"):
-      if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
-        raise ValueError(f"{name} must be an int >= 1, got {getattr(self, name)!r}")
-    if not (isinstance(self.arrival_margin, int) and self.arrival_margin >= 0):
-      raise ValueError(f"arrival_margin must be an int >= 0 (env steps), got {self.arrival_margin!r}")
-    last = wdodge.TASKS[self.task].config.max_episode_steps - 1
-    if self.episode_steps is not None and not (isinstance(self.episode_steps, int) and 1 <= self.episode_steps <= last):
-      raise ValueError(f"episode_steps must be None or an int in [1, {last}] (one {self.task} episode), "
-                       f"got {self.episode_steps!r}")  # fmt: skip
+    check_counts(self, "k", "num_worlds", "reaction_steps", "bootstrap", "paths")
+    check(is_int(self.arrival_margin) and self.arrival_margin >= 0, "arrival_margin", "an int >= 0 (env steps)",
+          self.arrival_margin)  # fmt: skip
+    steps, last = self.episode_steps, wdodge.TASKS[self.task].config.max_episode_steps - 1
+    check(steps is None or (is_int(steps) and 1 <= steps <= last), "episode_steps",
+          f"None or an int in [1, {last}] (one {self.task} episode)", steps)  # fmt: skip
     for name in ("low", *_PATHS):
       paths = getattr(self, name)
       for path in (paths,) if name == "low" else paths:

@@ -16,6 +16,7 @@ import numpy as np
 import torch
 import tyro
 
+from wdodge.checks import check_counts
 from wdodge.envs import BatchedEnv, make
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
@@ -90,9 +91,7 @@ class RenderConfig:
   """Env seed."""
 
   def __post_init__(self):
-    for name in ("k", "steps"):
-      if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
-        raise ValueError(f"{name} must be an int >= 1, got {getattr(self, name)!r}")
+    check_counts(self, "k", "steps")
 
 
 def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
