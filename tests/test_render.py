@@ -28,6 +28,15 @@ def test_gif_round_trip(tmp_path):
   np.testing.assert_allclose(back[:, 0, 0, 0], [0, 40, 80, 120, 160], atol=2)
 
 
+def test_mp4_keeps_the_default_frame_size(tmp_path):
+  pytest.importorskip("imageio_ffmpeg")
+  frames = [np.full((360, 480, 3), 40 * i, dtype=np.uint8) for i in range(5)]
+  path = render.save_video(frames, tmp_path / "clip.mp4")
+  back = iio.imread(path)
+  assert back.shape == (5, 360, 480, 3)
+  np.testing.assert_allclose(back[:, 180, 240, 0], [0, 40, 80, 120, 160], atol=4)
+
+
 def test_policy_checkpoints_are_checked_against_the_task(tmp_path):
   from wdodge.sac import SAC, SACConfig
   from wdodge.sac import checkpoint as ckpt

@@ -59,7 +59,9 @@ def save_video(frames: list[np.ndarray], path: pathlib.Path, fps: int = 20) -> p
   if path.suffix == ".gif":
     iio.imwrite(path, np.stack(frames), duration=1000 / fps, loop=0)
   else:
-    iio.imwrite(path, np.stack(frames), fps=fps)
+    # imageio-ffmpeg's default macro block of 16 would resize the default 480x360 to 368 rows;
+    # 8 divides both and keeps the even sizes that yuv420p players need.
+    iio.imwrite(path, np.stack(frames), fps=fps, macro_block_size=8)
   return path
 
 
