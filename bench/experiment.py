@@ -21,6 +21,7 @@ Re-running a command continues its unfinished runs (--run.resume) and skips the 
 
 import dataclasses
 import datetime
+import importlib
 import json
 import math
 import pathlib
@@ -40,6 +41,7 @@ import plot_runs
 import run_stats
 import tyro
 
+from wdodge.checks import check
 from wdodge.jsonfile import write_json
 from wdodge.train import logs, rundir
 
@@ -67,7 +69,7 @@ class ExperimentConfig:
   task: str = "DodgeBall-v0"
   """The registry task the evaluation plays; keep it the task that env_args build."""
   env_args: str = ""
-  """--env flags of every run, one string (react: DodgeBallReact-v0's fields)."""
+  """--env flags of every run, one string: --env-args="--env.num-balls 3" (react: DodgeBallReact-v0's fields)."""
   out: pathlib.Path = pathlib.Path("runs/experiment-paper")
   """Folder of the runs, logs, summary.json and figures."""
   agents: tuple[str, ...] = tuple(AGENTS)
@@ -118,6 +120,14 @@ class ExperimentConfig:
       raise ValueError(f"agents must be among {list(AGENTS)}, got {list(self.agents)}")
     if not self.seeds or len(set(self.seeds)) != len(self.seeds):
       raise ValueError(f"seeds must be distinct and at least one, got {list(self.seeds)}")
+    check(all(0 <= seed < 2**32 for seed in self.seeds), "seeds", "ints in [0, 2**32)", list(self.seeds))
+    if not self.eval_seeds or len(set(self.eval_seeds)) != len(self.eval_seeds):
+      raise ValueError(f"eval_seeds must be distinct and at least one, got {list(self.eval_seeds)}")
+    check(self.num_worlds is None or self.num_worlds >= 1, "num_worlds", "an int >= 1 or None", self.num_worlds)
+    check(not self.out.exists() or self.out.is_dir(), "out", "a folder (or a path to make one)", str(self.out))
+    # The runs' checkpoints are their last: an evaluation would not be of the first at_epoch epochs.
+    check(self.at_epoch is None or not (self.evaluate or self.frames), "at_epoch",
+          "None when the evaluation or frames run (pass --no-evaluate, no --frames)", self.at_epoch)  # fmt: skip
     if self.at_epoch is not None and not (isinstance(self.at_epoch, int) and self.at_epoch >= 1):
       raise ValueError(f"at_epoch must be an int >= 1 or None, got {self.at_epoch!r}")
     for name in ("parallel", "k", "eval_worlds", "window"):
@@ -253,19 +263,80 @@ class Launcher:
       return {name: rc for (name, _), rc in zip(jobs, codes)}
 
 
+def script_config(name: str, cmd: list[str]):
+  """The config the training script makes of a run's command: a flag it refuses stops the
+  experiment here, before the first launch, rather than in every run's log."""
+  module = importlib.import_module(cmd[2])
+  try:
+    return tyro.extras.overridable_config_cli(module.PRESETS, args=cmd[3:])
+  except SystemExit:  # tyro has printed why
+    raise SystemExit(f"error: {name}: {cmd[2]} refuses the run's flags (above): {shlex.join(cmd[3:])}") from None
+  except ValueError as error:
+    raise ValueError(f"{name}: {error}") from None
+
+
+def changed_fields(directory: pathlib.Path, run_config, allowed: Sequence[str] = ()) -> list[str]:
+  """The fields of run_config that differ from the run's config.json (none without one), less
+  the budget and bookkeeping (rundir.FREE) and the allowed ones: 'name: old -> new'."""
+  saved = read_json(directory / "config.json")
+  if saved is None:
+    return []
+  old, new = rundir.flatten(saved), rundir.flatten(dataclasses.asdict(run_config))
+  skip = rundir.FREE | {name.replace("-", "_") for name in allowed}
+  names = sorted(name for name in old.keys() & new.keys() if name not in skip and old[name] != new[name])
+  return [f"{name}: {old[name]!r} -> {new[name]!r}" for name in names]
+
+
 def train(config: ExperimentConfig, launcher: Launcher | None = None) -> dict[str, int]:
-  """Launches every unfinished run (skipping the finished ones); returns their exit statuses."""
+  """Launches every unfinished run (skipping the finished ones); returns their exit statuses.
+  Refuses, before the first launch, runs whose directories hold another config: a finished
+  one would be summarised as if it had run with these flags, a resumed one would stop on them."""
   config.out.mkdir(parents=True, exist_ok=True)
   epochs = target_epochs(config)
-  jobs = []
+  jobs, differ = [], []
   for seed in config.seeds:  # seed-major: the first wave holds every agent of the first seeds
     for agent in config.agents:
       name = run_name(agent, seed)
       state = run_state(config.out / name, epochs)
+      cmd = run_command(config, agent, seed, state)
+      run_config = script_config(name, cmd)
+      if state != "restart":  # a restart (--run.overwrite) deletes what the directory held
+        allowed = run_config.run.allow_change if state == "resume" else ()
+        differ += [f"  {name} ({state}): {change}" for change in changed_fields(config.out / name, run_config, allowed)]
       print(f"{name}: {state}", flush=True)
       if state != "finished":
-        jobs.append((name, run_command(config, agent, seed, state)))
+        jobs.append((name, cmd))
+  if differ:
+    raise ValueError(f"runs under {config.out} ran with other flags (old -> new):\n" + "\n".join(differ)
+                     + "\nuse another --out, or these runs' flags (--extra=\"--run.allow-change NAME\" for a field "
+                     "that a resume may change)")  # fmt: skip
   return (launcher or Launcher(config)).run_all(jobs)
+
+
+def preflight(config: ExperimentConfig) -> None:
+  """Refuses, before the first launch, what would stop every feudal run or the steps after
+  training (the evaluation, the frames, a summary of nothing)."""
+  feudal = any(AGENTS[agent][0] == "train_high" for agent in config.agents)
+  if feudal and (config.train or config.evaluate or config.frames):
+    check(config.low.is_file(), "low", "an existing pretrain_low policy.pt (a relative path is read from the "
+          "working directory: run from the project's root)", str(config.low))  # fmt: skip
+  check(config.low_summary is None or config.low_summary.is_file(), "low_summary",
+        "None or an existing summary.json of pretrain_low", str(config.low_summary))  # fmt: skip
+  if config.evaluate:
+    from wdodge import eval as wdodge_eval  # noqa: PLC0415  (checks the evaluation's fields)
+
+    wdodge_eval.EvalConfig(task=config.task, controllers=("still",), k=config.k, num_worlds=config.eval_worlds,
+                           seeds=config.eval_seeds)  # fmt: skip
+  if config.frames:
+    import mujoco  # noqa: PLC0415
+
+    from wdodge import render  # noqa: PLC0415
+
+    render.check_gl(mujoco.MjModel.from_xml_string("<mujoco/>"))
+  if not config.train:
+    found = [run_name(a, s) for a in config.agents for s in config.seeds if (config.out / run_name(a, s)).is_dir()]
+    check(bool(found), "out", f"a folder that holds runs of {list(config.agents)}, seeds {list(config.seeds)} "
+          "(--no-train summarises runs made before)", str(config.out))  # fmt: skip
 
 
 # ---- the summary ---------------------------------------------------------------------------
@@ -372,16 +443,17 @@ def figures(config: ExperimentConfig) -> list[pathlib.Path]:
   """Figure 3: return and balls dodged against epoch, env samples and wall-clock time."""
   groups = {}
   for agent in config.agents:
-    runs = [logs.read_csv(config.out / run_name(agent, seed) / logs.CSV_NAME) for seed in config.seeds]
-    runs = [rows for rows in runs if rows]
+    csvs = [config.out / run_name(agent, seed) / logs.CSV_NAME for seed in config.seeds]
+    runs = [rows for rows in (logs.read_csv(csv)[: config.at_epoch] for csv in csvs) if rows]
     if runs:
       groups[agent] = runs
   if not groups:
     return []
   title = f"{config.task}, {config.preset} preset: mean over seeds, 95 % t-band ({config.window}-epoch windows)"
+  suffix = "" if config.at_epoch is None else f"_at{config.at_epoch}"
   paths = []
   for x in ("epoch", "env_samples", "wall_s"):
-    path = config.out / f"fig3_{x}.png"
+    path = config.out / f"fig3_{x}{suffix}.png"
     plot_runs.figure(groups, ("return", "dodged"), x, path, config.window, title)
     paths.append(path)
   return paths
@@ -467,7 +539,8 @@ def report(summary: dict) -> str:
   for agent, stats in summary["agents"].items():
     ci = {name: f"{s['mean']:.2f} [{s['lo']:.2f}, {s['hi']:.2f}]" for name, s in ((m, stats[m]) for m in METRICS)}
     t95 = stats["time_to_dodge"]["0.95"]["train_s"]
-    t95_line = f"{t95['median']:.0f} s ({t95['n']} seeds)" if t95["median"] is not None else "not reached"
+    reached = f"{t95['n']} of {len(stats['seeds'])} seeds"
+    t95_line = f"{t95['median']:.0f} s (median of the {reached})" if t95["median"] is not None else "not reached"
     lines.append(f"{agent:>15}: return {ci['return']}, dodged {ci['dodged']}, epochs {stats['epochs']}, "
                  f"seeds {stats['seeds']}, 95 % dodged after {t95_line}")  # fmt: skip
   return "\n".join(lines)
@@ -475,6 +548,7 @@ def report(summary: dict) -> str:
 
 def run(config: ExperimentConfig) -> dict:
   """Trains (continues) the runs, then writes summary.json, the figures and the evaluation."""
+  preflight(config)
   codes = train(config) if config.train else {}
   path = config.out / ("summary.json" if config.at_epoch is None else f"summary_at{config.at_epoch}.json")
   summary = summarize(config)
@@ -486,11 +560,12 @@ def run(config: ExperimentConfig) -> dict:
   for key in ("reaction", "frames"):
     if key in previous:
       summary[key] = previous[key]
+  config.out.mkdir(parents=True, exist_ok=True)
+  write_json(summary, path)  # the training's numbers are kept should the evaluation fail
   if config.evaluate:
     summary["reaction"] = reaction(config)
   if config.frames:
     summary["frames"] = [str(p) for p in frame_strips(config)]
-  config.out.mkdir(parents=True, exist_ok=True)
   write_json(summary, path)
   print(report(summary), flush=True)
   return summary
@@ -501,6 +576,14 @@ def main(args: Sequence[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-  failed = main()["failed_launches"]
+  try:
+    summary = main()
+  except ValueError as error:  # a refused argument: its message, not a traceback
+    raise SystemExit(f"error: {error}") from None
+  except KeyboardInterrupt:
+    raise SystemExit("interrupted: the same command continues the runs from their last checkpoints") from None
+  failed = summary["failed_launches"]
   if failed:  # the summary is written all the same; the logs say why
-    raise SystemExit(f"error: launches failed (exit status): {failed}; see <out>/<run>.log")
+    out = pathlib.Path(summary["config"]["out"])
+    logs_of = ", ".join(str(out / f"{name}.log") for name in failed)
+    raise SystemExit(f"error: launches failed (exit status): {failed}; their logs: {logs_of}")

@@ -2,6 +2,7 @@
 a re-run continues."""
 
 import csv
+import dataclasses
 import json
 import math
 import pathlib
@@ -199,6 +200,45 @@ def test_experiment_refuses_bad_input(tmp_path):
     experiment.ExperimentConfig(seeds=(1, 1))
 
 
+def test_runs_of_another_config_are_refused_before_any_launch(tmp_path):
+  config = experiment.ExperimentConfig(out=tmp_path, agents=("e2e_full",), seeds=(0, 1), epochs=3)
+  finished = tmp_path / "e2e_full-seed0"
+  write_progress(finished / "progress.csv", synthetic_rows()[:3])
+  (finished / "summary.json").write_text("{}")
+  cmd = experiment.run_command(config, "e2e_full", 0, "finished")
+  saved = dataclasses.asdict(experiment.script_config("e2e_full-seed0", cmd))
+  saved["sac"]["batch_size"], saved["run"]["epochs"] = 128, 99  # run.epochs: a budget, free to change
+  (finished / "config.json").write_text(json.dumps(saved))
+  launcher = RecordingLauncher()
+  with pytest.raises(ValueError, match=r"e2e_full-seed0 \(finished\): sac.batch_size: 128 -> 256") as refused:
+    experiment.train(config, launcher)
+  assert "run.epochs" not in str(refused.value) and launcher.jobs == []
+  saved["sac"]["batch_size"] = 256  # the same config: skipped, and the other seed launched
+  (finished / "config.json").write_text(json.dumps(saved))
+  experiment.train(config, launcher)
+  assert [name for name, _ in launcher.jobs] == ["e2e_full-seed1"]
+  with pytest.raises(SystemExit, match="train_e2e refuses the run's flags"):
+    experiment.train(dataclasses.replace(config, extra="--sac.no-such-flag 1"), RecordingLauncher())
+
+
+def test_experiment_refuses_what_would_fail_after_training(tmp_path):
+  with pytest.raises(ValueError, match="low must be an existing pretrain_low policy.pt"):
+    experiment.preflight(experiment.ExperimentConfig(out=tmp_path, agents=("feudal_full",), low=tmp_path / "no.pt"))
+  with pytest.raises(ValueError, match="low_summary must be None or an existing"):
+    experiment.preflight(experiment.ExperimentConfig(out=tmp_path, low_summary=tmp_path / "no.json"))
+  with pytest.raises(ValueError, match="out must be a folder that holds runs"):
+    experiment.preflight(experiment.ExperimentConfig(out=tmp_path / "typo", train=False, evaluate=False))
+  with pytest.raises(ValueError, match="task must be a dodge-ball preset"):
+    experiment.preflight(experiment.ExperimentConfig(out=tmp_path, task="Direction-v0"))
+  with pytest.raises(ValueError, match="at_epoch must be None when the evaluation"):
+    experiment.ExperimentConfig(at_epoch=5)
+  with pytest.raises(ValueError, match="eval_seeds must be distinct"):
+    experiment.ExperimentConfig(eval_seeds=(11, 11))
+  (tmp_path / "afile").write_text("")
+  with pytest.raises(ValueError, match="out must be a folder"):
+    experiment.ExperimentConfig(out=tmp_path / "afile")
+
+
 def test_frames_tile_in_rows_padded_white():
   frames = [np.full((2, 3, 3), i, dtype=np.uint8) for i in range(3)]
   grid = experiment.tile(frames, 2)
@@ -210,7 +250,7 @@ def test_frames_tile_in_rows_padded_white():
 def test_summary_at_an_epoch_by_hand(tmp_path):
   write_progress(tmp_path / "feudal_full-seed3" / "progress.csv", synthetic_rows())
   config = experiment.ExperimentConfig(out=tmp_path, agents=("feudal_full",), seeds=(3,), epochs=14, at_epoch=12,
-                                       low_summary=tmp_path / "low_summary.json")  # fmt: skip
+                                       low_summary=tmp_path / "low_summary.json", evaluate=False)  # fmt: skip
   (tmp_path / "low_summary.json").write_text(json.dumps({"wall_s": 100.0}))
   agent = experiment.summarize(config)["agents"]["feudal_full"]
   # The last 10 of the first 12 epochs: episodes at epochs 2 to 10, dodged 8, 9, 9, 10, 10.

@@ -16,6 +16,7 @@ from wdodge.train import sweep
 FAKE_RUN = """
 import json, pathlib, sys
 seed, device, run_dir = int(sys.argv[1]), sys.argv[2], pathlib.Path(sys.argv[3])
+print("run", seed)
 if seed == 2:
   sys.exit(3)
 run_dir.mkdir(parents=True)
@@ -36,14 +37,20 @@ def test_sweep_runs_every_seed_names_the_failed_one_and_summarises_the_rest(tmp_
     return [sys.executable, "-c", FAKE_RUN, str(seed), device, str(directory / f"seed{seed}")]
 
   monkeypatch.setattr(sweep, "seed_command", fake)
-  args = ["pretrain_low", "paper", "--seeds", "0", "1", "2", "--devices", "d0", "d1", "--dir", str(tmp_path)]
+  args = ["pretrain_low", "paper", "--seeds", "0", "1", "2", "--devices", "cpu", "cuda:7", "--dir", str(tmp_path)]
   with pytest.raises(SystemExit, match=r"1 of 3 seeds failed: seed 2 \(exit 3"):
     sweep.main(args)
   result = json.loads((tmp_path / sweep.SUMMARY).read_text())
   assert sorted(result["seeds"]) == ["0", "1"]
-  assert {result["seeds"][s]["device"] for s in ("0", "1")} == {"d0", "d1"}  # one seed a device at a time
+  assert {result["seeds"][s]["device"] for s in ("0", "1")} == {"cpu", "cuda"}  # one seed a device at a time
   assert result["over_seeds"]["return"] == {"mean": 0.5, "std": math.sqrt(0.5), "min": 0.0, "max": 1.0, "n": 2}
   assert "hits" not in result["over_seeds"]  # no seed has a finite value
+  # A re-run whose every seed fails keeps the logs and the summary of the run before.
+  monkeypatch.setattr(sweep, "seed_command", lambda *a: [sys.executable, "-c", "print('again'); exit(4)"])
+  with pytest.raises(SystemExit, match=r"3 of 3 seeds failed"):
+    sweep.main(args)
+  assert json.loads((tmp_path / sweep.SUMMARY).read_text()) == result
+  assert (tmp_path / "seed0.log").read_text().splitlines() == ["run 0", "again"]
 
 
 def test_a_seed_on_gpu_i_sees_gpu_i_alone():
@@ -51,8 +58,19 @@ def test_a_seed_on_gpu_i_sees_gpu_i_alone():
   assert sweep.isolate("cpu") == ("cpu", dict(os.environ))
 
 
-def test_sweep_refuses_bad_arguments():
+def test_sweep_refuses_bad_arguments(tmp_path, capsys):
+  (tmp_path / "afile").write_text("")
+  refused = {
+    ("--seeds", "0", "0"): "--seeds must be distinct ints in [0, 2**32), got [0, 0]",
+    ("--seeds", "-1"): "--seeds must be distinct ints in [0, 2**32), got [-1]",
+    ("--seeds", "0", "--per-device", "0"): "--per-device must be an int >= 1, got 0",
+    ("--seeds", "0", "--devices", "cpu", "tpu"): "--devices must be cpu, cuda or cuda:<index>, got ['tpu']",
+    ("--seeds", "0", "--dir", str(tmp_path / "afile")): "--dir must be a folder",
+  }
+  for args, message in refused.items():
+    with pytest.raises(SystemExit):
+      sweep.parse(["train_high", "gpu", *args])
+    assert message in capsys.readouterr().err
   with pytest.raises(SystemExit):
-    sweep.parse(["train_high", "gpu", "--seeds", "0", "0"])
-  with pytest.raises(SystemExit):
-    sweep.parse(["train_high", "gpu", "--seeds", "0", "--per-device", "0"])
+    sweep.parse(["train_high", "papr", "--seeds", "0"])
+  assert "invalid choice: 'papr'" in capsys.readouterr().err

@@ -15,6 +15,7 @@ import argparse
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -26,15 +27,19 @@ import torch
 from wdodge.jsonfile import write_json
 
 SCRIPTS = ("pretrain_low", "train_high", "train_e2e")
+PRESETS = ("paper", "gpu")
 SUMMARY = "sweep_summary.json"
 
 
 def parse(args: Sequence[str] | None) -> tuple[argparse.Namespace, list[str]]:
   args = list(sys.argv[1:] if args is None else args)
   split = args.index("--") if "--" in args else len(args)
-  parser = argparse.ArgumentParser(prog="python -m wdodge.train.sweep", description=__doc__.split("\n\n")[0])
+  parser = argparse.ArgumentParser(
+    prog="python -m wdodge.train.sweep", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+    usage="%(prog)s SCRIPT PRESET --seeds S [S ...] [options] [-- SCRIPT ARGS...]",
+  )  # fmt: skip
   parser.add_argument("script", choices=SCRIPTS, help="the training script of every seed")
-  parser.add_argument("preset", help="its preset (paper, gpu)")
+  parser.add_argument("preset", choices=PRESETS, help="its preset")
   parser.add_argument("--seeds", type=int, nargs="+", required=True, help="the seeds, one run each")
   parser.add_argument("--devices", nargs="+", default=None,
                       help="devices the seeds take in turn (default: every CUDA device, else cpu)")  # fmt: skip
@@ -43,8 +48,13 @@ def parse(args: Sequence[str] | None) -> tuple[argparse.Namespace, list[str]]:
   options = parser.parse_args(args[:split])
   if options.per_device < 1:
     parser.error(f"--per-device must be an int >= 1, got {options.per_device}")
-  if len(set(options.seeds)) != len(options.seeds):
-    parser.error(f"--seeds must be distinct, got {options.seeds}")
+  if len(set(options.seeds)) != len(options.seeds) or not all(0 <= seed < 2**32 for seed in options.seeds):
+    parser.error(f"--seeds must be distinct ints in [0, 2**32), got {options.seeds}")
+  bad = [d for d in options.devices or () if not re.fullmatch(r"cpu|cuda(:\d+)?", d)]
+  if bad:
+    parser.error(f"--devices must be cpu, cuda or cuda:<index>, got {bad}")
+  if options.dir is not None and Path(options.dir).is_file():
+    parser.error(f"--dir must be a folder (or a path to make one), got the file {options.dir}")
   return options, args[split + 1 :]
 
 
@@ -82,7 +92,8 @@ def run_seeds(options: argparse.Namespace, directory: Path, extra: list[str]) ->
         del running[seed]
     while pending and slots:
       seed, slot = pending.pop(0), slots.pop(0)
-      log = open(directory / f"seed{seed}.log", "w")  # noqa: SIM115  (closed when the seed ends)
+      # Appended: a re-run (--run.resume) keeps the log of the launch before.
+      log = open(directory / f"seed{seed}.log", "a")  # noqa: SIM115  (closed when the seed ends)
       device, env = isolate(slot)
       command = seed_command(options, seed, device, directory, extra)
       running[seed] = (subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env), slot, log)
@@ -116,7 +127,8 @@ def main(args: Sequence[str] | None = None) -> dict:
   summaries = {seed: json.loads((directory / f"seed{seed}" / "summary.json").read_text()) for seed in options.seeds
                if seed not in failed}  # fmt: skip
   result = summarize(summaries)
-  write_json(result, directory / SUMMARY)
+  if summaries:  # a re-run whose every seed failed keeps the summary of the runs before
+    write_json(result, directory / SUMMARY)
   for name, stats in result["over_seeds"].items():
     print(f"{name}: {stats['mean']:.4g} +- {stats['std']:.3g} over {stats['n']} seeds", flush=True)
   if failed:

@@ -130,8 +130,8 @@ class EvalConfig:
           raise ValueError(f"{name} must name an existing policy.pt file, got '{path}'")
     if not self.reaction_speed > 0.0:
       raise ValueError(f"reaction_speed must be > 0 (m/s), got {self.reaction_speed!r}")
-    if not self.seeds:
-      raise ValueError("seeds must hold at least one env seed")
+    if not self.seeds or len(set(self.seeds)) != len(self.seeds):  # a repeated seed replays its episodes
+      raise ValueError(f"seeds must be distinct env seeds, at least one, got {list(self.seeds)}")
 
 
 # ---- controllers ---------------------------------------------------------------------------
