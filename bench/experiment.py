@@ -268,7 +268,7 @@ def script_config(name: str, cmd: list[str]):
   experiment here, before the first launch, rather than in every run's log."""
   module = importlib.import_module(cmd[2])
   try:
-    return tyro.extras.overridable_config_cli(module.PRESETS, args=cmd[3:])
+    return tyro.extras.overridable_config_cli(module.PRESETS, prog=f"python -m {cmd[2]}", args=cmd[3:])
   except SystemExit:  # tyro has printed why
     raise SystemExit(f"error: {name}: {cmd[2]} refuses the run's flags (above): {shlex.join(cmd[3:])}") from None
   except ValueError as error:

@@ -34,6 +34,7 @@ Statistics: means with 95 % percentile-bootstrap intervals, resampling episodes 
 episode is one), and first the training seeds where a controller has several checkpoints.
 """
 
+import collections
 import contextlib
 import dataclasses
 import pathlib
@@ -398,7 +399,9 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
   label's flights and first seed's frames (for figures) under ``_flights``/``_frames``."""
   check_policies(config, wdodge.make(config.task, 1, config.device, robot=config.robot))
   results, kept_flights, kept_frames = {}, {}, {}
-  for label, name, observation, checkpoint in runs(config):
+  planned = runs(config)
+  checkpoints = collections.Counter(label for label, *_ in planned)
+  for label, name, observation, checkpoint in planned:
     per_seed = []
     for seed in config.seeds:
       partial = observation == "partial"
@@ -410,7 +413,9 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
     kept_flights.setdefault(label, []).append([ep for seed_flights in per_seed for ep in seed_flights])
     stats = summarise(kept_flights[label], config.bootstrap)
     results[label] = stats
-    log(f"{label:>16}: hit rate {_fmt(stats['hit_rate'])} of {stats['flights']} flights, reaction "
+    done, total = len(kept_flights[label]), checkpoints[label]
+    so_far = f" (checkpoints so far: {done} of {total})" if total > 1 else ""
+    log(f"{label:>16}{so_far}: hit rate {_fmt(stats['hit_rate'])} of {stats['flights']} flights, reaction "
         f"{_fmt(stats['reaction_distance'])} m, {_fmt(stats['reaction_time'])} s")  # fmt: skip
   summary = {
     "task": config.task,
