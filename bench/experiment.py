@@ -88,6 +88,8 @@ class ExperimentConfig:
   """Runs at once, sharing the device."""
   stagger_s: float = 10.0
   """Seconds between the starts of the first runs (the first compiles the kernels)."""
+  progress_s: float = 60.0
+  """Seconds between the console's lines on the running runs (their epochs and env samples/s); 0: none."""
   low: pathlib.Path = pathlib.Path("bench/training-h200/low_policy.pt")
   """The frozen low level of the feudal agents (policy.pt of pretrain_low)."""
   low_summary: pathlib.Path | None = None
@@ -138,8 +140,8 @@ class ExperimentConfig:
       raise ValueError(f"epochs must be an int >= 1 or None, got {self.epochs!r}")
     if self.max_minutes is not None and not (math.isfinite(self.max_minutes) and self.max_minutes > 0):
       raise ValueError(f"max_minutes must be a float > 0 or None, got {self.max_minutes!r}")
-    if not self.stagger_s >= 0:
-      raise ValueError(f"stagger_s must be >= 0, got {self.stagger_s!r}")
+    for name in ("stagger_s", "progress_s"):
+      check(getattr(self, name) >= 0, name, "a number >= 0 (seconds)", getattr(self, name))
 
 
 PRESETS = {
@@ -234,6 +236,25 @@ class Launcher:
     self.config = config
     self.card = card_name(config.device)
     self.lock = threading.Lock()
+    self.running: dict[str, float] = {}  # run name: its launch's start (perf_counter)
+
+  def progress_line(self) -> str:
+    """One line on each running run: its epochs of the target and its last epoch's env samples/s
+    (the runs write --run.no-progress logs, so the console would be silent for hours)."""
+    parts = []
+    with self.lock:
+      running = dict(self.running)
+    for name, start in running.items():
+      rows = logs.read_csv(self.config.out / name / logs.CSV_NAME)
+      rate = f", {float(rows[-1]['env_sps']):,.0f} env samples/s" if rows and "env_sps" in rows[-1] else ""
+      parts.append(f"{name} epoch {len(rows)}/{target_epochs(self.config)}{rate}, {time.perf_counter() - start:.0f} s")
+    return "; ".join(parts)
+
+  def report(self, stop: threading.Event) -> None:
+    while not stop.wait(self.config.progress_s):
+      line = self.progress_line()
+      if line:
+        print(line, flush=True)
 
   def launch(self, name: str, cmd: list[str], delay: float) -> int:
     time.sleep(delay)
@@ -242,8 +263,12 @@ class Launcher:
     before = 0 if "--run.overwrite" in cmd else len(logs.read_csv(directory / logs.CSV_NAME))
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     start = time.perf_counter()
+    with self.lock:
+      self.running[name] = start
     with open(self.config.out / f"{name}.log", "a") as log:
       rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, check=False).returncode
+    with self.lock:
+      del self.running[name]
     after = len(logs.read_csv(directory / logs.CSV_NAME))
     record = {"run": name, "started": started, "wall_s": time.perf_counter() - start, "rc": rc,
               "epochs_before": before, "epochs_after": after, "host": socket.gethostname(), "card": self.card,
@@ -257,10 +282,16 @@ class Launcher:
     """Runs (name, command) jobs; returns each one's exit status."""
     if not jobs:
       return {}
-    with ThreadPoolExecutor(self.config.parallel) as pool:
-      delays = [self.config.stagger_s * i if i < self.config.parallel else 0.0 for i in range(len(jobs))]
-      codes = pool.map(lambda job, delay: self.launch(*job, delay), jobs, delays)
-      return {name: rc for (name, _), rc in zip(jobs, codes)}
+    stop = threading.Event()
+    if self.config.progress_s > 0:
+      threading.Thread(target=self.report, args=(stop,), daemon=True).start()
+    try:
+      with ThreadPoolExecutor(self.config.parallel) as pool:
+        delays = [self.config.stagger_s * i if i < self.config.parallel else 0.0 for i in range(len(jobs))]
+        codes = pool.map(lambda job, delay: self.launch(*job, delay), jobs, delays)
+        return {name: rc for (name, _), rc in zip(jobs, codes)}
+    finally:
+      stop.set()
 
 
 def script_config(name: str, cmd: list[str]):

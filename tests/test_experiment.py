@@ -158,6 +158,20 @@ def test_a_restart_is_recorded_from_epoch_0(tmp_path):
   assert (record["epochs_before"], record["epochs_after"]) == (0, 2)
 
 
+def test_the_console_hears_of_the_running_runs(tmp_path, capsys):
+  config = experiment.ExperimentConfig(out=tmp_path, agents=("e2e_full",), seeds=(0,), epochs=3, progress_s=0.2)
+  progress = tmp_path / "e2e_full-seed0" / "progress.csv"
+  rows = [{"epoch": e, "env_samples": 1000 * (e + 1), "env_sps": 1000.0, "wall_s": 1.0} for e in range(2)]
+  script = f"import csv, time; f = open({str(progress)!r}, 'w', newline=''); w = csv.DictWriter(f, {list(rows[0])!r}); "
+  script += f"w.writeheader(); w.writerows({rows!r}); f.close(); time.sleep(1.5)"
+  progress.parent.mkdir()
+  codes = experiment.Launcher(config).run_all([("e2e_full-seed0", [sys.executable, "-c", script])])
+  assert codes == {"e2e_full-seed0": 0}
+  lines = capsys.readouterr().out.splitlines()
+  assert any(line.startswith("e2e_full-seed0 epoch 2/3, 1,000 env samples/s, ") for line in lines), lines
+  assert lines[-1].startswith("e2e_full-seed0: rc 0, epochs 0 -> 2")  # no progress line once it has ended
+
+
 TINY = (
   "--run.samples-per-epoch 8 --sac.learning-starts 4 --sac.batch-size 4 --sac.hidden-sizes 8 8 "
   "--sac.buffer-size 64 --env.max-episode-steps 4"
