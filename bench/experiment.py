@@ -229,6 +229,11 @@ def card_name(device: str | None) -> str:
   return f"{models[0]} ({len(models)} cores)" if models else platform.processor() or platform.machine()
 
 
+def resume_records(directory: pathlib.Path) -> list[dict]:
+  path = directory / "resumes.jsonl"
+  return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+
+
 class Launcher:
   """Runs the training commands, parallel at a time, and appends each launch to launches.jsonl."""
 
@@ -261,6 +266,7 @@ class Launcher:
     directory = self.config.out / name
     # A restart (--run.overwrite) begins at epoch 0, whatever rows its directory held.
     before = 0 if "--run.overwrite" in cmd else len(logs.read_csv(directory / logs.CSV_NAME))
+    resumes = resume_records(directory)
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     start = time.perf_counter()
     with self.lock:
@@ -270,6 +276,9 @@ class Launcher:
     with self.lock:
       del self.running[name]
     after = len(logs.read_csv(directory / logs.CSV_NAME))
+    new = resume_records(directory)[len(resumes) :]
+    if new:  # rows past the checkpoint (a run killed between checkpoints) were trained again
+      before = new[0]["epoch"]
     record = {"run": name, "started": started, "wall_s": time.perf_counter() - start, "rc": rc,
               "epochs_before": before, "epochs_after": after, "host": socket.gethostname(), "card": self.card,
               "parallel": self.config.parallel, "cmd": cmd}  # fmt: skip

@@ -158,6 +158,19 @@ def test_a_restart_is_recorded_from_epoch_0(tmp_path):
   assert (record["epochs_before"], record["epochs_after"]) == (0, 2)
 
 
+def test_a_resume_is_recorded_from_its_checkpoint_epoch(tmp_path):
+  config = experiment.ExperimentConfig(out=tmp_path, agents=("e2e_full",), seeds=(0,), epochs=6)
+  run_dir = tmp_path / "e2e_full-seed0"
+  write_progress(run_dir / "progress.csv", synthetic_rows()[:5])  # killed after epoch 5, its checkpoint at 4
+  write_progress(tmp_path / "six.csv", synthetic_rows()[:6])
+  # Stands in for the training script: resumes from epoch 4 (resumes.jsonl) and trains to 6.
+  script = (f"import shutil; open({str(run_dir / 'resumes.jsonl')!r}, 'a').write('{{\"epoch\": 4}}\\n'); "
+            f"shutil.copy({str(tmp_path / 'six.csv')!r}, {str(run_dir / 'progress.csv')!r})")  # fmt: skip
+  assert experiment.Launcher(config).launch("e2e_full-seed0", [sys.executable, "-c", script, "--run.resume"], 0.0) == 0
+  record = json.loads((tmp_path / "launches.jsonl").read_text())
+  assert (record["epochs_before"], record["epochs_after"]) == (4, 6)
+
+
 def test_the_console_hears_of_the_running_runs(tmp_path, capsys):
   config = experiment.ExperimentConfig(out=tmp_path, agents=("e2e_full",), seeds=(0,), epochs=3, progress_s=0.2)
   progress = tmp_path / "e2e_full-seed0" / "progress.csv"
