@@ -251,7 +251,10 @@ class Launcher:
       running = dict(self.running)
     for name, start in running.items():
       rows = logs.read_csv(self.config.out / name / logs.CSV_NAME)
-      rate = f", {float(rows[-1]['env_sps']):,.0f} env samples/s" if rows and "env_sps" in rows[-1] else ""
+      try:
+        rate = f", {float(rows[-1]['env_sps']):,.0f} env samples/s"
+      except (IndexError, KeyError, TypeError, ValueError):  # no row yet, or one being written
+        rate = ""
       parts.append(f"{name} epoch {len(rows)}/{target_epochs(self.config)}{rate}, {time.perf_counter() - start:.0f} s")
     return "; ".join(parts)
 
