@@ -41,7 +41,7 @@ import plot_runs
 import run_stats
 import tyro
 
-from wdodge.checks import check
+from wdodge.checks import check, check_counts
 from wdodge.jsonfile import write_json
 from wdodge.train import logs, rundir
 
@@ -120,11 +120,11 @@ class ExperimentConfig:
     unknown = sorted(set(self.agents) - set(AGENTS))
     if unknown or not self.agents:
       raise ValueError(f"agents must be among {list(AGENTS)}, got {list(self.agents)}")
-    if not self.seeds or len(set(self.seeds)) != len(self.seeds):
-      raise ValueError(f"seeds must be distinct and at least one, got {list(self.seeds)}")
+    for name in ("seeds", "eval_seeds"):
+      seeds = getattr(self, name)
+      if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"{name} must be distinct and at least one, got {list(seeds)}")
     check(all(0 <= seed < 2**32 for seed in self.seeds), "seeds", "ints in [0, 2**32)", list(self.seeds))
-    if not self.eval_seeds or len(set(self.eval_seeds)) != len(self.eval_seeds):
-      raise ValueError(f"eval_seeds must be distinct and at least one, got {list(self.eval_seeds)}")
     check(self.num_worlds is None or self.num_worlds >= 1, "num_worlds", "an int >= 1 or None", self.num_worlds)
     check(not self.out.exists() or self.out.is_dir(), "out", "a folder (or a path to make one)", str(self.out))
     # The runs' checkpoints are their last: an evaluation would not be of the first at_epoch epochs.
@@ -132,10 +132,7 @@ class ExperimentConfig:
           "None when the evaluation or frames run (pass --no-evaluate, no --frames)", self.at_epoch)  # fmt: skip
     if self.at_epoch is not None and not (isinstance(self.at_epoch, int) and self.at_epoch >= 1):
       raise ValueError(f"at_epoch must be an int >= 1 or None, got {self.at_epoch!r}")
-    for name in ("parallel", "k", "eval_worlds", "window"):
-      value = getattr(self, name)
-      if not (isinstance(value, int) and value >= 1):
-        raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+    check_counts(self, "parallel", "k", "eval_worlds", "window")
     if self.epochs is not None and not self.epochs >= 1:
       raise ValueError(f"epochs must be an int >= 1 or None, got {self.epochs!r}")
     if self.max_minutes is not None and not (math.isfinite(self.max_minutes) and self.max_minutes > 0):
@@ -229,8 +226,8 @@ def card_name(device: str | None) -> str:
   return f"{models[0]} ({len(models)} cores)" if models else platform.processor() or platform.machine()
 
 
-def resume_records(directory: pathlib.Path) -> list[dict]:
-  path = directory / "resumes.jsonl"
+def read_jsonl(path: pathlib.Path) -> list[dict]:
+  """The records of a JSON-lines file (launches.jsonl, a run's resumes.jsonl); none if it is missing."""
   return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
 
 
@@ -269,7 +266,7 @@ class Launcher:
     directory = self.config.out / name
     # A restart (--run.overwrite) begins at epoch 0, whatever rows its directory held.
     before = 0 if "--run.overwrite" in cmd else len(logs.read_csv(directory / logs.CSV_NAME))
-    resumes = resume_records(directory)
+    resumes = read_jsonl(directory / "resumes.jsonl")
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     start = time.perf_counter()
     with self.lock:
@@ -279,7 +276,7 @@ class Launcher:
     with self.lock:
       del self.running[name]
     after = len(logs.read_csv(directory / logs.CSV_NAME))
-    new = resume_records(directory)[len(resumes) :]
+    new = read_jsonl(directory / "resumes.jsonl")[len(resumes) :]
     if new:  # rows past the checkpoint (a run killed between checkpoints) were trained again
       before = new[0]["epoch"]
     record = {"run": name, "started": started, "wall_s": time.perf_counter() - start, "rc": rc,
@@ -391,9 +388,7 @@ def read_json(path: pathlib.Path) -> dict | None:
 
 def launches(out: pathlib.Path) -> dict[str, list[dict]]:
   by_run: dict[str, list[dict]] = {}
-  path = out / "launches.jsonl"
-  for line in path.read_text().splitlines() if path.exists() else []:
-    record = json.loads(line)
+  for record in read_jsonl(out / "launches.jsonl"):
     by_run.setdefault(record["run"], []).append(record)
   return by_run
 
