@@ -9,7 +9,9 @@ observation) trained by the training scripts, one run directory each, then a sum
 
 Re-running a command continues its unfinished runs (--run.resume) and skips the finished ones
 (those whose progress.csv holds --epochs rows). Runs of an experiment may share the device
-(--parallel); each is its own process, seed and run directory. What it writes under --out:
+(--parallel); each is its own process, seed and run directory. Ctrl-C or SIGTERM is passed on
+to the running runs, which stop after their epoch with a checkpoint (wdodge.train.signals), and
+no further run starts. What it writes under --out:
   <agent>-seed<seed>/   the run directory of train_high or train_e2e
   <agent>-seed<seed>.log, launches.jsonl   each run's output, and every launch (command, wall, rc, card)
   summary.json          per agent: final return, balls dodged and hit (mean and 95 % t-interval over
@@ -43,7 +45,7 @@ import tyro
 
 from wdodge.checks import check, check_counts
 from wdodge.jsonfile import write_json
-from wdodge.train import logs, rundir
+from wdodge.train import logs, rundir, signals
 
 # agent: (training script, its flags)
 AGENTS = {
@@ -239,6 +241,7 @@ class Launcher:
     self.card = card_name(config.device)
     self.lock = threading.Lock()
     self.running: dict[str, float] = {}  # run name: its launch's start (perf_counter)
+    self.forward = signals.Forwarder()
 
   def progress_line(self) -> str:
     """One line on each running run: its epochs of the target and its last epoch's env samples/s
@@ -261,8 +264,11 @@ class Launcher:
       if line:
         print(line, flush=True)
 
-  def launch(self, name: str, cmd: list[str], delay: float) -> int:
+  def launch(self, name: str, cmd: list[str], delay: float) -> int | None:
+    """Runs one command and records it; None if a signal came before it started."""
     time.sleep(delay)
+    if self.forward.signum is not None:
+      return None
     directory = self.config.out / name
     # A restart (--run.overwrite) begins at epoch 0, whatever rows its directory held.
     before = 0 if "--run.overwrite" in cmd else len(logs.read_csv(directory / logs.CSV_NAME))
@@ -271,10 +277,13 @@ class Launcher:
     start = time.perf_counter()
     with self.lock:
       self.running[name] = start
-    with open(self.config.out / f"{name}.log", "a") as log:
-      rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, check=False).returncode
-    with self.lock:
+    with open(self.config.out / f"{name}.log", "a") as log, self.forward.lock:
+      child = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+      self.forward.children.add(child)
+    rc = child.wait()
+    with self.lock, self.forward.lock:
       del self.running[name]
+      self.forward.children.discard(child)
     after = len(logs.read_csv(directory / logs.CSV_NAME))
     new = read_jsonl(directory / "resumes.jsonl")[len(resumes) :]
     if new:  # rows past the checkpoint (a run killed between checkpoints) were trained again
@@ -288,19 +297,22 @@ class Launcher:
     return rc
 
   def run_all(self, jobs: list[tuple[str, list[str]]]) -> dict[str, int]:
-    """Runs (name, command) jobs; returns each one's exit status."""
+    """Runs (name, command) jobs; returns each one's exit status. A signal is passed on to
+    the running ones (signals.Forwarder), and raises KeyboardInterrupt once they have ended."""
     if not jobs:
       return {}
     stop = threading.Event()
     if self.config.progress_s > 0:
       threading.Thread(target=self.report, args=(stop,), daemon=True).start()
     try:
-      with ThreadPoolExecutor(self.config.parallel) as pool:
+      with signals.handled(self.forward), ThreadPoolExecutor(self.config.parallel) as pool:
         delays = [self.config.stagger_s * i if i < self.config.parallel else 0.0 for i in range(len(jobs))]
-        codes = pool.map(lambda job, delay: self.launch(*job, delay), jobs, delays)
-        return {name: rc for (name, _), rc in zip(jobs, codes)}
+        codes = list(pool.map(lambda job, delay: self.launch(*job, delay), jobs, delays))
     finally:
       stop.set()
+    if self.forward.signum is not None:
+      raise KeyboardInterrupt
+    return {name: rc for (name, _), rc in zip(jobs, codes)}
 
 
 def script_config(name: str, cmd: list[str]):

@@ -6,10 +6,13 @@ import dataclasses
 import json
 import math
 import pathlib
+import signal
 import sys
+import time
 
 import numpy as np
 import pytest
+import stoppable
 
 BENCH = pathlib.Path(__file__).resolve().parents[1] / "bench"
 sys.path.insert(0, str(BENCH))
@@ -298,3 +301,17 @@ def test_a_resummary_keeps_the_last_evaluation(tmp_path):
   written = json.loads((tmp_path / "summary.json").read_text())
   assert summary["reaction"] == written["reaction"] == reaction and written["frames"] == ["strip.png"]
   assert written["agents"]["feudal_full"]["seeds"] == [3]  # the agents themselves are summarised anew
+
+
+def test_a_signal_is_passed_to_the_running_runs_and_no_new_run_starts(tmp_path):
+  config = experiment.ExperimentConfig(out=tmp_path, agents=("e2e_full",), seeds=(0, 1), epochs=3, progress_s=0)
+  stoppable.signal_when_ready(tmp_path / "e2e_full-seed0.log")
+  jobs = [("e2e_full-seed0", [sys.executable, "-c", stoppable.RUN]), ("e2e_full-seed1", [sys.executable, "-c", "pass"])]
+  started = time.perf_counter()
+  with pytest.raises(KeyboardInterrupt):
+    experiment.Launcher(config).run_all(jobs)
+  assert time.perf_counter() - started < 30  # the run stopped on the signal, not at its end
+  assert (tmp_path / "e2e_full-seed0.log").read_text().splitlines() == ["ready", "stopping"]
+  assert [(r["run"], r["rc"]) for r in experiment.read_jsonl(tmp_path / "launches.jsonl")] == [("e2e_full-seed0", 143)]
+  assert not (tmp_path / "e2e_full-seed1.log").exists()
+  assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL

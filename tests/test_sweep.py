@@ -6,8 +6,10 @@ import json
 import math
 import os
 import sys
+import time
 
 import pytest
+import stoppable
 
 from wdodge.train import sweep
 
@@ -74,3 +76,15 @@ def test_sweep_refuses_bad_arguments(tmp_path, capsys):
   with pytest.raises(SystemExit):
     sweep.parse(["train_high", "papr", "--seeds", "0"])
   assert "invalid choice: 'papr'" in capsys.readouterr().err
+
+
+def test_a_signal_is_passed_to_the_running_seeds_and_no_new_seed_starts(tmp_path, monkeypatch):
+  monkeypatch.setattr(sweep, "seed_command", lambda *a: [sys.executable, "-c", stoppable.RUN])
+  log = tmp_path / "seed0.log"
+  stoppable.signal_when_ready(log)
+  started = time.perf_counter()
+  with pytest.raises(SystemExit, match=r"interrupted: 1 of 2 seeds ran; the same command with --run.resume"):
+    sweep.main(["pretrain_low", "paper", "--seeds", "0", "1", "--devices", "cpu", "--dir", str(tmp_path)])
+  assert time.perf_counter() - started < 30  # the seed stopped on the signal, not at its end
+  assert log.read_text().splitlines() == ["ready", "stopping"]
+  assert not (tmp_path / "seed1.log").exists() and not (tmp_path / sweep.SUMMARY).exists()

@@ -1,8 +1,10 @@
 """Each training script end to end on a tiny CPU budget (CleanRL-style), its --help, its
-config checks, its run-directory flags, and a resume after the run was killed with SIGKILL."""
+config checks, its run-directory flags, a resume after the run was killed with SIGKILL, and
+its stop on SIGTERM."""
 
 import dataclasses
 import json
+import os
 import shutil
 import signal
 import subprocess
@@ -211,3 +213,41 @@ def test_bad_values_raise_value_error_in_code():
     train_high.FeudalConfig(subgoal="polar")
   with pytest.raises(ValueError, match=r"sac.buffer_size must be >= num_worlds \(8\)"):
     train_e2e.Config(num_worlds=8, sac=dataclasses.replace(common.GPU_SAC, buffer_size=4))
+
+
+def signal_during_epoch(monkeypatch, at_epoch: int, times: int) -> None:
+  """common.run_epoch sends this process SIGTERM times at the start of epoch at_epoch."""
+  run_epoch = common.run_epoch
+
+  def run_epoch_signalled(learner, schedule, counters, steps):
+    if counters.epoch == at_epoch:
+      for _ in range(times):
+        os.kill(os.getpid(), signal.SIGTERM)
+    return run_epoch(learner, schedule, counters, steps)
+
+  monkeypatch.setattr(common, "run_epoch", run_epoch_signalled)
+
+
+def test_a_signal_stops_the_run_after_its_epoch_with_a_checkpoint(tmp_path, monkeypatch, capsys):
+  args = tiny_args(tmp_path, epochs=4) + ["--run.checkpoint-every", "5"]
+  signal_during_epoch(monkeypatch, at_epoch=1, times=1)
+  with pytest.raises(SystemExit) as stopped:
+    pretrain_low.main(args)
+  assert stopped.value.code == 128 + signal.SIGTERM
+  assert "stopped at epoch 2 of 4 with a checkpoint" in capsys.readouterr().err
+  assert ckpt.load(tmp_path / common.CHECKPOINT)["counters"]["epoch"] == 2  # epoch 1 finished, then saved
+  assert json.loads((tmp_path / "summary.json").read_text())["episodes"] == 8
+  assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handlers are the caller's again
+
+  monkeypatch.undo()
+  pretrain_low.main(args + ["--run.resume"])
+  rows = check_run_dir(tmp_path, epochs=4)
+  assert [int(r["env_samples"]) for r in rows] == [120 * (e + 1) for e in range(4)]
+
+
+def test_a_second_signal_stops_the_run_at_once(tmp_path, monkeypatch):
+  signal_during_epoch(monkeypatch, at_epoch=1, times=2)
+  with pytest.raises(KeyboardInterrupt):
+    pretrain_low.main(tiny_args(tmp_path, epochs=4))
+  assert ckpt.load(tmp_path / common.CHECKPOINT)["counters"]["epoch"] == 1  # the last one saved
+  assert len(logs.read_csv(tmp_path / logs.CSV_NAME)) == 1

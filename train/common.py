@@ -21,6 +21,7 @@ import dataclasses
 import json
 import math
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable
@@ -35,7 +36,7 @@ from wdodge.jsonfile import write_json
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule, UpdateStep, distributed
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.collect import BatchedEnv, Collector, FlatCollector
-from wdodge.train import logs, rundir
+from wdodge.train import logs, rundir, signals
 
 CHECKPOINT = "checkpoint.pt"
 POLICY = "policy.pt"  # the actor and normaliser alone, written beside every checkpoint
@@ -406,14 +407,15 @@ def train(
 ) -> dict[str, float]:
   """The epoch loop with checkpoints, logs, the final plot and summary, holding the run
   directory's lock; returns the summary."""
-  with rank0_lock(directory):
+  stop = signals.StopRequest()
+  with rank0_lock(directory), signals.handled(stop):
     resuming = distributed.on_rank0(lambda: rundir.prepare(directory, run.resume, run.overwrite))
     if resuming:
       counters, restored = resume(directory, learner, config, run.allow_change)
     else:
       counters, restored = Counters(), False
       start_ranks(learner.agent, seed)
-    return run_epochs(learner, run, directory, seed, config, counters, restored, title)
+    return run_epochs(learner, run, directory, seed, config, counters, restored, title, stop)
 
 
 def run_epochs(
@@ -425,9 +427,11 @@ def run_epochs(
   counters: Counters,
   episodes_restored: bool,
   title: str,
+  stop: signals.StopRequest,
 ) -> dict[str, float]:
-  """train's epochs, from counters on, in a directory train has locked and prepared. The
-  logged env samples and env samples/s count every rank's worlds; only rank 0 writes."""
+  """train's epochs, from counters on, in a directory train has locked and prepared, until
+  the last, the time budget or a signal (stop). The logged env samples and env samples/s count
+  every rank's worlds; only rank 0 writes."""
   from tqdm import tqdm
 
   lead, ranks = distributed.rank() == 0, distributed.world_size()
@@ -444,6 +448,7 @@ def run_epochs(
   bar = tqdm(total=run.epochs, initial=counters.epoch, disable=not (run.progress and lead), unit="epoch",
              dynamic_ncols=True)  # fmt: skip
   start = time.perf_counter()
+  signalled = None
   try:
     for epoch in range(counters.epoch, run.epochs):
       row = run_epoch(learner, schedule, counters, steps)
@@ -456,21 +461,28 @@ def run_epochs(
         sps=f"{row['env_sps']:.0f}", ups=f"{row['ups']:.1f}", ret=f"{row['return']:.2f}", bad=f"{row['bad_resets']:.0f}"
       )
       out_of_time = run.max_minutes is not None and time.perf_counter() - start > 60.0 * run.max_minutes
-      out_of_time = distributed.broadcast_object(out_of_time)  # rank 0's clock: every rank stops together
-      checkpointed = counters.epoch % run.checkpoint_every == 0 or counters.epoch == run.epochs or out_of_time
+      # rank 0's clock and signal: every rank stops together
+      out_of_time, signalled = distributed.broadcast_object((out_of_time, stop.signum))
+      stopping = out_of_time or signalled is not None
+      checkpointed = counters.epoch % run.checkpoint_every == 0 or counters.epoch == run.epochs or stopping
       if checkpointed:
         save_checkpoint(path, learner, counters, config)
       if lead and checkpointed and not run.progress:
         print(logs.progress_line(row, run.epochs), flush=True)
       elif lead and any(row[name] for name in logs.FAULT_SCALARS):  # a faulty epoch is never silent
         bar.write(f"epoch {epoch + 1}/{run.epochs}  faults: {logs.fault_line(row)}")
-      if out_of_time:
+      if stopping:
         break
   finally:
     bar.close()
     if log is not None:
       log.close()
-  return distributed.on_rank0(lambda: finish(directory, metrics, title))
+  summary = distributed.on_rank0(lambda: finish(directory, metrics, title))
+  if signalled is not None and counters.epoch < run.epochs:
+    message = f"stopped at epoch {counters.epoch} of {run.epochs} with a checkpoint; --run.resume continues"
+    distributed.on_rank0(lambda: print(message, file=sys.stderr, flush=True))
+    raise SystemExit(signals.exit_status(signalled))
+  return summary
 
 
 def finish(directory: Path, metrics: tuple[str, ...], title: str) -> dict[str, float]:
@@ -496,11 +508,16 @@ def train_dodge(make_learner: Callable[[], Learner], config, script: str, agent:
 def cli(main: Callable[[], object]) -> None:
   """Runs a script's main from the command line: a run directory, checkpoint or value that
   the run cannot use (the checks' ValueError, a missing file) ends it with the error's message
-  (exit status 1; said by rank 0 alone under torchrun, where every rank stops), not a traceback."""
+  (exit status 1; said by rank 0 alone under torchrun, where every rank stops), not a traceback;
+  a run stopped by a signal (wdodge.train.signals) exits with 128 + its number."""
   try:
     main()
   except (rundir.RunDirError, ckpt.CheckpointError, ValueError, FileNotFoundError) as error:
     raise SystemExit(f"error: {error}" if distributed.rank() == 0 else 1) from None
+  except KeyboardInterrupt:  # a second signal (signals.StopRequest), or one before the epochs
+    if distributed.rank() == 0:
+      print("interrupted: --run.resume continues from the last checkpoint", file=sys.stderr, flush=True)
+    raise SystemExit(signals.exit_status(signal.SIGINT)) from None
   finally:
     distributed.shutdown()
 

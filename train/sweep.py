@@ -9,6 +9,8 @@ its output in <dir>/seed<S>.log; devices take seeds in turn, per_device at a tim
 <dir>/sweep_summary.json holds every seed's summary.json and, per metric, the mean, standard
 deviation, min and max over the seeds that finished. A seed whose run failed is named (with its
 log) and the sweep exits 1. --run.resume among the script arguments resumes every seed's run.
+Ctrl-C or SIGTERM is passed on to the running seeds, which stop after their epoch with a
+checkpoint (a second one stops them at once); no further seed starts.
 """
 
 import argparse
@@ -25,6 +27,7 @@ from pathlib import Path
 import torch
 
 from wdodge.jsonfile import write_json
+from wdodge.train import signals
 
 SCRIPTS = ("pretrain_low", "train_high", "train_e2e")
 PRESETS = ("paper", "gpu")
@@ -79,24 +82,30 @@ def isolate(slot: str) -> tuple[str, dict[str, str]]:
   return "cuda", {**os.environ, "CUDA_VISIBLE_DEVICES": index}
 
 
-def run_seeds(options: argparse.Namespace, directory: Path, extra: list[str]) -> dict[int, int]:
-  """Runs every seed, at most per_device at once on each device; returns each seed's exit status."""
+def run_seeds(
+  options: argparse.Namespace, directory: Path, extra: list[str], forward: signals.Forwarder
+) -> dict[int, int]:
+  """Runs every seed, at most per_device at once on each device, until forward has passed on a
+  signal; returns the exit status of each seed that ran."""
   slots = [device for device in (options.devices or default_devices()) for _ in range(options.per_device)]
   pending, running, status = list(options.seeds), {}, {}
-  while pending or running:
+  while (pending and forward.signum is None) or running:
     for seed, (process, slot, log) in list(running.items()):
       if process.poll() is not None:
         status[seed] = process.returncode
         log.close()
         slots.append(slot)
+        forward.children.discard(process)
         del running[seed]
-    while pending and slots:
+    while pending and slots and forward.signum is None:
       seed, slot = pending.pop(0), slots.pop(0)
       # Appended: a re-run (--run.resume) keeps the log of the launch before.
       log = open(directory / f"seed{seed}.log", "a")  # noqa: SIM115  (closed when the seed ends)
       device, env = isolate(slot)
       command = seed_command(options, seed, device, directory, extra)
-      running[seed] = (subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env), slot, log)
+      process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+      running[seed] = (process, slot, log)
+      forward.children.add(process)
       print(f"seed {seed} on {slot}: {' '.join(command[1:])}", flush=True)
     time.sleep(0.5)
   return status
@@ -122,7 +131,12 @@ def main(args: Sequence[str] | None = None) -> dict:
   options, extra = parse(args)
   directory = Path(options.dir or f"runs/sweep-{options.script}")
   directory.mkdir(parents=True, exist_ok=True)
-  status = run_seeds(options, directory, extra)
+  forward = signals.Forwarder()
+  with signals.handled(forward):
+    status = run_seeds(options, directory, extra, forward)
+  if forward.signum is not None:
+    raise SystemExit(f"interrupted: {len(status)} of {len(options.seeds)} seeds ran; the same command with "
+                     "--run.resume (after --) continues them from their checkpoints")  # fmt: skip
   failed = sorted(seed for seed, code in status.items() if code != 0)
   summaries = {seed: json.loads((directory / f"seed{seed}" / "summary.json").read_text()) for seed in options.seeds
                if seed not in failed}  # fmt: skip
