@@ -29,6 +29,7 @@ import math
 import pathlib
 import platform
 import shlex
+import signal
 import socket
 import subprocess
 import sys
@@ -277,13 +278,13 @@ class Launcher:
     start = time.perf_counter()
     with self.lock:
       self.running[name] = start
-    with open(self.config.out / f"{name}.log", "a") as log, self.forward.lock:
+    with open(self.config.out / f"{name}.log", "a") as log:
       child = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-      self.forward.children.add(child)
+    self.forward.add(child)
     rc = child.wait()
-    with self.lock, self.forward.lock:
+    self.forward.discard(child)
+    with self.lock:
       del self.running[name]
-      self.forward.children.discard(child)
     after = len(logs.read_csv(directory / logs.CSV_NAME))
     new = read_jsonl(directory / "resumes.jsonl")[len(resumes) :]
     if new:  # rows past the checkpoint (a run killed between checkpoints) were trained again
@@ -311,7 +312,7 @@ class Launcher:
     finally:
       stop.set()
     if self.forward.signum is not None:
-      raise KeyboardInterrupt
+      raise signals.Interrupted(self.forward.signum)
     return {name: rc for (name, _), rc in zip(jobs, codes)}
 
 
@@ -630,8 +631,9 @@ if __name__ == "__main__":
     summary = main()
   except ValueError as error:  # a refused argument: its message, not a traceback
     raise SystemExit(f"error: {error}") from None
-  except KeyboardInterrupt:
-    raise SystemExit("interrupted: the same command continues the runs from their last checkpoints") from None
+  except KeyboardInterrupt as stop:
+    print("interrupted: the same command continues the runs from their last checkpoints", file=sys.stderr)
+    raise SystemExit(signals.exit_status(getattr(stop, "signum", signal.SIGINT))) from None
   failed = summary["failed_launches"]
   if failed:  # the summary is written all the same; the logs say why
     out = pathlib.Path(summary["config"]["out"])

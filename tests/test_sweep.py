@@ -5,6 +5,7 @@ scripts themselves are tested end to end in test_train_scripts)."""
 import json
 import math
 import os
+import signal
 import sys
 import time
 
@@ -78,13 +79,16 @@ def test_sweep_refuses_bad_arguments(tmp_path, capsys):
   assert "invalid choice: 'papr'" in capsys.readouterr().err
 
 
-def test_a_signal_is_passed_to_the_running_seeds_and_no_new_seed_starts(tmp_path, monkeypatch):
+def test_a_signal_is_passed_to_the_running_seeds_and_no_new_seed_starts(tmp_path, monkeypatch, capsys):
   monkeypatch.setattr(sweep, "seed_command", lambda *a: [sys.executable, "-c", stoppable.RUN])
   log = tmp_path / "seed0.log"
   stoppable.signal_when_ready(log)
   started = time.perf_counter()
-  with pytest.raises(SystemExit, match=r"interrupted: 1 of 2 seeds ran; the same command with --run.resume"):
+  with pytest.raises(SystemExit) as stopped:
     sweep.main(["pretrain_low", "paper", "--seeds", "0", "1", "--devices", "cpu", "--dir", str(tmp_path)])
+  assert stopped.value.code == 128 + signal.SIGTERM
+  said = capsys.readouterr().err
+  assert "interrupted: 1 of 2 seeds ran (seed 0 exit 143); the same command with --run.resume" in said
   assert time.perf_counter() - started < 30  # the seed stopped on the signal, not at its end
   assert log.read_text().splitlines() == ["ready", "stopping"]
   assert not (tmp_path / "seed1.log").exists() and not (tmp_path / sweep.SUMMARY).exists()

@@ -17,7 +17,7 @@ import wdodge
 from wdodge.feudal import FeudalPolicy, FrozenLowLevel
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.policy import FrozenPolicy
-from wdodge.train import common, logs, pretrain_low, rundir, train_e2e, train_high
+from wdodge.train import common, logs, pretrain_low, rundir, signals, train_e2e, train_high
 
 
 def tiny_args(run_dir, epochs: int = 2) -> list[str]:
@@ -228,9 +228,11 @@ def signal_during_epoch(monkeypatch, at_epoch: int, times: int) -> None:
   monkeypatch.setattr(common, "run_epoch", run_epoch_signalled)
 
 
-def test_a_signal_stops_the_run_after_its_epoch_with_a_checkpoint(tmp_path, monkeypatch, capsys):
+# Twice at once: a cluster's time limit signals every process, and torchrun passes it on too.
+@pytest.mark.parametrize("times", [1, 2])
+def test_a_signal_stops_the_run_after_its_epoch_with_a_checkpoint(times, tmp_path, monkeypatch, capsys):
   args = tiny_args(tmp_path, epochs=4) + ["--run.checkpoint-every", "5"]
-  signal_during_epoch(monkeypatch, at_epoch=1, times=1)
+  signal_during_epoch(monkeypatch, at_epoch=1, times=times)
   with pytest.raises(SystemExit) as stopped:
     pretrain_low.main(args)
   assert stopped.value.code == 128 + signal.SIGTERM
@@ -245,9 +247,30 @@ def test_a_signal_stops_the_run_after_its_epoch_with_a_checkpoint(tmp_path, monk
   assert [int(r["env_samples"]) for r in rows] == [120 * (e + 1) for e in range(4)]
 
 
-def test_a_second_signal_stops_the_run_at_once(tmp_path, monkeypatch):
+def test_a_later_second_signal_stops_the_run_at_once(tmp_path, monkeypatch, capsys):
   signal_during_epoch(monkeypatch, at_epoch=1, times=2)
-  with pytest.raises(KeyboardInterrupt):
-    pretrain_low.main(tiny_args(tmp_path, epochs=4))
+  monkeypatch.setattr(signals, "REPEAT_S", 0.0)  # the second comes "later"
+  with pytest.raises(SystemExit) as stopped:
+    common.cli(lambda: pretrain_low.main(tiny_args(tmp_path, epochs=4)))
+  assert stopped.value.code == 128 + signal.SIGTERM
+  assert "interrupted (SIGTERM): --run.resume continues from the last checkpoint" in capsys.readouterr().err
   assert ckpt.load(tmp_path / common.CHECKPOINT)["counters"]["epoch"] == 1  # the last one saved
   assert len(logs.read_csv(tmp_path / logs.CSV_NAME)) == 1
+
+
+def test_a_signal_before_the_epochs_stops_the_run_at_once(capsys):
+  with pytest.raises(SystemExit) as stopped:
+    common.cli(lambda: os.kill(os.getpid(), signal.SIGHUP))
+  assert stopped.value.code == 128 + signal.SIGHUP
+  assert "interrupted (SIGHUP)" in capsys.readouterr().err
+
+
+def test_an_ignored_signal_stays_ignored():
+  previous = signal.signal(signal.SIGTERM, signal.SIG_IGN)  # nohup, a script's background job
+  try:
+    with signals.handled(signals.interrupt):
+      os.kill(os.getpid(), signal.SIGTERM)
+      assert signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
+  finally:
+    signal.signal(signal.SIGTERM, previous)

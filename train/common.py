@@ -511,13 +511,16 @@ def cli(main: Callable[[], object]) -> None:
   (exit status 1; said by rank 0 alone under torchrun, where every rank stops), not a traceback;
   a run stopped by a signal (wdodge.train.signals) exits with 128 + its number."""
   try:
-    main()
+    with signals.handled(signals.interrupt):  # before the epochs: nothing to save yet
+      main()
   except (rundir.RunDirError, ckpt.CheckpointError, ValueError, FileNotFoundError) as error:
     raise SystemExit(f"error: {error}" if distributed.rank() == 0 else 1) from None
-  except KeyboardInterrupt:  # a second signal (signals.StopRequest), or one before the epochs
+  except KeyboardInterrupt as error:
+    signum = getattr(error, "signum", signal.SIGINT)
     if distributed.rank() == 0:
-      print("interrupted: --run.resume continues from the last checkpoint", file=sys.stderr, flush=True)
-    raise SystemExit(signals.exit_status(signal.SIGINT)) from None
+      print(f"interrupted ({signal.Signals(signum).name}): --run.resume continues from the last checkpoint, if the "
+            "run wrote one", file=sys.stderr, flush=True)  # fmt: skip
+    raise SystemExit(signals.exit_status(signum)) from None
   finally:
     distributed.shutdown()
 

@@ -1,19 +1,26 @@
-"""Stopping on SIGINT and SIGTERM (Ctrl-C, a cluster's time limit, `kill`) without losing work.
+"""Stopping on SIGINT, SIGTERM and SIGHUP (Ctrl-C, a cluster's time limit, `kill`, a closed
+terminal) without losing work.
 
 A training run that gets one of them finishes its epoch, writes a checkpoint, its plot and
-summary, and exits with status 128 + the signal; a second signal stops it at once (from its
-last checkpoint). The launchers (wdodge.train.sweep, bench/experiment.py) start their runs in
-sessions of their own, so that Ctrl-C reaches the launcher alone, which passes each signal
-on to every run once and starts no new one.
+summary, and exits with status 128 + the signal; a second one, a second or more later, stops
+it at once (from its last checkpoint). A repeat within the second is the same stop: a
+cluster's time limit signals every process of a job, and torchrun passes the signal on as
+well. Before the epochs begin a signal stops the run at once. The launchers
+(wdodge.train.sweep, bench/experiment.py) start their runs in sessions of their own, so that
+Ctrl-C reaches the launcher alone, which passes each signal on to every run, starts no new
+one and exits with 128 + the signal. A signal that the process ignores (nohup, a background
+job of a script) stays ignored.
 """
 
 import contextlib
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterator
 
-SIGNALS = (signal.SIGINT, signal.SIGTERM)
+SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+REPEAT_S = 1.0  # a repeat within this many seconds is the same stop
 
 
 def exit_status(signum: int) -> int:
@@ -21,14 +28,31 @@ def exit_status(signum: int) -> int:
   return 128 + signum
 
 
+class Interrupted(KeyboardInterrupt):
+  """A stop at once by signal signum."""
+
+  def __init__(self, signum: int):
+    super().__init__(signal.Signals(signum).name)
+    self.signum = signum
+
+
+def interrupt(signum: int) -> None:
+  """The handler of a process with nothing to save: Ctrl-C's KeyboardInterrupt for each signal."""
+  raise Interrupted(signum)
+
+
 @contextlib.contextmanager
 def handled(on_signal: Callable[[int], None]) -> Iterator[None]:
-  """Calls on_signal(signum) for SIGINT and SIGTERM while inside; the previous handlers after.
-  Outside the main thread (where Python cannot set handlers) it does nothing."""
+  """Calls on_signal(signum) for each signal of SIGNALS that the process does not ignore,
+  while inside; the previous handlers after. Outside the main thread (where Python cannot set
+  handlers) it does nothing."""
   if threading.current_thread() is not threading.main_thread():
     yield
     return
-  previous = {signum: signal.signal(signum, lambda signum, _: on_signal(signum)) for signum in SIGNALS}
+  previous = {}
+  for signum in SIGNALS:
+    if signal.getsignal(signum) is not signal.SIG_IGN:
+      previous[signum] = signal.signal(signum, lambda signum, _: on_signal(signum))
   try:
     yield
   finally:
@@ -37,18 +61,20 @@ def handled(on_signal: Callable[[int], None]) -> Iterator[None]:
 
 
 class StopRequest:
-  """Notes the first signal for the epoch loop to stop after its epoch; raises
-  KeyboardInterrupt on the second."""
+  """Notes the first signal for the epoch loop to stop after its epoch; raises Interrupted on
+  one that comes REPEAT_S or more later."""
 
   def __init__(self):
     self.signum: int | None = None
+    self.at = 0.0
 
   def __call__(self, signum: int) -> None:
-    if self.signum is not None:
-      raise KeyboardInterrupt
-    self.signum = signum
-    print(f"{signal.Signals(signum).name}: stopping after this epoch, with a checkpoint (a second one stops now)",
-          file=sys.stderr, flush=True)  # fmt: skip
+    if self.signum is None:
+      self.signum, self.at = signum, time.monotonic()
+      print(f"{signal.Signals(signum).name}: stopping after this epoch, with a checkpoint (another signal, "
+            f"{REPEAT_S:g} s or more later, stops now)", file=sys.stderr, flush=True)  # fmt: skip
+    elif time.monotonic() - self.at >= REPEAT_S:
+      raise Interrupted(signum)
 
 
 class Forwarder:
@@ -58,14 +84,30 @@ class Forwarder:
   def __init__(self):
     self.signum: int | None = None
     self.children: set = set()  # subprocess.Popen
-    self.lock = threading.Lock()
+    self.lock = threading.RLock()  # the handler may run in the thread that holds it (the sweep's)
 
   def __call__(self, signum: int) -> None:
-    self.signum = signum
+    self.signum = signum  # before the children are read: add() sees it or its child is among them
     with self.lock:
       children = list(self.children)
-    print(f"{signal.Signals(signum).name}: passed to {len(children)} running run(s), which stop after their epoch "
-          "with a checkpoint; no new run starts", file=sys.stderr, flush=True)  # fmt: skip
+    name = signal.Signals(signum).name
+    print(f"{name}: passed to {len(children)} running run(s), each of which stops after its epoch with a checkpoint "
+          "(at once before its first); no new run starts", file=sys.stderr, flush=True)  # fmt: skip
     for child in children:
-      with contextlib.suppress(ProcessLookupError):
-        child.send_signal(signum)
+      self.send(child, signum)
+
+  def add(self, child) -> None:
+    """Counts child among the running ones; passes on a signal that came while it started."""
+    with self.lock:
+      self.children.add(child)
+    if self.signum is not None:  # maybe sent twice (the handler ran meanwhile): the same stop, REPEAT_S
+      self.send(child, self.signum)
+
+  def discard(self, child) -> None:
+    with self.lock:
+      self.children.discard(child)
+
+  @staticmethod
+  def send(child, signum: int) -> None:
+    with contextlib.suppress(ProcessLookupError):
+      child.send_signal(signum)

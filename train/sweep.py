@@ -95,7 +95,7 @@ def run_seeds(
         status[seed] = process.returncode
         log.close()
         slots.append(slot)
-        forward.children.discard(process)
+        forward.discard(process)
         del running[seed]
     while pending and slots and forward.signum is None:
       seed, slot = pending.pop(0), slots.pop(0)
@@ -105,7 +105,7 @@ def run_seeds(
       command = seed_command(options, seed, device, directory, extra)
       process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
       running[seed] = (process, slot, log)
-      forward.children.add(process)
+      forward.add(process)
       print(f"seed {seed} on {slot}: {' '.join(command[1:])}", flush=True)
     time.sleep(0.5)
   return status
@@ -135,8 +135,10 @@ def main(args: Sequence[str] | None = None) -> dict:
   with signals.handled(forward):
     status = run_seeds(options, directory, extra, forward)
   if forward.signum is not None:
-    raise SystemExit(f"interrupted: {len(status)} of {len(options.seeds)} seeds ran; the same command with "
-                     "--run.resume (after --) continues them from their checkpoints")  # fmt: skip
+    ended = ", ".join(f"seed {seed} exit {code}" for seed, code in status.items())
+    print(f"interrupted: {len(status)} of {len(options.seeds)} seeds ran ({ended}); the same command with "
+          "--run.resume (after --) continues them from their checkpoints", file=sys.stderr)  # fmt: skip
+    raise SystemExit(signals.exit_status(forward.signum))
   failed = sorted(seed for seed, code in status.items() if code != 0)
   summaries = {seed: json.loads((directory / f"seed{seed}" / "summary.json").read_text()) for seed in options.seeds
                if seed not in failed}  # fmt: skip
