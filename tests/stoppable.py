@@ -1,5 +1,6 @@
 """A child process that stands in for a training run under a launcher: it says 'ready' once
-it can take SIGTERM, then stops on it with status 143; and a thread that sends this process
+it can take SIGTERM (and whether its environment names its launcher), then stops on it
+with status 143; and a thread that sends this process
 SIGTERM once the child's log says so (the launcher under test passes it on)."""
 
 import os
@@ -8,8 +9,9 @@ import signal
 import threading
 import time
 
-RUN = ("import signal, sys, time; signal.signal(signal.SIGTERM, lambda *a: (print('stopping', flush=True), "
-       "sys.exit(143))); print('ready', flush=True); time.sleep(60)")  # fmt: skip
+RUN = ("import os, signal, sys, time; signal.signal(signal.SIGTERM, lambda *a: (print('stopping', flush=True), "
+       "sys.exit(143))); print('ready', os.environ['WDODGE_LAUNCHER_PID'] == str(os.getppid()), flush=True); "
+       "time.sleep(60)")  # fmt: skip
 
 
 def signal_when_ready(log: pathlib.Path) -> None:

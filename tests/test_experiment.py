@@ -311,7 +311,7 @@ def test_a_signal_is_passed_to_the_running_runs_and_no_new_run_starts(tmp_path):
   with pytest.raises(KeyboardInterrupt):
     experiment.Launcher(config).run_all(jobs)
   assert time.perf_counter() - started < 30  # the run stopped on the signal, not at its end
-  assert (tmp_path / "e2e_full-seed0.log").read_text().splitlines() == ["ready", "stopping"]
+  assert (tmp_path / "e2e_full-seed0.log").read_text().splitlines() == ["ready True", "stopping"]
   assert [(r["run"], r["rc"]) for r in experiment.read_jsonl(tmp_path / "launches.jsonl")] == [("e2e_full-seed0", 143)]
   assert not (tmp_path / "e2e_full-seed1.log").exists()
   assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL

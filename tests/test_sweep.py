@@ -90,5 +90,5 @@ def test_a_signal_is_passed_to_the_running_seeds_and_no_new_seed_starts(tmp_path
   said = capsys.readouterr().err
   assert "interrupted: 1 of 2 seeds ran (seed 0 exit 143); the same command with --run.resume" in said
   assert time.perf_counter() - started < 30  # the seed stopped on the signal, not at its end
-  assert log.read_text().splitlines() == ["ready", "stopping"]
+  assert log.read_text().splitlines() == ["ready True", "stopping"]
   assert not (tmp_path / "seed1.log").exists() and not (tmp_path / sweep.SUMMARY).exists()

@@ -274,3 +274,15 @@ def test_an_ignored_signal_stays_ignored():
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
   finally:
     signal.signal(signal.SIGTERM, previous)
+
+
+def test_a_run_whose_launcher_is_gone_stops_after_its_epoch(tmp_path, monkeypatch, capsys):
+  monkeypatch.setenv(signals.LAUNCHER_PID, str(os.getppid() + 1))  # not this process's parent
+  with pytest.raises(SystemExit) as stopped:
+    pretrain_low.main(tiny_args(tmp_path, epochs=3) + ["--run.checkpoint-every", "5"])
+  assert stopped.value.code == 128 + signal.SIGHUP
+  assert f"the launcher (pid {os.getppid() + 1}) is gone" in capsys.readouterr().err
+  assert ckpt.load(tmp_path / common.CHECKPOINT)["counters"]["epoch"] == 1
+  monkeypatch.setenv(signals.LAUNCHER_PID, str(os.getppid()))  # launched by its parent: it runs on
+  pretrain_low.main(tiny_args(tmp_path, epochs=3) + ["--run.resume"])
+  assert len(logs.read_csv(tmp_path / logs.CSV_NAME)) == 3

@@ -461,6 +461,7 @@ def run_epochs(
         sps=f"{row['env_sps']:.0f}", ups=f"{row['ups']:.1f}", ret=f"{row['return']:.2f}", bad=f"{row['bad_resets']:.0f}"
       )
       out_of_time = run.max_minutes is not None and time.perf_counter() - start > 60.0 * run.max_minutes
+      stop.check_launcher()
       # rank 0's clock and signal: every rank stops together
       out_of_time, signalled = distributed.broadcast_object((out_of_time, stop.signum))
       stopping = out_of_time or signalled is not None

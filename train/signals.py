@@ -8,11 +8,13 @@ cluster's time limit signals every process of a job, and torchrun passes the sig
 well. Before the epochs begin a signal stops the run at once. The launchers
 (wdodge.train.sweep, bench/experiment.py) start their runs in sessions of their own, so that
 Ctrl-C reaches the launcher alone, which passes each signal on to every run, starts no new
-one and exits with 128 + the signal. A signal that the process ignores (nohup, a background
-job of a script) stays ignored.
+one and exits with 128 + the signal; a run whose launcher is gone (SIGKILL, the OOM killer)
+stops as on SIGHUP. A signal that the process ignores (nohup, a background job of a script)
+stays ignored.
 """
 
 import contextlib
+import os
 import signal
 import sys
 import threading
@@ -21,6 +23,18 @@ from collections.abc import Callable, Iterator
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 REPEAT_S = 1.0  # a repeat within this many seconds is the same stop
+LAUNCHER_PID = "WDODGE_LAUNCHER_PID"  # set by a launcher in its runs' environment
+
+
+def child_env(env: dict[str, str] | None = None) -> dict[str, str]:
+  """The environment (env, else this process's) of a run that this process launches."""
+  return {**(os.environ if env is None else env), LAUNCHER_PID: str(os.getpid())}
+
+
+def launcher_gone() -> bool:
+  """Whether this process was launched by a launcher that is no longer its parent."""
+  pid = os.environ.get(LAUNCHER_PID, "")
+  return pid.isdigit() and os.getppid() != int(pid)
 
 
 def exit_status(signum: int) -> int:
@@ -75,6 +89,12 @@ class StopRequest:
             f"{REPEAT_S:g} s or more later, stops now)", file=sys.stderr, flush=True)  # fmt: skip
     elif time.monotonic() - self.at >= REPEAT_S:
       raise Interrupted(signum)
+
+  def check_launcher(self) -> None:
+    """A stop as on SIGHUP once the launcher is gone: no one would pass a signal on."""
+    if self.signum is None and launcher_gone():
+      print(f"the launcher (pid {os.environ[LAUNCHER_PID]}) is gone", file=sys.stderr, flush=True)
+      self(signal.SIGHUP)
 
 
 class Forwarder:

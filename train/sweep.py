@@ -103,7 +103,8 @@ def run_seeds(
       log = open(directory / f"seed{seed}.log", "a")  # noqa: SIM115  (closed when the seed ends)
       device, env = isolate(slot)
       command = seed_command(options, seed, device, directory, extra)
-      process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+      process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=signals.child_env(env),
+                                 start_new_session=True)  # fmt: skip
       running[seed] = (process, slot, log)
       forward.add(process)
       print(f"seed {seed} on {slot}: {' '.join(command[1:])}", flush=True)
