@@ -439,17 +439,28 @@ def run_summary(config: ExperimentConfig, agent: str, seed: int, pretrain_s: flo
     "env_sps": summary.get("env_sps"),
     **{key: summary.get(key) for key in (*METRICS, "balls", "episodes", "bad_resets")},
     "time_to_dodge": times,
+    "hit_reward": run_config.get("env", {}).get("hit_reward"),
     "launches": len(own),
     "launch_wall_s": sum(r["wall_s"] for r in own),
     "cards": sorted({r["card"] for r in own}),
   }
 
 
+def metric_bounds(runs: list[dict]) -> dict[str, tuple[float, float]]:
+  """What each metric can be, to cut its interval to: hits >= 0, dodged in [0, balls an episode],
+  return <= 0 where the hit reward, the task's only reward, is <= 0."""
+  balls = [r["balls"] for r in runs if r["balls"] is not None and math.isfinite(r["balls"])]
+  penalties = all(r["hit_reward"] is not None and r["hit_reward"] <= 0 for r in runs)
+  return {"return": (-math.inf, 0.0 if penalties else math.inf), "dodged": (0.0, max(balls, default=math.inf)),
+          "hits": (0.0, math.inf)}  # fmt: skip
+
+
 def agent_summary(runs: list[dict]) -> dict:
   def value(run, name):
     return math.nan if run[name] is None else run[name]
 
-  stats = {name: run_stats.mean_ci([value(r, name) for r in runs]) for name in METRICS}
+  bounds = metric_bounds(runs)
+  stats = {name: run_stats.mean_ci([value(r, name) for r in runs], bounds[name]) for name in METRICS}
   times = {
     rate: {kind: run_stats.median_range([r["time_to_dodge"][rate][kind] for r in runs])
            for kind in ("train_s", "with_pretraining_s")}
@@ -481,7 +492,8 @@ def summarize(config: ExperimentConfig) -> dict:
     "cards": cards,
     "low_level": {"path": str(config.low), "pretrain_s": pretrain_s, "card": config.low_card},
     "statistics": "return, dodged, hits: each seed's episode-weighted mean over its last 10 epochs; mean over "
-    "seeds and its 95 % Student-t interval (n - 1 dof). time_to_dodge: the epochs' summed wall_s at the end of "
+    "seeds and its 95 % Student-t interval (n - 1 dof), cut to what the metric can be (hits >= 0, dodged in "
+    "[0, balls], return <= 0 for a hit penalty). time_to_dodge: the epochs' summed wall_s at the end of "
     f"the first {config.window}-epoch window whose balls dodged over balls shot reach the rate (no start-up, "
     "checkpoint or evaluation time; with_pretraining_s adds the low level's); median, min and max over seeds.",
     "agents": agents,
@@ -526,7 +538,7 @@ def per_seed_reaction(flights_by_seed: list[list[list[dict]]]) -> dict:
     for episodes in flights_by_seed:
       values = np.array([f[key] for ep in episodes for f in ep if f["counted"]], dtype=float)
       means.append(float(np.nanmean(values)) if np.isfinite(values).any() else math.nan)
-    out[key] = run_stats.mean_ci(means)
+    out[key] = run_stats.mean_ci(means, (0.0, 1.0) if key == "hit" else (0.0, math.inf))
   return out
 
 

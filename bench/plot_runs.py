@@ -8,6 +8,7 @@ Runs that share a label are seeds of one agent.
 """
 
 import dataclasses
+import math
 import pathlib
 
 import numpy as np
@@ -70,7 +71,7 @@ def draw(ax, groups: dict[str, list[list[dict]]], metric: str, x: str, window: i
       ax.plot(xs[finite], ys[finite], label=label)
       lines.append(ys[finite])
       continue
-    stats = run_stats.band(curves)
+    stats = run_stats.band(curves, bounds=(0.0, math.inf) if metric in run_stats.COUNTS else (-math.inf, math.inf))
     lines.append(stats["mean"])
     (line,) = ax.plot(stats["x"], stats["mean"], label=f"{label} ({len(curves)} seeds)")
     ax.fill_between(stats["x"], stats["lo"], stats["hi"], color=line.get_color(), alpha=0.2, linewidth=0)

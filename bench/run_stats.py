@@ -11,6 +11,7 @@ T975 = (
   2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
 )  # fmt: skip
 Z975 = 1.959964
+COUNTS = ("hits", "dodged", "balls")  # per-episode counts of the dodge-ball task: never below 0
 
 
 def t975(df: int) -> float:
@@ -24,15 +25,17 @@ def t975(df: int) -> float:
   return z + (z**3 + z) / (4 * df) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * df**2)
 
 
-def mean_ci(values) -> dict:
+def mean_ci(values, bounds: tuple[float, float] = (-math.inf, math.inf)) -> dict:
   """Mean of the finite values and its 95 % t-interval ({mean, lo, hi, n, values}); lo and hi
-  are NaN below two values."""
+  are NaN below two values. The interval is cut to bounds, what the values can be (hits >= 0):
+  the mean lies there too, so the cut interval covers it as often, and says nothing impossible."""
   values = [float(v) for v in values]
   finite = np.array([v for v in values if math.isfinite(v)])
   n = len(finite)
   mean = float(finite.mean()) if n else float("nan")
   half = t975(n - 1) * float(finite.std(ddof=1)) / math.sqrt(n) if n >= 2 else float("nan")
-  return {"mean": mean, "lo": mean - half, "hi": mean + half, "n": n, "values": values}
+  lo, hi = (max(mean - half, bounds[0]), min(mean + half, bounds[1])) if n >= 2 else (math.nan, math.nan)
+  return {"mean": mean, "lo": lo, "hi": hi, "n": n, "values": values}
 
 
 def median_range(values) -> dict:
@@ -91,10 +94,13 @@ def time_to_rate(rows: list[dict], rate: float, window: int = 10, offset_s: floa
   return None if epoch is None else float(x_values(rows, "wall_s")[epoch] + offset_s)
 
 
-def band(curves: list[tuple[np.ndarray, np.ndarray]], points: int = 200) -> dict[str, np.ndarray]:
-  """Mean over seeds and its 95 % t-interval at each x of a common grid: each seed's (x, y),
-  finite points only, interpolated onto the x range that every seed covers. Returns x, mean,
-  lo, hi (lo, hi NaN for one seed); empty arrays where the seeds share no range."""
+def band(
+  curves: list[tuple[np.ndarray, np.ndarray]], points: int = 200, bounds: tuple[float, float] = (-math.inf, math.inf)
+) -> dict[str, np.ndarray]:
+  """Mean over seeds and its 95 % t-interval (cut to bounds, as mean_ci's) at each x of a
+  common grid: each seed's (x, y), finite points only, interpolated onto the x range that every
+  seed covers. Returns x, mean, lo, hi (lo, hi NaN for one seed); empty arrays where the seeds
+  share no range."""
   kept = [(xs[np.isfinite(ys)], ys[np.isfinite(ys)]) for xs, ys in curves]
   kept = [(xs, ys) for xs, ys in kept if len(xs)]
   empty = np.zeros(0)
@@ -107,4 +113,4 @@ def band(curves: list[tuple[np.ndarray, np.ndarray]], points: int = 200) -> dict
   ys = np.stack([np.interp(grid, xs, y) for xs, y in kept])
   mean, n = ys.mean(axis=0), len(kept)
   half = t975(n - 1) * ys.std(axis=0, ddof=1) / math.sqrt(n) if n >= 2 else np.full_like(mean, math.nan)
-  return {"x": grid, "mean": mean, "lo": mean - half, "hi": mean + half}
+  return {"x": grid, "mean": mean, "lo": np.maximum(mean - half, bounds[0]), "hi": np.minimum(mean + half, bounds[1])}

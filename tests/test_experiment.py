@@ -56,6 +56,19 @@ def test_t_interval_by_hand():
   assert run_stats.t975(40) == pytest.approx(2.021, abs=1e-3)  # past the table
   with pytest.raises(ValueError, match="df must be an int >= 1"):
     run_stats.t975(0)
+  # Cut to what the values can be: [9, 10, 10] balls of 10 dodged, half width 4.303 / sqrt(3) / sqrt(3).
+  cut = run_stats.mean_ci([9.0, 10.0, 10.0], (0.0, 10.0))
+  assert cut["hi"] == 10.0 and cut["lo"] == pytest.approx(29 / 3 - 4.303 / 3) and cut["mean"] == pytest.approx(29 / 3)
+
+
+def test_agent_intervals_stay_within_what_the_metric_can_be():
+  common = {"balls": 10.0, "hit_reward": -5.0, "seed": 0, "finished": True, "epochs": 3, "time_to_dodge": {}}
+  runs = [{"return": r, "dodged": d, "hits": h, **common} for r, d, h in ((0.0, 10, 0), (-10.0, 8, 2), (0.0, 10, 0))]
+  stats = experiment.agent_summary(runs)
+  assert stats["return"]["hi"] == 0.0 and stats["dodged"]["hi"] == 10.0 and stats["hits"]["lo"] == 0.0
+  assert stats["return"]["lo"] == pytest.approx(-10 / 3 - 4.303 * math.sqrt(100 / 3) / math.sqrt(3))
+  # A positive reward for a hit (a config's choice) leaves the return unbounded above.
+  assert experiment.metric_bounds([{**runs[0], "hit_reward": 1.0}])["return"] == (-math.inf, math.inf)
 
 
 def test_band_over_seeds_by_hand():
@@ -65,6 +78,9 @@ def test_band_over_seeds_by_hand():
   np.testing.assert_allclose(stats["x"], [0.0, 0.5, 1.0])
   np.testing.assert_allclose(stats["mean"], [1.0, 2.0, 3.0])
   np.testing.assert_allclose(stats["hi"] - stats["mean"], 12.706)
+  cut = run_stats.band([(x, np.array([0.0, 2.0])), (x, np.array([2.0, 4.0]))], points=3, bounds=(0.0, 10.0))
+  np.testing.assert_allclose(cut["lo"], 0.0)
+  np.testing.assert_allclose(cut["hi"], [10.0, 10.0, 10.0])
   # Seeds on other x ranges meet on the range both cover, NaN points left out.
   stats = run_stats.band([(np.array([0.0, 2.0, 4.0]), np.array([0.0, math.nan, 4.0])),
                           (np.array([1.0, 3.0]), np.array([1.0, 3.0]))], points=3)  # fmt: skip
