@@ -233,9 +233,9 @@ def signal_during_epoch(monkeypatch, at_epoch: int, times: int) -> None:
 def test_a_signal_stops_the_run_after_its_epoch_with_a_checkpoint(times, tmp_path, monkeypatch, capsys):
   args = tiny_args(tmp_path, epochs=4) + ["--run.checkpoint-every", "5"]
   signal_during_epoch(monkeypatch, at_epoch=1, times=times)
-  with pytest.raises(SystemExit) as stopped:
+  with pytest.raises(signals.Stopped) as stopped:  # a KeyboardInterrupt to a caller in Python
     pretrain_low.main(args)
-  assert stopped.value.code == 128 + signal.SIGTERM
+  assert stopped.value.signum == signal.SIGTERM
   assert "stopped at epoch 2 of 4 with a checkpoint" in capsys.readouterr().err
   assert ckpt.load(tmp_path / common.CHECKPOINT)["counters"]["epoch"] == 2  # epoch 1 finished, then saved
   assert json.loads((tmp_path / "summary.json").read_text())["episodes"] == 8
@@ -278,10 +278,12 @@ def test_an_ignored_signal_stays_ignored():
 
 def test_a_run_whose_launcher_is_gone_stops_after_its_epoch(tmp_path, monkeypatch, capsys):
   monkeypatch.setenv(signals.LAUNCHER_PID, str(os.getppid() + 1))  # not this process's parent
-  with pytest.raises(SystemExit) as stopped:
-    pretrain_low.main(tiny_args(tmp_path, epochs=3) + ["--run.checkpoint-every", "5"])
+  with pytest.raises(SystemExit) as stopped:  # the shell's status, through the scripts' entry
+    common.cli(lambda: pretrain_low.main(tiny_args(tmp_path, epochs=3) + ["--run.checkpoint-every", "5"]))
   assert stopped.value.code == 128 + signal.SIGHUP
-  assert f"the launcher (pid {os.getppid() + 1}) is gone" in capsys.readouterr().err
+  said = capsys.readouterr().err
+  assert f"the launcher (pid {os.getppid() + 1}) is gone" in said and "stopped at epoch 1 of 3" in said
+  assert "interrupted" not in said
   assert ckpt.load(tmp_path / common.CHECKPOINT)["counters"]["epoch"] == 1
   monkeypatch.setenv(signals.LAUNCHER_PID, str(os.getppid()))  # launched by its parent: it runs on
   pretrain_low.main(tiny_args(tmp_path, epochs=3) + ["--run.resume"])

@@ -430,8 +430,9 @@ def run_epochs(
   stop: signals.StopRequest,
 ) -> dict[str, float]:
   """train's epochs, from counters on, in a directory train has locked and prepared, until
-  the last, the time budget or a signal (stop). The logged env samples and env samples/s count
-  every rank's worlds; only rank 0 writes."""
+  the last, the time budget or a signal (stop: then signals.Stopped is raised after the
+  checkpoint, plot and summary). The logged env samples and env samples/s count every rank's
+  worlds; only rank 0 writes."""
   from tqdm import tqdm
 
   lead, ranks = distributed.rank() == 0, distributed.world_size()
@@ -482,7 +483,7 @@ def run_epochs(
   if signalled is not None and counters.epoch < run.epochs:
     message = f"stopped at epoch {counters.epoch} of {run.epochs} with a checkpoint; --run.resume continues"
     distributed.on_rank0(lambda: print(message, file=sys.stderr, flush=True))
-    raise SystemExit(signals.exit_status(signalled))
+    raise signals.Stopped(signalled)
   return summary
 
 
@@ -518,7 +519,7 @@ def cli(main: Callable[[], object]) -> None:
     raise SystemExit(f"error: {error}" if distributed.rank() == 0 else 1) from None
   except KeyboardInterrupt as error:
     signum = getattr(error, "signum", signal.SIGINT)
-    if distributed.rank() == 0:
+    if distributed.rank() == 0 and not isinstance(error, signals.Stopped):  # a Stopped run has said so
       print(f"interrupted ({signal.Signals(signum).name}): --run.resume continues from the last checkpoint, if the "
             "run wrote one", file=sys.stderr, flush=True)  # fmt: skip
     raise SystemExit(signals.exit_status(signum)) from None

@@ -2,7 +2,8 @@
 terminal) without losing work.
 
 A training run that gets one of them finishes its epoch, writes a checkpoint, its plot and
-summary, and exits with status 128 + the signal; a second one, a second or more later, stops
+summary, and exits with status 128 + the signal (raises Stopped, a KeyboardInterrupt, to a
+caller in Python); a second one, a second or more later, stops
 it at once (from its last checkpoint). A repeat within the second is the same stop: a
 cluster's time limit signals every process of a job, and torchrun passes the signal on as
 well. Before the epochs begin a signal stops the run at once. The launchers
@@ -48,6 +49,11 @@ class Interrupted(KeyboardInterrupt):
   def __init__(self, signum: int):
     super().__init__(signal.Signals(signum).name)
     self.signum = signum
+
+
+class Stopped(Interrupted):
+  """A run stopped by signal signum after an epoch, with a checkpoint: KeyboardInterrupt to
+  a caller in Python (a notebook's interrupt), 128 + signum to the shell (common.cli)."""
 
 
 def interrupt(signum: int) -> None:
