@@ -131,6 +131,12 @@ def test_action_that_requires_grad_leaves_no_graph_in_the_env(dodge):
     ("terminate_when_unhealthy", 1, r"must be True or False, got 1 \(dtype torch.int64\)"),
     ("ball_speed", torch.ones(5), r"must be a scalar or broadcast to shape \(3,\), got \(5,\)"),
     ("ball_colour", 1.0, r"set_params: name must be one of \["),
+    (
+      "respawn_phase",
+      1000,
+      r"params\['respawn_phase'\] must be < params\['max_episode_steps'\] for every ball: a "
+      r"later first shot never comes; world 0 would shoot first at step 1000 of 1000",
+    ),
   ],
 )
 def test_set_params_refuses_bad_values_and_writes_nothing(dodge, name, value, match):
@@ -139,6 +145,17 @@ def test_set_params_refuses_bad_values_and_writes_nothing(dodge, name, value, ma
     dodge.set_params(reset_noise_scale=0.2, **{name: value})  # a good value first: all or nothing
   for key, view in dodge.params.items():
     np.testing.assert_array_equal(view, before[key], err_msg=key)
+
+
+def test_first_shots_and_episode_lengths_are_checked_together(dodge):
+  dodge.set_params([1], respawn_phase=600)
+  with pytest.raises(ValueError, match=r"world 1 would shoot first at step 600 of 500"):
+    dodge.set_params(max_episode_steps=500)
+  assert dodge.max_episode_steps == 1000
+  dodge.set_params([0, 2], max_episode_steps=500)  # their first shot, at 0, comes
+  dodge.set_params([1], max_episode_steps=1200)
+  assert dodge.params["max_episode_steps"].tolist() == [500, 1200, 500] and dodge.max_episode_steps == 1200
+  dodge.set_params(respawn_phase=0, max_episode_steps=1000)
 
 
 def test_set_params_writes_selected_worlds(dodge):

@@ -200,16 +200,34 @@ def test_vector_env_set_attr_checks_like_set_params(vec, name, values, match):
   "action, error, match",
   [
     (np.zeros((3, 8), dtype=np.float32), ValueError, r"action must have shape \(4, 8\)"),
-    (np.zeros((4, 8), dtype=np.float64), TypeError, r"action must have dtype torch.float32"),
+    (torch.zeros(4, 8, dtype=torch.float64), TypeError, r"action must have dtype torch.float32"),
+    (np.zeros((4, 8), dtype=np.int64), TypeError, r"action must have dtype torch.float32, got torch.int64"),
     (torch.zeros(4, 8, device="meta"), ValueError, r"action must be on the env's device cpu"),
     (np.full((4, 8), np.nan, dtype=np.float32), ValueError, r"action must be finite.*worlds \[0, 1, 2, 3\]"),
+    ([[0.0] * 8] * 4, TypeError, r"actions must be a torch.Tensor or a NumPy array, got list"),
   ],
-  ids=["shape", "float64", "device", "nan"],
+  ids=["shape", "float64", "int64", "device", "nan", "list"],
 )
 def test_vector_env_bad_action_gets_the_native_error(vec, action, error, match):
   vec.reset(seed=0)
   with pytest.raises(error, match=match):
     vec.step(action)
+
+
+def test_vector_env_takes_numpy_float64_actions_as_float32(vec):
+  action = np.random.default_rng(0).uniform(-1, 1, (4, 8))
+  vec.reset(seed=3)
+  obs64 = vec.step(action)[0]
+  vec.reset(seed=3)
+  obs32 = vec.step(torch.from_numpy(action.astype(np.float32)))[0]
+  torch.testing.assert_close(obs64, obs32, rtol=0, atol=0)
+
+
+def test_vector_env_episode_length_follows_set_attr(vec):
+  vec.set_attr("max_episode_steps", [5, 7, 5, 5])
+  assert vec.max_episode_steps == vec.spec.max_episode_steps == 7  # the longest world's
+  vec.set_attr("max_episode_steps", 5)
+  assert vec.max_episode_steps == vec.spec.max_episode_steps == 5
 
 
 def readme_learner_snippets() -> list[str]:
@@ -272,3 +290,8 @@ def test_gymnasium_make_truncation_info_counts_the_episode_so_far():
   assert info["hits"] > 0 and info["balls_spawned"] == 40 // 10 + 1 and info["ball_spawned"].sum() == 1
   assert total == pytest.approx(-5.0 * info["hits"])
   env.close()
+
+
+def test_a_bad_num_envs_is_named_as_the_caller_wrote_it():
+  with pytest.raises(ValueError, match=r"num_envs must be an int >= 1, got 0"):
+    gymnasium.make_vec("wdodge/DodgeBall-v0", num_envs=0, vectorization_mode="vector_entry_point")

@@ -299,12 +299,15 @@ BAD_ACTIONS = {
 @pytest.mark.parametrize("adapter", ["vector", "sb3", "rsl_rl", "skrl", "torchrl"])
 def test_bad_actions_through_each_adapter_get_the_native_errors(adapter):
   step = adapter_step(adapter)
-  for make_action, error, match in BAD_ACTIONS.values():
+  for name, (make_action, error, match) in BAD_ACTIONS.items():
     action = make_action()
     if adapter == "sb3" and action.device.type == "cpu":
       action = action.numpy()  # SB3 hands NumPy actions on
     if adapter == "torchrl" and (action.shape[0] != 2 or action.device.type == "meta"):
       continue  # a TensorDict of batch size (2,) on the env's device cannot hold it: TensorDict refuses or moves it
+    if name == "float64" and adapter in ("sb3", "torchrl"):
+      step(action)  # handed on as NumPy (GymWrapper too), whose float64 default is taken as float32
+      continue
     with pytest.raises(error, match=match):
       step(action)
 

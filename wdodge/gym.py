@@ -18,7 +18,7 @@ import warp as wp
 from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
-from wdodge.checks import INT32_MAX, check
+from wdodge.checks import INT32_MAX, check, check_count
 from wdodge.envs import BatchedEnv, make
 from wdodge.kernels import rng
 
@@ -41,9 +41,14 @@ def _metadata(render_fps: int = 20) -> dict:
 
 
 def as_action(actions, device: torch.device) -> torch.Tensor:
-  """NumPy actions as a tensor on ``device``, dtype kept so that the native checks judge it."""
+  """NumPy actions as a float32 tensor on ``device`` (a NumPy float64 is NumPy's default, as
+  the single-world env takes it); a tensor as it is, for the native checks to judge."""
   if isinstance(actions, np.ndarray):
+    if np.issubdtype(actions.dtype, np.floating):
+      actions = actions.astype(np.float32, copy=False)
     return torch.from_numpy(actions).to(device)
+  if not isinstance(actions, torch.Tensor):
+    raise TypeError(f"actions must be a torch.Tensor or a NumPy array, got {type(actions).__name__}")
   return actions
 
 
@@ -58,13 +63,14 @@ class VectorEnv(gymnasium.vector.VectorEnv):
   entries again, as SyncVectorEnv's ended envs' last info. Counters over all worlds
   (``bad_resets``) are ``counters``. All outputs are copies.
 
-  Actions: (num_envs, action_size) float32, a torch tensor on ``device`` or a NumPy array;
-  anything else gets the native env's error.
+  Actions: (num_envs, action_size), a float32 torch tensor on ``device`` or a NumPy array
+  of floats (cast to float32); anything else gets the native env's error.
 
   Attributes:
     env: the native batched env (zero-copy API).
     device: torch device of every tensor in and out.
-    max_episode_steps: env steps per episode; truncation happens inside the env.
+    max_episode_steps: env steps per episode (the longest world's, as set_attr or set_params
+      leave it); truncation happens inside the env.
   """
 
   metadata = _metadata()
@@ -75,10 +81,10 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     render_mode: str | None = None, **config,
   ):  # fmt: skip
     check(render_mode in (None, "rgb_array"), "render_mode", "None or 'rgb_array'", render_mode)
+    check_count("num_envs", num_envs)  # before make, whose error would name num_worlds
     self.env = make(task, num_worlds=num_envs, device=device, seed=seed, **config)
     self.num_envs = num_envs
     self.device = self.env.device
-    self.max_episode_steps = self.env.max_episode_steps
     self.render_mode = render_mode
     self.metadata = _metadata(round(1.0 / (self.env.mjm.opt.timestep * self.env.frame_skip)))
     self.single_observation_space, self.single_action_space = spaces_of(self.env)
@@ -87,17 +93,22 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     self._was_reset = False
 
   @property
+  def max_episode_steps(self) -> int:
+    return self.env.max_episode_steps
+
+  @property
   def autoreset_mode(self) -> gymnasium.vector.AutoresetMode:
     return self.metadata["autoreset_mode"]
 
   @property
   def spec(self) -> gymnasium.envs.registration.EnvSpec | None:
-    return self._spec
+    # gymnasium.make_vec copies the registered spec; the episode length is the env's, now.
+    spec = self._spec
+    return spec if spec is None else dataclasses.replace(spec, max_episode_steps=self.max_episode_steps)
 
   @spec.setter
   def spec(self, value):
-    # gymnasium.make_vec copies the registered spec; the episode length is the env's.
-    self._spec = value if value is None else dataclasses.replace(value, max_episode_steps=self.max_episode_steps)
+    self._spec = value
 
   @property
   def counters(self) -> dict[str, int]:

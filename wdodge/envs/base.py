@@ -134,7 +134,8 @@ class BatchedEnv:
     state_size: width of s_o, the robot's own state, first in the obs.
     action_size: number of actuators (8 for the ant, 12 for the Go1).
     device: torch device of every tensor in and out.
-    max_episode_steps: env steps per episode.
+    max_episode_steps: env steps per episode, the longest of the worlds' (each world's is
+      params["max_episode_steps"], which set_params changes).
     params: per-world task parameters, name -> torch view (N, ...); the captured graph reads
       them every step; ``set_params`` writes them, checked, to randomise a task per world.
     step_count: view (N,) int32 of the env steps taken in each world's current episode
@@ -179,7 +180,6 @@ class BatchedEnv:
     self.state_size = self.robot.state_size(mjm)
     self.obs_size = self.state_size + self.task_obs_size
     self.action_size = mjm.nu
-    self.max_episode_steps = config.max_episode_steps
     self.seed = seed
     with warp_log(verbose):  # the first Warp call prints Warp's init lines
       self._wp_device = resolve_device(device)
@@ -454,7 +454,7 @@ class BatchedEnv:
       raise ValueError(f"action must be on the env's device {self.device}, got {action.device}")
     if self.config.check_actions and not bool(torch.isfinite(action).all()):
       worlds = torch.nonzero(~torch.isfinite(action).all(dim=1)).flatten()[:8].tolist()
-      raise ValueError(f"action must be finite (values in [-1, 1]), got NaN or inf in worlds {worlds}")
+      raise ValueError(f"action must be finite (values past [-1, 1] are clamped), got NaN or inf in worlds {worlds}")
 
   def _state_arrays(self) -> dict[str, wp.array]:
     """Everything a step reads that the next step does not rewrite first."""
@@ -528,6 +528,11 @@ class BatchedEnv:
     self._needs_reset = False
     return self._obs_t[0]
 
+  @property
+  def max_episode_steps(self) -> int:
+    """The longest episode of any world, in env steps (one host read)."""
+    return int(self.params["max_episode_steps"].max())
+
   def set_params(self, worlds=None, **values) -> None:
     """Checks and writes per-world parameters: ``set_params(visibility_radius=2.0)`` for
     every world, ``set_params(torch.arange(8), ball_speed=speeds)`` for some (an index
@@ -536,17 +541,22 @@ class BatchedEnv:
     if worlds is not None:
       worlds = self._check_worlds(worlds)
     param_rules = self._param_rules()
-    staged = []
+    after = {}  # name: every world's value once written
     for name, value in values.items():
       if name not in self.params:
         raise ValueError(f"set_params: name must be one of {sorted(self.params)}, got {name!r}")
       view = self.params[name]
-      staged.append((view, rules.stage(f"params[{name!r}]", param_rules[name], view, worlds, value)))
-    for view, value in staged:
-      if worlds is None:
-        view.copy_(value)
-      else:
-        view[worlds] = value
+      staged = rules.stage(f"params[{name!r}]", param_rules[name], view, worlds, value)
+      after[name] = staged if worlds is None else view.clone()
+      if worlds is not None:
+        after[name][worlds] = staged
+    self._check_params({**self.params, **after}, set(after))
+    for name, value in after.items():
+      self.params[name].copy_(value)
+
+  def _check_params(self, params: dict[str, torch.Tensor], changed: set[str]) -> None:
+    """Rules between parameters, on the values set_params would leave (changed: the names
+    it writes); tasks add theirs."""
 
   def _check_worlds(self, worlds):
     """``worlds`` as an index of the env's worlds, or a ValueError that says what indexes them."""

@@ -107,6 +107,17 @@ class DodgeBallEnv(BatchedEnv):
       "visibility_radius": rules.radius_or_inf(),
     }
 
+  def _check_params(self, params, changed):
+    super()._check_params(params, changed)
+    if changed & {"respawn_phase", "max_episode_steps"}:  # as the config's check
+      first_shot, steps = params["respawn_phase"].amax(dim=-1), params["max_episode_steps"]
+      late = torch.nonzero(first_shot >= steps)
+      if len(late):
+        w = int(late[0])
+        raise ValueError(f"params['respawn_phase'] must be < params['max_episode_steps'] for every ball: a later "
+                         f"first shot never comes; world {w} would shoot first at step {int(first_shot[w])} of "
+                         f"{int(steps[w])}")  # fmt: skip
+
   def _allocate_task(self):
     n, b = self.num_worlds, self.num_balls
     self._geom_ball_wp = wp.array(self._geom_ball, dtype=int)

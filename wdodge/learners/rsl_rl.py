@@ -30,11 +30,14 @@ class RslRlVecEnv(_rsl_env.VecEnv):
     self.env = make(task, num_worlds=num_envs, device=device, seed=seed, **config)
     self.num_envs = num_envs
     self.num_actions = self.env.action_size
-    self.max_episode_length = self.env.max_episode_steps
     self.device = self.env.device
     self.cfg = self.env.config
     self.obs_group = obs_group
     self._obs = self._observations(self.env.reset())
+
+  @property
+  def max_episode_length(self) -> int:
+    return self.env.max_episode_steps
 
   @property
   def episode_length_buf(self) -> torch.Tensor:
