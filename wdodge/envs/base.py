@@ -426,8 +426,13 @@ class BatchedEnv:
     Returns (obs, reward, terminated, truncated, info). Worlds whose episode ended are
     reset inside the step: their ``obs`` is the next episode's first, and
     ``info["final_obs"]`` their ended episode's last; elsewhere ``final_obs`` equals ``obs``,
-    so it is every world's successor obs (to bootstrap from). The tensors alias env
-    buffers: ``obs`` stays valid until the step after next, the rest until the next step.
+    so it is every world's successor obs (to bootstrap from). Where an episode ended,
+    ``info["episode_<m>"]`` for each m of ``episode_metrics`` holds its total (``return``
+    float32, ``length`` int32 env steps; the task's counts); ``done``, ``bad_reset``,
+    ``nan_physics``, ``overflow`` and ``bad_action`` are (N,) bools. A world is terminated
+    or truncated, never both: a world unhealthy on the last step is terminated. The tensors
+    alias env buffers: ``obs`` stays valid until the step after next, the rest until the
+    next step.
     """
     if self._needs_reset:
       raise RuntimeError("call reset() before the first step()")
