@@ -29,7 +29,6 @@ import math
 import pathlib
 import platform
 import shlex
-import signal
 import socket
 import subprocess
 import sys
@@ -44,7 +43,7 @@ import plot_runs
 import run_stats
 import tyro
 
-from wdodge.checks import check, check_counts
+from wdodge.checks import check, check_counts, is_seed
 from wdodge.jsonfile import write_json
 from wdodge.train import logs, rundir, signals
 
@@ -127,7 +126,7 @@ class ExperimentConfig:
       seeds = getattr(self, name)
       if not seeds or len(set(seeds)) != len(seeds):
         raise ValueError(f"{name} must be distinct and at least one, got {list(seeds)}")
-    check(all(0 <= seed < 2**32 for seed in self.seeds), "seeds", "ints in [0, 2**32)", list(self.seeds))
+    check(all(map(is_seed, self.seeds)), "seeds", "ints in [0, 2**32)", list(self.seeds))
     check(self.num_worlds is None or self.num_worlds >= 1, "num_worlds", "an int >= 1 or None", self.num_worlds)
     check(not self.out.exists() or self.out.is_dir(), "out", "a folder (or a path to make one)", str(self.out))
     # The runs' checkpoints are their last: an evaluation would not be of the first at_epoch epochs.
@@ -646,7 +645,7 @@ if __name__ == "__main__":
     raise SystemExit(f"error: {error}") from None
   except KeyboardInterrupt as stop:
     print("interrupted: the same command continues the runs from their last checkpoints", file=sys.stderr)
-    raise SystemExit(signals.exit_status(getattr(stop, "signum", signal.SIGINT))) from None
+    raise SystemExit(signals.exit_status(signals.signum_of(stop))) from None
   failed = summary["failed_launches"]
   if failed:  # the summary is written all the same; the logs say why
     out = pathlib.Path(summary["config"]["out"])

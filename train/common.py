@@ -518,7 +518,7 @@ def cli(main: Callable[[], object]) -> None:
   except (rundir.RunDirError, ckpt.CheckpointError, ValueError, FileNotFoundError) as error:
     raise SystemExit(f"error: {error}" if distributed.rank() == 0 else 1) from None
   except KeyboardInterrupt as error:
-    signum = getattr(error, "signum", signal.SIGINT)
+    signum = signals.signum_of(error)
     if distributed.rank() == 0 and not isinstance(error, signals.Stopped):  # a Stopped run has said so
       print(f"interrupted ({signal.Signals(signum).name}): --run.resume continues from the last checkpoint, if the "
             "run wrote one", file=sys.stderr, flush=True)  # fmt: skip

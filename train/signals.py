@@ -56,6 +56,11 @@ class Stopped(Interrupted):
   a caller in Python (a notebook's interrupt), 128 + signum to the shell (common.cli)."""
 
 
+def signum_of(stop: KeyboardInterrupt) -> int:
+  """The signal that raised stop: Interrupted's, else SIGINT (Python's own Ctrl-C)."""
+  return getattr(stop, "signum", signal.SIGINT)
+
+
 def interrupt(signum: int) -> None:
   """The handler of a process with nothing to save: Ctrl-C's KeyboardInterrupt for each signal."""
   raise Interrupted(signum)

@@ -9,8 +9,9 @@ its output in <dir>/seed<S>.log; devices take seeds in turn, per_device at a tim
 <dir>/sweep_summary.json holds every seed's summary.json and, per metric, the mean, standard
 deviation, min and max over the seeds that finished. A seed whose run failed is named (with its
 log) and the sweep exits 1. --run.resume among the script arguments resumes every seed's run.
-Ctrl-C or SIGTERM is passed on to the running seeds, which stop after their epoch with a
-checkpoint (a second one stops them at once); no further seed starts.
+Ctrl-C, SIGTERM or SIGHUP is passed on to the running seeds, which stop after their epoch with
+a checkpoint (another, a second or more later, stops them at once); no further seed starts and
+the sweep exits with 128 + the signal (wdodge.train.signals).
 """
 
 import argparse
@@ -26,6 +27,7 @@ from pathlib import Path
 
 import torch
 
+from wdodge.checks import is_seed
 from wdodge.jsonfile import write_json
 from wdodge.train import signals
 
@@ -51,7 +53,7 @@ def parse(args: Sequence[str] | None) -> tuple[argparse.Namespace, list[str]]:
   options = parser.parse_args(args[:split])
   if options.per_device < 1:
     parser.error(f"--per-device must be an int >= 1, got {options.per_device}")
-  if len(set(options.seeds)) != len(options.seeds) or not all(0 <= seed < 2**32 for seed in options.seeds):
+  if len(set(options.seeds)) != len(options.seeds) or not all(map(is_seed, options.seeds)):
     parser.error(f"--seeds must be distinct ints in [0, 2**32), got {options.seeds}")
   bad = [d for d in options.devices or () if not re.fullmatch(r"cpu|cuda(:\d+)?", d)]
   if bad:

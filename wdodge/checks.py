@@ -42,6 +42,11 @@ def is_int(value) -> bool:
   return isinstance(value, int) and not isinstance(value, bool)
 
 
+def is_seed(value) -> bool:
+  """An int in [0, 2**32): the seeds the env's RNG, NumPy and the training scripts take."""
+  return is_int(value) and 0 <= value < 2**32
+
+
 def check_count(name: str, value, int32: bool = False) -> None:
   """``value`` is an int >= 1 (and <= INT32_MAX if ``int32``: it is stored as int32)."""
   check(is_int(value) and value >= 1, name, "an int >= 1", value)

@@ -21,7 +21,7 @@ import torch
 import warp as wp
 
 from wdodge import models, robots
-from wdodge.checks import check, check_count, is_int, plain
+from wdodge.checks import check, check_count, is_seed, plain
 from wdodge.envs import params as rules
 from wdodge.envs import physics
 from wdodge.envs.config import SimConfig
@@ -95,7 +95,7 @@ def task_config(config_type: type, config, fields: dict):
 
 
 def check_seed(seed) -> None:
-  check(is_int(seed) and 0 <= seed < 2**32, "seed", "an int in [0, 2**32)", seed)
+  check(is_seed(seed), "seed", "an int in [0, 2**32)", seed)
 
 
 def _diff(got, want) -> str:
@@ -552,8 +552,10 @@ class BatchedEnv:
         raise ValueError(f"set_params: name must be one of {sorted(self.params)}, got {name!r}")
       view = self.params[name]
       staged = rules.stage(f"params[{name!r}]", param_rules[name], view, worlds, value)
-      after[name] = staged if worlds is None else view.clone()
-      if worlds is not None:
+      if worlds is None:
+        after[name] = staged
+      else:
+        after[name] = view.clone()
         after[name][worlds] = staged
     self._check_params({**self.params, **after}, set(after))
     for name, value in after.items():
