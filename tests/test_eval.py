@@ -163,7 +163,9 @@ def test_bad_config_is_refused(tmp_path):
     ev.EvalConfig(task="Direction-v0", controllers=("still",))
   with pytest.raises(ValueError, match=r"reaction_speed must be > 0"):
     ev.EvalConfig(controllers=("still",), reaction_speed=0.0)
-  with pytest.raises(ValueError, match=r"robot must be one of \['ant', 'go1'\], got 'spot'"):
+  with pytest.raises(
+    ValueError, match=r"robot must be one of \['ant', 'go1'\] \(wdodge.robots.register adds one\), got 'spot'"
+  ):
     ev.EvalConfig(controllers=("still",), robot="spot")
   for steps in (0, -5, 1000):
     with pytest.raises(ValueError, match=rf"episode_steps must be None or an int in \[1, 999\].*got {steps}"):

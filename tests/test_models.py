@@ -1,7 +1,9 @@
 """Tests for wdodge.models and wdodge.robots: scenes built from a robot's asset, and what
 tasks read from them."""
 
+import dataclasses
 import importlib.resources
+import pathlib
 
 import mujoco
 import numpy as np
@@ -65,23 +67,37 @@ def test_go1_servos_centre_on_the_home_pose():
 
 
 def test_unknown_robot_is_refused():
-  with pytest.raises(ValueError, match=r"robot must be one of \['ant', 'go1'\], got 'spot'"):
+  with pytest.raises(
+    ValueError, match=r"robot must be one of \['ant', 'go1'\] \(wdodge.robots.register adds one\), got 'spot'"
+  ):
     robots.get("spot")
 
 
-def test_a_third_robot_is_one_registration(monkeypatch):
-  """A new robot needs its module's Robot and an entry in ROBOTS, nothing in any task or
-  learner: here the ant's asset under other rules (joints-only noise, servo-like action
-  scale, its own health range) runs both tasks."""
+def _servo_ant(asset) -> robots.Robot:
+  """The ant's asset under other rules: joints-only noise, a servo-like action scale, its own health range."""
+  return robots.Robot(
+    name="ant_servo", asset=asset, root_body="torso", frame_skip=5, healthy_z_range=(0.3, 0.9),
+    reset_noise_scale=0.05, noise_root=False, action_scale=0.5,
+  )  # fmt: skip
+
+
+@pytest.fixture
+def own_ant(tmp_path, monkeypatch) -> pathlib.Path:
+  """The ant's MJCF copied outside the package (a robot of one's own), and a registry that
+  forgets what a test adds."""
+  monkeypatch.setattr(robots, "ROBOTS", dict(robots.ROBOTS))
+  path = tmp_path / "my_ant.xml"
+  path.write_bytes((importlib.resources.files("wdodge.mjcf") / "ant.xml").read_bytes())
+  return path
+
+
+def test_a_robot_of_ones_own_is_one_registration(own_ant):
+  """A new robot needs a Robot and register(), nothing in any task or learner."""
   import torch  # noqa: PLC0415
 
   import wdodge  # noqa: PLC0415
 
-  third = robots.Robot(
-    name="ant_servo", asset="ant.xml", root_body="torso", frame_skip=5, healthy_z_range=(0.3, 0.9),
-    reset_noise_scale=0.05, noise_root=False, action_scale=0.5,
-  )  # fmt: skip
-  monkeypatch.setitem(robots.ROBOTS, third.name, third)
+  robots.register(_servo_ant(own_ant))  # a pathlib.Path outside wdodge.mjcf
   for task in ("Direction-v0", "DodgeBall-v0"):
     env = wdodge.make(task, num_worlds=2, robot="ant_servo")
     obs = env.reset()
@@ -90,3 +106,69 @@ def test_a_third_robot_is_one_registration(monkeypatch):
     obs, reward, *_ = env.step(torch.ones(2, 8))
     np.testing.assert_allclose(env.state["ctrl"].numpy(), 0.5)  # 0 + 0.5 x 1: the robot's action map
     assert torch.isfinite(obs).all() and torch.isfinite(reward).all()
+
+
+def test_register_refuses_what_no_task_could_carry(own_ant):
+  robot = _servo_ant(own_ant)
+  cases = {
+    "name 'go1' is taken": dataclasses.replace(robot, name="go1"),
+    "asset must be a file in wdodge.mjcf or an absolute path, got 'my'": dataclasses.replace(robot, asset="my"),
+    "must be a file in wdodge.mjcf or an absolute path, got '/no/a'": dataclasses.replace(robot, asset="/no/a"),
+    "does not load: .*Invalid name 'home'": dataclasses.replace(robot, home_key="home"),
+    "root body 'aux_1' must carry a free joint": dataclasses.replace(robot, root_body="aux_1"),
+    "root_body 'trunk' is not in the asset": dataclasses.replace(robot, root_body="trunk"),
+  }  # fmt: skip
+  bad_xml = own_ant.with_name("bad.xml")
+  bad_xml.write_text("<mujoco><worldbody><geom type='sphere'/></worldbody></mujoco>")  # a sphere without a size
+  cases["bad.xml' does not load"] = dataclasses.replace(robot, asset=bad_xml)
+  for message, bad in cases.items():
+    with pytest.raises(ValueError, match=message):
+      robots.register(bad)
+  with pytest.raises(TypeError, match="robot must be a wdodge.robots.Robot, got str"):
+    robots.register("ant")
+  assert sorted(robots.ROBOTS) == ["ant", "go1"]  # nothing half-registered
+  robots.register(robot)
+  robots.register(robot)  # the same robot again is no change
+
+
+@pytest.mark.parametrize(
+  ("field", "value", "accepted"),
+  [
+    ("name", "", "a non-empty str"),
+    ("frame_skip", 0, "an int >= 1"),
+    ("healthy_z_range", (0.9, 0.3), "a pair"),
+    ("reset_noise_scale", -0.1, "a finite number >= 0"),
+    ("noise_root", 1, "True or False"),
+    ("action_scale", 0.0, "a finite number > 0 or None"),
+    ("home_key", 3, "a keyframe name or None"),
+  ],
+)
+def test_robot_fields_are_checked(field, value, accepted):
+  with pytest.raises(ValueError, match=f"{field} must be {accepted}"):
+    dataclasses.replace(_servo_ant("ant.xml"), **{field: value})
+
+
+def test_entry_point_robot_loads_on_first_use(own_ant, tmp_path, monkeypatch):
+  """An installed package naming a Robot in the wdodge.robots entry-point group: get(), the
+  task configs and so the training scripts' --env.robot find it by name, with no import."""
+  from wdodge.envs.config import DodgeBallConfig  # noqa: PLC0415
+
+  (tmp_path / "my_robots.py").write_text(
+    "from wdodge.robots import Robot\n"
+    f"MINE = Robot(name='mine', asset={str(own_ant)!r}, root_body='torso', frame_skip=5,"
+    " healthy_z_range=(0.2, 1.0), reset_noise_scale=0.1, noise_root=True)\n"
+    "WRONG = Robot(name='other', asset='ant.xml', root_body='torso', frame_skip=5,"
+    " healthy_z_range=(0.2, 1.0), reset_noise_scale=0.1, noise_root=True)\n"
+  )
+  dist = tmp_path / "my_robots-0.1.dist-info"
+  dist.mkdir()
+  (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: my-robots\nVersion: 0.1\n")
+  (dist / "entry_points.txt").write_text("[wdodge.robots]\nmine = my_robots:MINE\nwrong = my_robots:WRONG\n")
+  monkeypatch.syspath_prepend(str(tmp_path))
+  assert "mine" not in robots.ROBOTS
+  assert DodgeBallConfig(robot="mine").robot == "mine"
+  assert robots.get("mine").asset == str(own_ant) and "mine" in robots.ROBOTS
+  with pytest.raises(
+    ValueError, match="entry point 'my_robots:WRONG' of 'wdodge.robots' must be a Robot named 'wrong'"
+  ):
+    robots.get("wrong")

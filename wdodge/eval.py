@@ -45,11 +45,11 @@ import torch
 import tyro
 
 import wdodge
+from wdodge import robots
 from wdodge.checks import check, check_counts, is_int
 from wdodge.envs.dodgeball import BALL_OBS
 from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, subgoal
 from wdodge.jsonfile import write_json
-from wdodge.robots import ROBOTS
 from wdodge.sac.checkpoint import CheckpointError
 from wdodge.sac.policy import FrozenPolicy
 
@@ -107,8 +107,7 @@ class EvalConfig:
     if self.task not in wdodge.TASKS or not self.task.startswith("DodgeBall"):
       presets = sorted(t for t in wdodge.TASKS if t.startswith("DodgeBall"))
       raise ValueError(f"task must be a dodge-ball preset, one of {presets}, got {self.task!r}")
-    if self.robot not in ROBOTS:
-      raise ValueError(f"robot must be one of {sorted(ROBOTS)}, got {self.robot!r}")
+    robots.get(self.robot)
     if set(self.observations) - {"full", "partial"} or not self.observations:
       raise ValueError(f"observations must be among ('full', 'partial'), got {self.observations}")
     needs_low = set(self.controllers) & {"steady", "random", "feudal"}

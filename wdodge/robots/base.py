@@ -2,10 +2,12 @@
 
 import dataclasses
 import importlib.resources
+import os
 
 import mujoco
 import numpy as np
 
+from wdodge.checks import check, check_count, check_range, is_finite
 from wdodge.kernels.robot import RobotLayout, make_layout
 
 
@@ -16,7 +18,8 @@ class Robot:
   name: str
   """Registry name, as ``make(..., robot=name)`` takes it."""
   asset: str
-  """MJCF path inside ``wdodge.mjcf``: the robot on a floor, nothing of any task."""
+  """The robot on a floor, nothing of any task: an MJCF path inside ``wdodge.mjcf``, or an
+  absolute path (a robot of one's own; a ``pathlib.Path`` is taken too)."""
   root_body: str
   """The body of the robot's free joint: its position is the robot's, the ball aims at it."""
   frame_skip: int
@@ -33,6 +36,38 @@ class Robot:
   home_key: str | None = None
   """Keyframe whose qpos episodes start from (and position servos centre on); None: qpos0.
   A task adding bodies keeps it valid: MuJoCo fills their part of a keyframe from qpos0."""
+
+  def __post_init__(self):
+    object.__setattr__(self, "asset", os.fspath(self.asset))
+    check(isinstance(self.name, str) and self.name.strip() == self.name != "", "name", "a non-empty str", self.name)
+    check_count("frame_skip", self.frame_skip, int32=True)
+    check_range("healthy_z_range", self.healthy_z_range)
+    noise = self.reset_noise_scale
+    check(is_finite(noise) and noise >= 0.0, "reset_noise_scale", "a finite number >= 0", noise)
+    check(isinstance(self.noise_root, bool), "noise_root", "True or False", self.noise_root)
+    scale = self.action_scale
+    check(scale is None or (is_finite(scale) and scale > 0.0), "action_scale", "a finite number > 0 or None", scale)
+    check(self.home_key is None or isinstance(self.home_key, str), "home_key", "a keyframe name or None", self.home_key)
+
+  def check_asset(self) -> mujoco.MjModel:
+    """The asset compiled, once its root, joints, actuators and home pose read as a task needs
+    them: a wrong file fails here, naming the robot, rather than in a task's build."""
+    packaged = importlib.resources.files("wdodge.mjcf").joinpath(self.asset).is_file()
+    where = "a file in wdodge.mjcf or an absolute path"
+    check(
+      packaged or (os.path.isabs(self.asset) and os.path.isfile(self.asset)), f"{self.name}: asset", where, self.asset
+    )
+    try:
+      mjm = self.spec().compile()
+      self.home(mjm)
+    except (ValueError, KeyError) as error:  # MuJoCo's parse and compile errors; a missing keyframe
+      raise ValueError(f"{self.name}: asset {self.asset!r} does not load: {error}") from error
+    try:
+      self.layout(mjm)
+    except KeyError as error:
+      raise ValueError(f"{self.name}: root_body {self.root_body!r} is not in the asset: {error}") from error
+    check(mjm.nu >= 1, f"{self.name}: asset", "a model with actuators", self.asset)
+    return mjm
 
   def spec(self) -> mujoco.MjSpec:
     # The whole folder, not the file: an asset finds its meshes beside it, also from a zipped install.
