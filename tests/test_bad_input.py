@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -71,6 +72,17 @@ def test_good_action_after_bad_ones_still_steps(env):
 def test_bad_config(kwargs, match):
   with pytest.raises(ValueError, match=match):
     wdodge.make("DodgeBall-v0", **kwargs)
+
+
+def test_visibility_radius_without_partial_warns():
+  """A radius the full observation ignores is said, not silently dropped; the default and a
+  partial config are quiet."""
+  with pytest.warns(UserWarning, match=r"visibility_radius=2.0 has no effect without partial=True"):
+    wdodge.DodgeBallConfig(visibility_radius=2.0)
+  with warnings.catch_warnings():
+    warnings.simplefilter("error")
+    wdodge.DodgeBallConfig(partial=True, visibility_radius=2.0)
+    wdodge.DodgeBallConfig()
 
 
 def test_numpy_scalars_are_taken_as_python_numbers():
