@@ -43,7 +43,7 @@ import plot_runs
 import run_stats
 import tyro
 
-from wdodge.checks import check, check_counts, is_seed
+from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts
 from wdodge.jsonfile import write_json
 from wdodge.train import logs, rundir, signals
 
@@ -123,10 +123,7 @@ class ExperimentConfig:
     if unknown or not self.agents:
       raise ValueError(f"agents must be among {list(AGENTS)}, got {list(self.agents)}")
     for name in ("seeds", "eval_seeds"):
-      seeds = getattr(self, name)
-      if not seeds or len(set(seeds)) != len(seeds):
-        raise ValueError(f"{name} must be distinct and at least one, got {list(seeds)}")
-    check(all(map(is_seed, self.seeds)), "seeds", "ints in [0, 2**32)", list(self.seeds))
+      check(are_seeds(getattr(self, name)), name, SEEDS_ACCEPTED, list(getattr(self, name)))
     check(self.num_worlds is None or self.num_worlds >= 1, "num_worlds", "an int >= 1 or None", self.num_worlds)
     check(not self.out.exists() or self.out.is_dir(), "out", "a folder (or a path to make one)", str(self.out))
     # The runs' checkpoints are their last: an evaluation would not be of the first at_epoch epochs.

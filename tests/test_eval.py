@@ -174,10 +174,9 @@ def test_bad_config_is_refused(tmp_path):
     ev.EvalConfig(controllers=("still",), arrival_margin=-1)
   with pytest.raises(ValueError, match=r"paths must be an int >= 1, got 0"):
     ev.EvalConfig(controllers=("still",), paths=0)
-  for seeds in ((), (11, 11)):  # a repeated seed would count its episodes twice
-    with pytest.raises(
-      ValueError, match=rf"seeds must be distinct env seeds, at least one, got \[{', '.join(map(str, seeds))}\]"
-    ):
+  for seeds in ((), (11, 11), (-1,)):  # a repeated seed would count its episodes twice
+    accepted = r"env seeds, distinct ints in \[0, 2\*\*32\), at least one"
+    with pytest.raises(ValueError, match=rf"seeds must be {accepted}, got \[{', '.join(map(str, seeds))}\]"):
       ev.EvalConfig(controllers=("still",), seeds=seeds)
   missing = tmp_path / "nope.pt"
   with pytest.raises(ValueError, match=rf"high must name an existing policy.pt file, got '{missing}'"):

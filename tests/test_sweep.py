@@ -64,8 +64,8 @@ def test_a_seed_on_gpu_i_sees_gpu_i_alone():
 def test_sweep_refuses_bad_arguments(tmp_path, capsys):
   (tmp_path / "afile").write_text("")
   refused = {
-    ("--seeds", "0", "0"): "--seeds must be distinct ints in [0, 2**32), got [0, 0]",
-    ("--seeds", "-1"): "--seeds must be distinct ints in [0, 2**32), got [-1]",
+    ("--seeds", "0", "0"): "--seeds must be distinct ints in [0, 2**32), at least one, got [0, 0]",
+    ("--seeds", "-1"): "--seeds must be distinct ints in [0, 2**32), at least one, got [-1]",
     ("--seeds", "0", "--per-device", "0"): "--per-device must be an int >= 1, got 0",
     ("--seeds", "0", "--devices", "cpu", "tpu"): "--devices must be cpu, cuda or cuda:<index>, got ['tpu']",
     ("--seeds", "0", "--dir", str(tmp_path / "afile")): "--dir must be a folder",

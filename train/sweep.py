@@ -27,7 +27,7 @@ from pathlib import Path
 
 import torch
 
-from wdodge.checks import is_seed
+from wdodge.checks import SEEDS_ACCEPTED, are_seeds
 from wdodge.jsonfile import write_json
 from wdodge.train import signals
 
@@ -53,8 +53,8 @@ def parse(args: Sequence[str] | None) -> tuple[argparse.Namespace, list[str]]:
   options = parser.parse_args(args[:split])
   if options.per_device < 1:
     parser.error(f"--per-device must be an int >= 1, got {options.per_device}")
-  if len(set(options.seeds)) != len(options.seeds) or not all(map(is_seed, options.seeds)):
-    parser.error(f"--seeds must be distinct ints in [0, 2**32), got {options.seeds}")
+  if not are_seeds(options.seeds):
+    parser.error(f"--seeds must be {SEEDS_ACCEPTED}, got {options.seeds}")
   bad = [d for d in options.devices or () if not re.fullmatch(r"cpu|cuda(:\d+)?", d)]
   if bad:
     parser.error(f"--devices must be cpu, cuda or cuda:<index>, got {bad}")

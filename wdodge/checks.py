@@ -47,6 +47,14 @@ def is_seed(value) -> bool:
   return is_int(value) and 0 <= value < 2**32
 
 
+SEEDS_ACCEPTED = "distinct ints in [0, 2**32), at least one"
+
+
+def are_seeds(values) -> bool:
+  """At least one seed, each passing is_seed, none repeated (a repeated seed replays its runs)."""
+  return len(values) > 0 and len(set(values)) == len(values) and all(map(is_seed, values))
+
+
 def check_count(name: str, value, int32: bool = False) -> None:
   """``value`` is an int >= 1 (and <= INT32_MAX if ``int32``: it is stored as int32)."""
   check(is_int(value) and value >= 1, name, "an int >= 1", value)

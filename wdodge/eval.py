@@ -46,7 +46,7 @@ import tyro
 
 import wdodge
 from wdodge import robots
-from wdodge.checks import check, check_counts, is_int
+from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, is_int
 from wdodge.envs.dodgeball import BALL_OBS
 from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, subgoal
 from wdodge.jsonfile import write_json
@@ -130,8 +130,7 @@ class EvalConfig:
           raise ValueError(f"{name} must name an existing policy.pt file, got '{path}'")
     if not self.reaction_speed > 0.0:
       raise ValueError(f"reaction_speed must be > 0 (m/s), got {self.reaction_speed!r}")
-    if not self.seeds or len(set(self.seeds)) != len(self.seeds):  # a repeated seed replays its episodes
-      raise ValueError(f"seeds must be distinct env seeds, at least one, got {list(self.seeds)}")
+    check(are_seeds(self.seeds), "seeds", f"env seeds, {SEEDS_ACCEPTED}", list(self.seeds))
 
 
 # ---- controllers ---------------------------------------------------------------------------
