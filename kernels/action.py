@@ -1,5 +1,5 @@
-"""Actions into ``d.ctrl`` through the robot's action map, clamped to the actuators' control range;
-non-finite ones flagged."""
+"""Actions into ``d.ctrl`` through the robot's action map, clamped to the control range of the
+actuators that MuJoCo clamps (``ctrllimited``); non-finite ones flagged."""
 
 import warp as wp
 
@@ -9,6 +9,7 @@ wp.set_module_options({"enable_backward": False})
 @wp.kernel
 def _apply_action(
   # Model:
+  actuator_ctrllimited: wp.array(dtype=wp.bool),
   actuator_ctrlrange: wp.array2d(dtype=wp.vec2),
   action_offset: wp.array(dtype=float),
   action_scale: wp.array(dtype=float),
@@ -25,12 +26,16 @@ def _apply_action(
     # clamp(NaN) is a bound, which would pass for a real command: zero it and flag the world.
     bad_action_out[worldid] = True
     a = 0.0
-  ctrlrange = actuator_ctrlrange[worldid % actuator_ctrlrange.shape[0], actid]
   ctrl = action_offset[actid] + action_scale[actid] * a
-  ctrl_out[worldid, actid] = wp.clamp(ctrl, ctrlrange[0], ctrlrange[1])
+  # An unlimited actuator's ctrlrange is (0, 0) by default: clamping it would silence it.
+  if actuator_ctrllimited[actid]:
+    ctrlrange = actuator_ctrlrange[worldid % actuator_ctrlrange.shape[0], actid]
+    ctrl = wp.clamp(ctrl, ctrlrange[0], ctrlrange[1])
+  ctrl_out[worldid, actid] = ctrl
 
 
 def apply_action(
+  actuator_ctrllimited: wp.array,
   actuator_ctrlrange: wp.array,
   action_offset: wp.array,
   action_scale: wp.array,
@@ -38,14 +43,14 @@ def apply_action(
   ctrl: wp.array,
   bad_action: wp.array,
 ):
-  """ctrl = clamp(offset + scale * action, ctrlrange) for every world and actuator (the
-  robot's action map: offset 0 and scale 1 for torque motors, the home pose and a range in
-  rad for position servos); a non-finite action entry becomes 0 and sets ``bad_action`` of
-  its world (zero it first)."""
+  """ctrl = offset + scale * action for every world and actuator (the robot's action map:
+  offset 0 and scale 1 for torque motors, the home pose and a range in rad for position
+  servos), clamped to ctrlrange where ``actuator_ctrllimited`` (as MuJoCo clamps); a
+  non-finite action entry becomes 0 and sets ``bad_action`` of its world (zero it first)."""
   wp.launch(
     _apply_action,
     dim=ctrl.shape,
-    inputs=[actuator_ctrlrange, action_offset, action_scale, action],
+    inputs=[actuator_ctrllimited, actuator_ctrlrange, action_offset, action_scale, action],
     outputs=[ctrl, bad_action],
     device=ctrl.device,
   )

@@ -108,19 +108,42 @@ def test_a_robot_of_ones_own_is_one_registration(own_ant):
     assert torch.isfinite(obs).all() and torch.isfinite(reward).all()
 
 
+def test_unlimited_actuators_take_the_action_as_mujoco_does(own_ant):
+  """Motors without ctrllimited (MuJoCo's default ctrlrange is (0, 0)) are not clamped, as
+  MuJoCo clamps limited actuators alone; clamping them would leave the robot motionless."""
+  import torch  # noqa: PLC0415
+
+  import wdodge  # noqa: PLC0415
+
+  own_ant.write_text(own_ant.read_text().replace('ctrllimited="true" ctrlrange="-1.0 1.0" ', ""))
+  robot = dataclasses.replace(robots.get("ant"), name="ant_unlimited", asset=own_ant)
+  assert not robot.check_asset().actuator_ctrllimited.any()
+  robots.register(robot)
+  env = wdodge.make("Direction-v0", num_worlds=2, robot=robot.name, reset_noise_scale=0.0)
+  env.reset()
+  action = torch.full((2, 8), 0.7)
+  action[1] = -3.0  # past [-1, 1]: no range to clamp it to
+  env.step(action)
+  np.testing.assert_allclose(env.state["ctrl"].numpy(), action.numpy())
+  assert (env.state["qvel"][:, 6:].abs() > 0.1).any(dim=1).all()  # the joints move
+
+
 def test_register_refuses_what_no_task_could_carry(own_ant):
   robot = _servo_ant(own_ant)
   cases = {
     "name 'go1' is taken": dataclasses.replace(robot, name="go1"),
     "asset must be a file in wdodge.mjcf or an absolute path, got 'my'": dataclasses.replace(robot, asset="my"),
-    "must be a file in wdodge.mjcf or an absolute path, got '/no/a'": dataclasses.replace(robot, asset="/no/a"),
-    "does not load: .*Invalid name 'home'": dataclasses.replace(robot, home_key="home"),
+    "asset must be an existing file, got '/no/a'": dataclasses.replace(robot, asset="/no/a"),
+    "home_key 'home' is not in the asset": dataclasses.replace(robot, home_key="home"),
     "root body 'aux_1' must carry a free joint": dataclasses.replace(robot, root_body="aux_1"),
     "root_body 'trunk' is not in the asset": dataclasses.replace(robot, root_body="trunk"),
   }  # fmt: skip
   bad_xml = own_ant.with_name("bad.xml")
   bad_xml.write_text("<mujoco><worldbody><geom type='sphere'/></worldbody></mujoco>")  # a sphere without a size
   cases["bad.xml' does not load"] = dataclasses.replace(robot, asset=bad_xml)
+  clash = own_ant.with_name("clash.xml")
+  clash.write_text(own_ant.read_text().replace('name="aux_1"', 'name="ball0"'))
+  cases["body name 'ball0' is taken by the dodge-ball task's balls"] = dataclasses.replace(robot, asset=clash)
   for message, bad in cases.items():
     with pytest.raises(ValueError, match=message):
       robots.register(bad)
@@ -129,12 +152,34 @@ def test_register_refuses_what_no_task_could_carry(own_ant):
   assert sorted(robots.ROBOTS) == ["ant", "go1"]  # nothing half-registered
   robots.register(robot)
   robots.register(robot)  # the same robot again is no change
+  edited = dataclasses.replace(robot, reset_noise_scale=0.2)
+  with pytest.raises(ValueError, match=r"'ant_servo' is taken \(register\(robot, replace=True\) replaces it\)"):
+    robots.register(edited)
+  robots.register(edited, replace=True)
+  assert robots.get("ant_servo") is edited
+
+
+def test_an_env_step_other_than_the_tasks_warns(own_ant):
+  with pytest.warns(
+    UserWarning, match=r"ant_servo: an env step of 0.03 s \(frame_skip x timestep\), not the tasks' 0.05"
+  ):
+    robots.register(dataclasses.replace(_servo_ant(own_ant), frame_skip=3))
+
+
+def test_make_takes_a_robot_object(own_ant):
+  """A Robot passed to make is registered on the way; the config keeps its name (config.json stays JSON)."""
+  import wdodge  # noqa: PLC0415
+
+  env = wdodge.make("Direction-v0", num_worlds=1, robot=_servo_ant(own_ant))
+  assert env.config.robot == "ant_servo" and env.robot == robots.get("ant_servo")
 
 
 @pytest.mark.parametrize(
   ("field", "value", "accepted"),
   [
     ("name", "", "a non-empty str"),
+    ("root_body", 3, "a non-empty str"),
+    ("asset", None, "a str or os.PathLike path"),
     ("frame_skip", 0, "an int >= 1"),
     ("healthy_z_range", (0.9, 0.3), "a pair"),
     ("reset_noise_scale", -0.1, "a finite number >= 0"),
@@ -160,15 +205,20 @@ def test_entry_point_robot_loads_on_first_use(own_ant, tmp_path, monkeypatch):
     "WRONG = Robot(name='other', asset='ant.xml', root_body='torso', frame_skip=5,"
     " healthy_z_range=(0.2, 1.0), reset_noise_scale=0.1, noise_root=True)\n"
   )
+  entries = "mine = my_robots:MINE\nwrong = my_robots:WRONG\nmissing = my_robots:NOT_THERE\n"
   dist = tmp_path / "my_robots-0.1.dist-info"
   dist.mkdir()
   (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: my-robots\nVersion: 0.1\n")
-  (dist / "entry_points.txt").write_text("[wdodge.robots]\nmine = my_robots:MINE\nwrong = my_robots:WRONG\n")
+  (dist / "entry_points.txt").write_text(f"[wdodge.robots]\n{entries}")
   monkeypatch.syspath_prepend(str(tmp_path))
-  assert "mine" not in robots.ROBOTS
+  assert "mine" not in robots.ROBOTS and robots.available() == ["ant", "go1", "mine", "missing", "wrong"]
   assert DodgeBallConfig(robot="mine").robot == "mine"
   assert robots.get("mine").asset == str(own_ant) and "mine" in robots.ROBOTS
   with pytest.raises(
-    ValueError, match="entry point 'my_robots:WRONG' of 'wdodge.robots' must be a Robot named 'wrong'"
+    ValueError, match="entry point wrong = 'my_robots:WRONG' of 'wdodge.robots' must be a Robot named"
   ):
     robots.get("wrong")
+  with pytest.raises(ValueError, match="entry point missing = 'my_robots:NOT_THERE' .* does not load: .*NOT_THERE"):
+    robots.get("missing")
+  with pytest.raises(ValueError, match=r"robot must be one of \['ant', 'go1', 'mine', 'missing', 'wrong'\]"):
+    robots.get("spot")

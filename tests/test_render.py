@@ -78,3 +78,23 @@ def test_render_shows_the_ball_moving():
   red = [np.argwhere((f[..., 0] > 150) & (f[..., 1] < 60)) for f in frames]
   assert all(len(r) > 0 for r in red)
   assert np.abs(red[0].mean(axis=0) - red[1].mean(axis=0)).max() > 2  # the ball moved across the picture
+
+
+def test_a_robot_without_a_track_camera_is_followed(tmp_path, monkeypatch):
+  """A robot of one's own need not carry wdodge's camera: render follows its root instead."""
+  import dataclasses  # noqa: PLC0415
+  import importlib.resources  # noqa: PLC0415
+
+  from wdodge import robots  # noqa: PLC0415
+
+  monkeypatch.setattr(robots, "ROBOTS", dict(robots.ROBOTS))
+  asset = tmp_path / "ant.xml"
+  xml = (importlib.resources.files("wdodge.mjcf") / "ant.xml").read_text()
+  asset.write_text(xml.replace('name="track"', 'name="other"'))
+  env = wdodge.make("DodgeBall-v0", num_worlds=1, seed=0, robot=dataclasses.replace(robots.ANT, name="a", asset=asset))
+  camera = render.view(env.mjm)
+  assert isinstance(camera, mujoco.MjvCamera) and env.mjm.body(camera.trackbodyid).name == "torso"
+  assert render.view(wdodge.make("DodgeBall-v0", num_worlds=1, seed=0).mjm) == "track"
+  if os.environ.get("MUJOCO_GL"):
+    frame = render.render(env.mjm, env.state["qpos"].numpy(), height=90, width=120)[0]
+    assert frame.std() > 5  # a scene, not a blank picture

@@ -32,8 +32,21 @@ def record_qpos(env: BatchedEnv, policy: Policy, steps: int, world: int = 0) -> 
   return torch.stack(frames).cpu().numpy()
 
 
-def render(mjm: mujoco.MjModel, qpos: np.ndarray, height: int = 360, width: int = 480, camera: str = "track"):
-  """One RGB frame (height, width, 3) per row of ``qpos``."""
+def view(mjm: mujoco.MjModel) -> str | mujoco.MjvCamera:
+  """The robot's camera named track, else a camera like it that follows the world's first
+  body (the robot's root: tasks add their balls last), so a robot of one's own renders too."""
+  if mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_CAMERA, "track") >= 0:
+    return "track"
+  camera = mujoco.MjvCamera()
+  camera.type, camera.trackbodyid = mujoco.mjtCamera.mjCAMERA_TRACKING, 1
+  camera.distance, camera.elevation, camera.azimuth = 9.0, -45.0, 90.0  # about the ant's track camera
+  return camera
+
+
+def render(mjm: mujoco.MjModel, qpos: np.ndarray, height: int = 360, width: int = 480, camera=None):
+  """One RGB frame (height, width, 3) per row of ``qpos``, from ``camera`` (a name or an
+  MjvCamera; None: ``view(mjm)``)."""
+  camera = view(mjm) if camera is None else camera
   data = mujoco.MjData(mjm)
   with mujoco.Renderer(mjm, height, width) as renderer:
     frames = []
@@ -70,7 +83,7 @@ class RenderConfig:
   task: Literal["DodgeBall-v0", "Direction-v0"] = "DodgeBall-v0"
   """Task to film."""
   robot: str = "ant"
-  """The robot (wdodge.robots); its MJCF has a camera named track."""
+  """The robot (wdodge.robots), filmed by its camera named track, else one following its root."""
   policy: Literal["random", "still"] = "still"
   """random: uniform actions; still: zero torques (when no checkpoint is given)."""
   checkpoint: pathlib.Path | None = None

@@ -331,8 +331,9 @@ class BatchedEnv:
     self._overflow.zero_()
     self._bad_action.zero_()
     action_kernels.apply_action(
-      m.actuator_ctrlrange, self._action_offset, self._action_scale, self._action, d.ctrl, self._bad_action
-    )
+      m.actuator_ctrllimited, m.actuator_ctrlrange, self._action_offset, self._action_scale, self._action, d.ctrl,
+      self._bad_action,
+    )  # fmt: skip
     self._before_physics()
     for _ in range(self.frame_skip):
       mjw.step(m, d)

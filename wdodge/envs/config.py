@@ -21,7 +21,8 @@ class SimConfig:
   """What every task shares. Fields left None take the robot's value (wdodge.robots)."""
 
   robot: str = "ant"
-  """The robot the task carries: one of wdodge.robots.ROBOTS ("ant", "go1")."""
+  """The robot the task carries: a name of wdodge.robots ("ant", "go1", one registered or
+  named by an entry point), or a wdodge.robots.Robot, registered and kept by its name."""
   frame_skip: int | None = None
   """Physics steps per env step; None: the robot's (an env step of 0.05 s: 5 for the ant's
   dt of 0.01 s, 10 for the Go1's 0.005 s)."""
@@ -63,6 +64,9 @@ class SimConfig:
 
     for field in dataclasses.fields(self):
       object.__setattr__(self, field.name, plain(getattr(self, field.name)))
+    if isinstance(self.robot, robots.Robot):
+      robots.register(self.robot)
+      object.__setattr__(self, "robot", self.robot.name)
     robots.get(self.robot)
     if self.frame_skip is not None:
       check_counts(self, "frame_skip", int32=True)

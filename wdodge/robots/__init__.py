@@ -23,13 +23,15 @@ ENTRY_POINTS = "wdodge.robots"
 """The entry-point group of robots from other packages: each entry names a Robot by its name."""
 
 
-def register(robot: Robot) -> None:
+def register(robot: Robot, replace: bool = False) -> None:
   """Adds ``robot`` under ``robot.name``, once its asset compiles and its root and joints
-  read as a task needs them; a name taken by another robot is refused."""
+  read as a task needs them; a name taken by another robot is refused unless ``replace``
+  (a robot edited in a notebook; envs built before keep the robot they had)."""
   if not isinstance(robot, Robot):
     raise TypeError(f"robot must be a wdodge.robots.Robot, got {type(robot).__name__}")
-  if ROBOTS.get(robot.name, robot) != robot:
-    raise ValueError(f"robot name {robot.name!r} is taken; registered robots: {sorted(ROBOTS)}")
+  if not replace and ROBOTS.get(robot.name, robot) != robot:
+    raise ValueError(f"robot name {robot.name!r} is taken (register(robot, replace=True) replaces it); "
+                     f"registered robots: {sorted(ROBOTS)}")  # fmt: skip
   robot.check_asset()
   ROBOTS[robot.name] = robot
 
@@ -38,13 +40,22 @@ def get(name: str) -> Robot:
   if name not in ROBOTS:
     _load_entry_point(name)
   if name not in ROBOTS:
-    raise ValueError(f"robot must be one of {sorted(ROBOTS)} (wdodge.robots.register adds one), got {name!r}")
+    raise ValueError(f"robot must be one of {available()} (wdodge.robots.register adds one), got {name!r}")
   return ROBOTS[name]
+
+
+def available() -> list[str]:
+  """The robots registered and those other packages' entry points name, not yet loaded."""
+  return sorted(set(ROBOTS) | {entry.name for entry in importlib.metadata.entry_points(group=ENTRY_POINTS)})
 
 
 def _load_entry_point(name: str) -> None:
   for entry in importlib.metadata.entry_points(group=ENTRY_POINTS, name=name):
-    robot = entry.load()
-    if getattr(robot, "name", None) != name:
-      raise ValueError(f"entry point {entry.value!r} of {ENTRY_POINTS!r} must be a Robot named {name!r}, got {robot!r}")
+    where = f"entry point {name} = {entry.value!r} of {ENTRY_POINTS!r}"
+    try:
+      robot = entry.load()
+    except (ImportError, AttributeError) as error:
+      raise ValueError(f"{where} does not load: {error}") from error
+    if not isinstance(robot, Robot) or robot.name != name:
+      raise ValueError(f"{where} must be a Robot named {name!r}, got {robot!r}")
     register(robot)

@@ -2,13 +2,19 @@
 
 import dataclasses
 import importlib.resources
+import math
 import os
+import re
+import warnings
 
 import mujoco
 import numpy as np
 
 from wdodge.checks import check, check_count, check_range, is_finite
 from wdodge.kernels.robot import RobotLayout, make_layout
+
+ENV_STEP_S = 0.05
+"""The tasks' env step (s): their shot period (100 steps, 5 s) and episodes (1000 steps) count in it."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -23,7 +29,7 @@ class Robot:
   root_body: str
   """The body of the robot's free joint: its position is the robot's, the ball aims at it."""
   frame_skip: int
-  """Physics steps per env step: every robot's env step lasts 0.05 s."""
+  """Physics steps per env step: every robot's env step lasts ENV_STEP_S (register warns otherwise)."""
   healthy_z_range: tuple[float, float]
   """Root heights (m) counted as healthy, the tasks' default."""
   reset_noise_scale: float
@@ -38,8 +44,11 @@ class Robot:
   A task adding bodies keeps it valid: MuJoCo fills their part of a keyframe from qpos0."""
 
   def __post_init__(self):
+    check(isinstance(self.asset, (str, os.PathLike)), "asset", "a str or os.PathLike path", self.asset)
     object.__setattr__(self, "asset", os.fspath(self.asset))
-    check(isinstance(self.name, str) and self.name.strip() == self.name != "", "name", "a non-empty str", self.name)
+    for name in ("name", "root_body"):
+      value = getattr(self, name)
+      check(isinstance(value, str) and value.strip() == value != "", name, "a non-empty str", value)
     check_count("frame_skip", self.frame_skip, int32=True)
     check_range("healthy_z_range", self.healthy_z_range)
     noise = self.reset_noise_scale
@@ -50,23 +59,28 @@ class Robot:
     check(self.home_key is None or isinstance(self.home_key, str), "home_key", "a keyframe name or None", self.home_key)
 
   def check_asset(self) -> mujoco.MjModel:
-    """The asset compiled, once its root, joints, actuators and home pose read as a task needs
-    them: a wrong file fails here, naming the robot, rather than in a task's build."""
+    """The asset compiled, once its root, joints, actuators, home pose and names read as a
+    task needs them: a wrong file fails here, naming the robot, rather than in a task's build."""
     packaged = importlib.resources.files("wdodge.mjcf").joinpath(self.asset).is_file()
-    where = "a file in wdodge.mjcf or an absolute path"
-    check(
-      packaged or (os.path.isabs(self.asset) and os.path.isfile(self.asset)), f"{self.name}: asset", where, self.asset
-    )
+    if not packaged:
+      where = "a file in wdodge.mjcf or an absolute path"
+      check(os.path.isabs(self.asset), f"{self.name}: asset", where, self.asset)
+      check(os.path.isfile(self.asset), f"{self.name}: asset", "an existing file", self.asset)
     try:
       mjm = self.spec().compile()
-      self.home(mjm)
-    except (ValueError, KeyError) as error:  # MuJoCo's parse and compile errors; a missing keyframe
+    except ValueError as error:  # MuJoCo's parse and compile errors
       raise ValueError(f"{self.name}: asset {self.asset!r} does not load: {error}") from error
-    try:
-      self.layout(mjm)
-    except KeyError as error:
-      raise ValueError(f"{self.name}: root_body {self.root_body!r} is not in the asset: {error}") from error
+    for field, read in (("home_key", self.home), ("root_body", self.layout)):
+      try:
+        read(mjm)
+      except KeyError as error:
+        raise ValueError(f"{self.name}: {field} {getattr(self, field)!r} is not in the asset: {error}") from error
     check(mjm.nu >= 1, f"{self.name}: asset", "a model with actuators", self.asset)
+    _check_free_of_task_names(self.name, mjm)
+    step = self.frame_skip * mjm.opt.timestep
+    if not math.isclose(step, ENV_STEP_S, rel_tol=1e-6):
+      warnings.warn(f"{self.name}: an env step of {step:g} s (frame_skip x timestep), not the tasks' {ENV_STEP_S} s: "
+                    "the shot period and episode length are counted in env steps", stacklevel=3)  # fmt: skip
     return mjm
 
   def spec(self) -> mujoco.MjSpec:
@@ -117,6 +131,16 @@ class Robot:
     joints = mjm.actuator_trnid[:, 0]
     offset = self.home(mjm)[mjm.jnt_qposadr[joints]]
     return offset.astype(np.float32), np.full(mjm.nu, self.action_scale, np.float32)
+
+
+def _check_free_of_task_names(robot: str, mjm: mujoco.MjModel) -> None:
+  """The dodge-ball task adds bodies ball, ball<i> with joints and geoms <body>_root and
+  <body>_geom: a robot element of such a name would clash in its build."""
+  for kind, count in (("body", mjm.nbody), ("joint", mjm.njnt), ("geom", mjm.ngeom)):
+    for i in range(count):
+      name = getattr(mjm, kind)(i).name
+      if re.fullmatch(r"ball\d*(_root|_geom)?", name):
+        raise ValueError(f"{robot}: {kind} name {name!r} is taken by the dodge-ball task's balls; rename it")
 
 
 def _joint_width(joint_type: int, qpos: bool) -> int:
