@@ -4,6 +4,7 @@ tasks read from them."""
 import dataclasses
 import importlib.resources
 import pathlib
+import warnings
 
 import mujoco
 import numpy as np
@@ -45,6 +46,9 @@ def test_ant_scene_is_the_hand_written_one():
 @pytest.mark.parametrize("name", sorted(robots.ROBOTS))
 def test_robot_layout_is_read_from_the_model(name):
   robot = robots.get(name)
+  with warnings.catch_warnings():
+    warnings.simplefilter("error")
+    robot.check_asset()  # the shipped robots keep the rules a robot of one's own is held to
   mjm = models.scene(robot, ball_radius=0.15)
   layout = robot.layout(mjm)
   ball = mjm.body("ball")
