@@ -148,12 +148,20 @@ def test_register_refuses_what_no_task_could_carry(own_ant):
   clash = own_ant.with_name("clash.xml")
   clash.write_text(own_ant.read_text().replace('name="aux_1"', 'name="ball0"'))
   cases["body name 'ball0' is taken by the dodge-ball task's balls"] = dataclasses.replace(robot, asset=clash)
+  sinks = own_ant.with_name("sinks.xml")  # every geom, the floor's too, defaults to contype 0
+  sinks.write_text(own_ant.read_text().replace('<geom conaffinity="0"', '<geom conaffinity="0" contype="0"'))
+  cases["no robot geom collides with a floor geom"] = dataclasses.replace(robot, asset=sinks)
   for message, bad in cases.items():
     with pytest.raises(ValueError, match=message):
       robots.register(bad)
   with pytest.raises(TypeError, match="robot must be a wdodge.robots.Robot, got str"):
     robots.register("ant")
   assert sorted(robots.ROBOTS) == ["ant", "go1"]  # nothing half-registered
+  ball_joint = own_ant.with_name("ball_joint.xml")  # MuJoCo's names clash within a kind alone
+  ball_joint.write_text(
+    own_ant.read_text().replace('name="hip_1"', 'name="ball"').replace('joint="hip_1"', 'joint="ball"')
+  )
+  robots.register(dataclasses.replace(robot, name="ball_joint", asset=ball_joint))
   robots.register(robot)
   robots.register(robot)  # the same robot again is no change
   edited = dataclasses.replace(robot, reset_noise_scale=0.2)

@@ -90,7 +90,8 @@ def test_a_robot_without_a_track_camera_is_followed(tmp_path, monkeypatch):
   monkeypatch.setattr(robots, "ROBOTS", dict(robots.ROBOTS))
   asset = tmp_path / "ant.xml"
   xml = (importlib.resources.files("wdodge.mjcf") / "ant.xml").read_text()
-  asset.write_text(xml.replace('name="track"', 'name="other"'))
+  rock = '<worldbody><body name="rock" pos="4 4 0.2"><geom type="box" size="0.2 0.2 0.2"/></body>'
+  asset.write_text(xml.replace('name="track"', 'name="other"').replace("<worldbody>", rock, 1))
   env = wdodge.make("DodgeBall-v0", num_worlds=1, seed=0, robot=dataclasses.replace(robots.ANT, name="a", asset=asset))
   camera = render.view(env.mjm)
   assert isinstance(camera, mujoco.MjvCamera) and env.mjm.body(camera.trackbodyid).name == "torso"

@@ -33,12 +33,14 @@ def record_qpos(env: BatchedEnv, policy: Policy, steps: int, world: int = 0) -> 
 
 
 def view(mjm: mujoco.MjModel) -> str | mujoco.MjvCamera:
-  """The robot's camera named track, else a camera like it that follows the world's first
-  body (the robot's root: tasks add their balls last), so a robot of one's own renders too."""
+  """The robot's camera named track, else a camera like it that follows the robot's root,
+  so a robot of one's own renders too. The root is the top body with the largest subtree: a
+  ball or a static obstacle is one body, a robot many."""
   if mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_CAMERA, "track") >= 0:
     return "track"
   camera = mujoco.MjvCamera()
-  camera.type, camera.trackbodyid = mujoco.mjtCamera.mjCAMERA_TRACKING, 1
+  sizes = np.bincount(mjm.body_rootid[1:], minlength=mjm.nbody)
+  camera.type, camera.trackbodyid = mujoco.mjtCamera.mjCAMERA_TRACKING, int(np.argmax(sizes))
   camera.distance, camera.elevation, camera.azimuth = 9.0, -45.0, 90.0  # about the ant's track camera
   return camera
 

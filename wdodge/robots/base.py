@@ -77,6 +77,7 @@ class Robot:
         raise ValueError(f"{self.name}: {field} {getattr(self, field)!r} is not in the asset: {error}") from error
     check(mjm.nu >= 1, f"{self.name}: asset", "a model with actuators", self.asset)
     _check_free_of_task_names(self.name, mjm)
+    _check_meets_the_floor(self.name, mjm, self.geoms(mjm))
     step = self.frame_skip * mjm.opt.timestep
     if not math.isclose(step, ENV_STEP_S, rel_tol=1e-6):
       warnings.warn(f"{self.name}: an env step of {step:g} s (frame_skip x timestep), not the tasks' {ENV_STEP_S} s: "
@@ -133,14 +134,28 @@ class Robot:
     return offset.astype(np.float32), np.full(mjm.nu, self.action_scale, np.float32)
 
 
+_TASK_NAMES = {"body": r"ball\d*", "joint": r"ball\d*_root", "geom": r"ball\d*_geom"}
+"""What the dodge-ball task names its balls' bodies, free joints and geoms (models.ball_names)."""
+
+
 def _check_free_of_task_names(robot: str, mjm: mujoco.MjModel) -> None:
-  """The dodge-ball task adds bodies ball, ball<i> with joints and geoms <body>_root and
-  <body>_geom: a robot element of such a name would clash in its build."""
-  for kind, count in (("body", mjm.nbody), ("joint", mjm.njnt), ("geom", mjm.ngeom)):
-    for i in range(count):
+  """A robot element named as the dodge-ball task names its balls' would clash in its build."""
+  for kind, pattern in _TASK_NAMES.items():
+    for i in range(getattr(mjm, f"n{'jnt' if kind == 'joint' else kind}")):
       name = getattr(mjm, kind)(i).name
-      if re.fullmatch(r"ball\d*(_root|_geom)?", name):
+      if re.fullmatch(pattern, name):
         raise ValueError(f"{robot}: {kind} name {name!r} is taken by the dodge-ball task's balls; rename it")
+
+
+def _check_meets_the_floor(robot: str, mjm: mujoco.MjModel, robot_geoms: np.ndarray) -> None:
+  """Some robot geom collides with a geom of the world body (its floor), by MuJoCo's
+  contype/conaffinity rule: else the robot falls through, and no ball ever reaches it."""
+  world = mjm.geom_bodyid == 0
+  contype, conaffinity = mjm.geom_contype, mjm.geom_conaffinity
+  meets = (contype[robot_geoms][:, None] & conaffinity[world]) | (conaffinity[robot_geoms][:, None] & contype[world])
+  if not meets.any():
+    raise ValueError(f"{robot}: no robot geom collides with a floor geom (a geom of the world body, by their "
+                     "contype and conaffinity bits): the robot would fall through")  # fmt: skip
 
 
 def _joint_width(joint_type: int, qpos: bool) -> int:
