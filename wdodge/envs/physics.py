@@ -129,7 +129,8 @@ def _keep_off_floor(mjm: mujoco.MjModel, floor_geoms: tuple[str, ...], robot_geo
   colliding = (mjm.geom_contype & 1).astype(bool)  # visual geoms (contype 0) stay out of every collision
   off_floor = robot_geoms & ~on_floor & colliding
   mjm.geom_contype[off_floor] = (mjm.geom_contype[off_floor] & ~1) | _OFF_FLOOR_BIT
-  # The task's bodies that collide with the robot (conaffinity 1, not on the world body) take bit 2 as well.
+  # Other bodies that collide with the robot (conaffinity 1, not on the world body: the balls, an
+  # obstacle of the asset) take bit 2 as well, so they still meet every robot geom.
   task = ~robot_geoms & (mjm.geom_bodyid != 0) & (mjm.geom_conaffinity & 1).astype(bool)
   mjm.geom_conaffinity[task] |= _OFF_FLOOR_BIT
 
