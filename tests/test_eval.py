@@ -271,3 +271,16 @@ def test_checkpoints_drive_the_env_and_several_are_training_seeds(tmp_path):
   torch.testing.assert_close(feudal(obs), expected)
   summary = ev.evaluate(config, log=lambda line: None)
   assert len(summary["_flights"]["flat"]) == 2 and len(summary["_flights"]["feudal"]) == 1
+
+
+def test_a_reseeded_env_rolls_out_as_a_fresh_one():
+  """The evaluation keeps one env per observation and reseeds it per run: after another
+  run on it, a rollout with seed s is the rollout of a fresh env made with seed s."""
+  controller = lambda obs: torch.sin(3.0 * obs[:, :8])  # noqa: E731  (acts on what it sees: RNG-free)
+  env = wdodge.make("DodgeBall-v0", 3, partial=True)
+  ev.rollout(env, controller, 120, seed=5)
+  reused = ev.rollout(env, controller, 120, seed=7)
+  fresh = ev.rollout(wdodge.make("DodgeBall-v0", 3, seed=7, partial=True), controller, 120)
+  assert reused.keys() == fresh.keys() and reused["spawned"].any()
+  for key in reused:
+    np.testing.assert_array_equal(reused[key], fresh[key], err_msg=key)

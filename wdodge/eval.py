@@ -228,11 +228,11 @@ def _blame(name: str):
 # ---- rollouts ------------------------------------------------------------------------------
 
 
-def rollout(env, controller: Controller, steps: int) -> dict[str, np.ndarray]:
-  """One episode of every world from a reset. Returns frames 0 (after the reset) .. steps:
-  root_pos, root_vel (T+1, N, 3), ball_pos, ball_vel (T+1, N, B, 3), spawned, hit, seen
-  (T+1, N, B) bool, and dt (s per env step)."""
-  obs = env.reset()
+def rollout(env, controller: Controller, steps: int, seed: int | None = None) -> dict[str, np.ndarray]:
+  """One episode of every world from a reset (with ``seed``, if given). Returns frames 0
+  (after the reset) .. steps: root_pos, root_vel (T+1, N, 3), ball_pos, ball_vel (T+1, N, B,
+  3), spawned, hit, seen (T+1, N, B) bool, and dt (s per env step)."""
+  obs = env.reset(seed)
   frames = {k: [] for k in ("root_pos", "root_vel", "ball_pos", "ball_vel", "spawned", "hit", "seen")}
 
   def record(obs):
@@ -396,6 +396,9 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
   statistics per label (``still``, ``feudal``, ``feudal/partial``, ..) and keeps each
   label's flights and first seed's frames (for figures) under ``_flights``/``_frames``."""
   check_policies(config, wdodge.make(config.task, 1, config.device, robot=config.robot))
+  # One env per observation, reseeded per run: a reset with a seed restarts every world's
+  # streams as a fresh make with that seed does, without a build and a graph capture each.
+  envs = {}
   results, kept_flights, kept_frames = {}, {}, {}
   planned = runs(config)
   checkpoints = collections.Counter(label for label, *_ in planned)
@@ -403,9 +406,11 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
     per_seed = []
     for seed in config.seeds:
       partial = observation == "partial"
-      env = wdodge.make(config.task, config.num_worlds, config.device, seed, partial=partial, robot=config.robot)
+      if partial not in envs:
+        envs[partial] = wdodge.make(config.task, config.num_worlds, config.device, partial=partial, robot=config.robot)
+      env = envs[partial]
       steps = config.episode_steps or env.max_episode_steps - 1
-      frames = rollout(env, make_controller(name, env, config, seed, checkpoint), steps)
+      frames = rollout(env, make_controller(name, env, config, seed, checkpoint), steps, seed)
       per_seed.append(flights(frames, config))
       kept_frames.setdefault(label, frames)
     kept_flights.setdefault(label, []).append([ep for seed_flights in per_seed for ep in seed_flights])
