@@ -275,9 +275,7 @@ class Launcher:
     with self.lock:
       self.running[name] = start
     with open(self.config.out / f"{name}.log", "a") as log:
-      child = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-                               env=signals.child_env())  # fmt: skip
-    self.forward.add(child)
+      child = self.forward.start(cmd, stdout=log, stderr=subprocess.STDOUT)
     rc = child.wait()
     self.forward.discard(child)
     with self.lock:

@@ -17,6 +17,7 @@ stays ignored.
 import contextlib
 import os
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -126,6 +127,14 @@ class Forwarder:
           "(at once before its first); no new run starts", file=sys.stderr, flush=True)  # fmt: skip
     for child in children:
       self.send(child, signum)
+
+  def start(self, command: list[str], env: dict[str, str] | None = None, **popen) -> subprocess.Popen:
+    """Starts a run in a session of its own (Ctrl-C reaches the launcher alone, which passes
+    it on), with env (else this process's) and the launcher's pid (child_env), and counts it
+    among the running ones (add)."""
+    child = subprocess.Popen(command, env=child_env(env), start_new_session=True, **popen)
+    self.add(child)
+    return child
 
   def add(self, child) -> None:
     """Counts child among the running ones; passes on a signal that came while it started."""

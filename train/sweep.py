@@ -105,10 +105,7 @@ def run_seeds(
       log = open(directory / f"seed{seed}.log", "a")  # noqa: SIM115  (closed when the seed ends)
       device, env = isolate(slot)
       command = seed_command(options, seed, device, directory, extra)
-      process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=signals.child_env(env),
-                                 start_new_session=True)  # fmt: skip
-      running[seed] = (process, slot, log)
-      forward.add(process)
+      running[seed] = (forward.start(command, env, stdout=log, stderr=subprocess.STDOUT), slot, log)
       print(f"seed {seed} on {slot}: {' '.join(command[1:])}", flush=True)
     time.sleep(0.5)
   return status

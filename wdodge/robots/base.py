@@ -134,14 +134,15 @@ class Robot:
     return offset.astype(np.float32), np.full(mjm.nu, self.action_scale, np.float32)
 
 
-_TASK_NAMES = {"body": r"ball\d*", "joint": r"ball\d*_root", "geom": r"ball\d*_geom"}
-"""What the dodge-ball task names its balls' bodies, free joints and geoms (models.ball_names)."""
+_TASK_NAMES = (("body", "nbody", r"ball\d*"), ("joint", "njnt", r"ball\d*_root"), ("geom", "ngeom", r"ball\d*_geom"))
+"""(kind, its count in MjModel, the names the dodge-ball task gives its balls' elements of it):
+models.ball_names, which imports this module."""
 
 
 def _check_free_of_task_names(robot: str, mjm: mujoco.MjModel) -> None:
   """A robot element named as the dodge-ball task names its balls' would clash in its build."""
-  for kind, pattern in _TASK_NAMES.items():
-    for i in range(getattr(mjm, f"n{'jnt' if kind == 'joint' else kind}")):
+  for kind, count, pattern in _TASK_NAMES:
+    for i in range(getattr(mjm, count)):
       name = getattr(mjm, kind)(i).name
       if re.fullmatch(pattern, name):
         raise ValueError(f"{robot}: {kind} name {name!r} is taken by the dodge-ball task's balls; rename it")
