@@ -3,6 +3,7 @@ config checks, its run-directory flags, a resume after the run was killed with S
 its stop on SIGTERM."""
 
 import dataclasses
+import importlib.resources
 import json
 import os
 import shutil
@@ -14,6 +15,7 @@ import pytest
 import torch
 
 import wdodge
+from wdodge import robots
 from wdodge.feudal import FeudalPolicy, FrozenLowLevel
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.policy import FrozenPolicy
@@ -138,6 +140,23 @@ def test_resume_applies_the_changes_allowed_on_the_command_line(low_run, tmp_pat
   assert state["collector"]["env"]["ctrl_cost_weight"].tolist() == [0.5] * 4
   ran = json.loads((tmp_path / "config.json").read_text())
   assert ran["sac"]["actor_lr"] == 0.001 and ran["run"]["allow_change"] == ["sac.actor-lr", "env.ctrl_cost_weight"]
+
+
+def test_resume_over_an_edited_robot_is_refused(low_run, tmp_path, monkeypatch):
+  """An asset edited since the run started keeps the robot's name; its fingerprint differs."""
+  shutil.copytree(low_run[0], tmp_path / "run")
+  ant = robots.get("ant")
+  shipped, edited = (importlib.resources.files("wdodge.mjcf") / ant.asset).read_text(), tmp_path / "ant.xml"
+  edited.write_text(shipped.replace('gear="150"', 'gear="100"'))
+  monkeypatch.setattr(robots, "ROBOTS", {**robots.ROBOTS, "ant": dataclasses.replace(ant, asset=edited)})
+  with pytest.raises(rundir.RunDirError) as error:
+    pretrain_low.main(tiny_args(tmp_path / "run", epochs=3) + ["--run.resume", "--run.allow-change", "robot_sha256"])
+  assert "robot_sha256: " in str(error.value) and "the robot's asset or fields were edited" in str(error.value)
+  assert ckpt.load(tmp_path / "run" / common.CHECKPOINT)["counters"]["epoch"] == 2
+  # The other fields count; where the file lies does not (a moved run directory's robot).
+  assert dataclasses.replace(ant, frame_skip=4).fingerprint() != ant.fingerprint()
+  edited.write_text(shipped)
+  assert dataclasses.replace(ant, asset=edited).fingerprint() == ant.fingerprint()
 
 
 KILL_AT_EPOCH_3 = """

@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 import wdodge
+from wdodge import robots
 from wdodge.checks import check, check_counts
 from wdodge.jsonfile import write_json
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule, UpdateStep, distributed
@@ -504,7 +505,13 @@ def train_dodge(make_learner: Callable[[], Learner], config, script: str, agent:
   directory = run_dir(config.run, f"{script}-partial" if partial else script, config.seed)
   distributed.on_rank0(lambda: rundir.precheck(directory, config.run.resume, config.run.overwrite))
   title = f"DodgeBall-v0 ({'partial' if partial else 'full'} obs), {agent}"
-  return train(make_learner(), config.run, directory, config.seed, dataclasses.asdict(config), title)
+  return train(make_learner(), config.run, directory, config.seed, saved_config(config), title)
+
+
+def saved_config(config) -> dict:
+  """A script's config as its checkpoints and config.json hold it, with its robot's
+  fingerprint: a resume compares both (an edited MJCF keeps the robot's name)."""
+  return {**dataclasses.asdict(config), "robot_sha256": robots.get(config.env.robot).fingerprint()}
 
 
 def cli(main: Callable[[], object]) -> None:

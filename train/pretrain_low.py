@@ -47,7 +47,7 @@ def run(config: Config) -> dict[str, float]:
   env = wdodge.make("Direction-v0", config.num_worlds, where.device, where.seed, **dataclasses.asdict(config.env))
   learner = common.flat_learner(env, config.sac)
   title = "Direction-v0 (low level)"
-  return common.train(learner, config.run, directory, config.seed, dataclasses.asdict(config), title)
+  return common.train(learner, config.run, directory, config.seed, common.saved_config(config), title)
 
 
 def main(args: Sequence[str] | None = None) -> dict[str, float]:

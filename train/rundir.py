@@ -55,6 +55,7 @@ FIXED = {
   "sac.cuda_graph": "the optimisers' capturable state is set when they are built",
   "sac.n_step": "the buffer's transitions and the pending ones were summed over n steps",
   "feudal.low_checkpoint": "the high level was trained over that low level",
+  "robot_sha256": "the robot's asset or fields were edited since the run started; its policy learned the old robot",
 }
 ENV_FIXED = "it is built into the model or the captured step; only per-world env.params change live"
 

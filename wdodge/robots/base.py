@@ -1,9 +1,12 @@
 """What a task needs to know of a robot, and the addresses it reads from the compiled model."""
 
 import dataclasses
+import hashlib
 import importlib.resources
+import json
 import math
 import os
+import pathlib
 import re
 import warnings
 
@@ -83,6 +86,16 @@ class Robot:
       warnings.warn(f"{self.name}: an env step of {step:g} s (frame_skip x timestep), not the tasks' {ENV_STEP_S} s: "
                     "the shot period and episode length are counted in env steps", stacklevel=3)  # fmt: skip
     return mjm
+
+  def fingerprint(self) -> str:
+    """sha256 of the asset file's bytes and the other fields: a run records it so that a
+    resume over an edited robot is refused (files the asset includes are not read)."""
+    fields = {name: value for name, value in dataclasses.asdict(self).items() if name != "asset"}
+    digest = hashlib.sha256(json.dumps(fields, sort_keys=True).encode())
+    packaged = importlib.resources.files("wdodge.mjcf") / self.asset
+    path = pathlib.Path(self.asset) if os.path.isabs(self.asset) else packaged
+    digest.update(path.read_bytes())
+    return digest.hexdigest()
 
   def spec(self) -> mujoco.MjSpec:
     # The whole folder, not the file: an asset finds its meshes beside it, also from a zipped install.
