@@ -14,7 +14,8 @@
 #   bash bench/gpu_session.sh balls               # the env step with 1, 3 and 8 balls against bare mujoco-warp
 #   MINUTES=4 bash bench/gpu_session.sh ddp       # train_high gpu plain, then under torchrun --nproc-per-node 1
 #   MINUTES=3 bash bench/gpu_session.sh arith     # train_high gpu at float32, then at --sac.precision tf32
-#   VARIANTS="tf32_w16k bf16" ...                # other variants (the arith stage's table), in this order
+#   VARIANTS="tf32_w16k bf16" ...                # other variants (the arith stage's table), in this order;
+#                                                 # a later call's table adds the variants run before it
 #   MINUTES=2 GPUS="1 2 4 8" bash bench/gpu_session.sh scaling  # train_high gpu data-parallel on n GPUs (multi-GPU host)
 #   MINUTES=8 SEEDS="0 1 2 3" PER_DEVICE=1 bash bench/gpu_session.sh sweep  # independent seeds over the GPUs
 #   MINUTES=6 bash bench/gpu_session.sh experiment  # bench/experiment.py gpu: feudal full and partial, seeds 0-2, one card
@@ -160,10 +161,15 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     low=(--feudal.low-checkpoint "$FROZEN_LOW")
     # Compile the env's kernels first, so that no variant's first epoch pays for it.
     python bench/bench_env.py --device cuda:0 --num-worlds 4096 --seconds 0.5 --out "$OUT/warmup.jsonl" >/dev/null
-    specs=() curves=()
     for name in ${VARIANTS:-float32 tf32}; do
       read -ra run_args <<<"${variants[$name]:?unknown variant $name}"
-      train "arith_$name" train_high "${low[@]}" "${run_args[@]}" &&
+      train "arith_$name" train_high "${low[@]}" "${run_args[@]}"
+    done
+    # The table and plots hold every variant that finished on this machine, so that a later
+    # call's variant (the same card, a lease of calls) joins an earlier call's baseline.
+    specs=() curves=()
+    for name in float32 tf32 bf16 tf32_w8k tf32_w16k tf32_u1; do
+      [ -e "runs/arith_$name/summary.json" ] &&
         specs+=("$name:1:runs/arith_$name") curves+=("$name=runs/arith_$name/progress.csv")
     done
     [ ${#specs[@]} -gt 0 ] || { echo "no arith run finished" >&2; exit 1; }
