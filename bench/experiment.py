@@ -54,6 +54,7 @@ AGENTS = {
   "e2e_full": ("train_e2e", ()),
   "e2e_partial": ("train_e2e", ("--env.partial",)),
 }
+FEUDAL = ("feudal_full", "feudal_partial")  # the agents the evaluation (Figure 4) and the frames walk
 # DodgeBallReact-v0's fields as the training scripts' --env flags (they build DodgeBall-v0 from
 # --env); in step with its entry in wdodge/envs/__init__.py TASKS and bench/gpu_session.sh react.
 REACT_ENV = "--env.num-balls 3 --env.lead-aim --env.ball-speed 5 7 --env.spawn-distance 3 5"
@@ -441,12 +442,13 @@ def run_summary(config: ExperimentConfig, agent: str, seed: int, pretrain_s: flo
 
 
 def metric_bounds(runs: list[dict]) -> dict[str, tuple[float, float]]:
-  """What each metric can be, to cut its interval to: hits >= 0, dodged in [0, balls an episode],
-  return <= 0 where the hit reward, the task's only reward, is <= 0."""
-  balls = [r["balls"] for r in runs if r["balls"] is not None and math.isfinite(r["balls"])]
-  penalties = all(r["hit_reward"] is not None and r["hit_reward"] <= 0 for r in runs)
-  return {"return": (-math.inf, 0.0 if penalties else math.inf), "dodged": (0.0, max(balls, default=math.inf)),
-          "hits": (0.0, math.inf)}  # fmt: skip
+  """What each metric can be, to cut its interval to: hits and dodged in [0, balls an episode],
+  return in [hit reward x balls, 0] where the hit reward, the task's only reward, is <= 0."""
+  balls = max((r["balls"] for r in runs if r["balls"] is not None and math.isfinite(r["balls"])), default=math.inf)
+  rewards = [r["hit_reward"] for r in runs]
+  penalties = all(reward is not None and reward <= 0 for reward in rewards)
+  lowest = min(rewards) * balls if penalties and rewards and math.isfinite(balls) else -math.inf
+  return {"return": (lowest, 0.0) if penalties else (-math.inf, math.inf), "dodged": (0.0, balls), "hits": (0.0, balls)}
 
 
 def agent_summary(runs: list[dict]) -> dict:
@@ -524,6 +526,15 @@ def feudal_policies(config: ExperimentConfig, agent: str) -> list[tuple[int, pat
   return [(seed, path) for seed, path in found if path.exists()]
 
 
+def held_k(config: ExperimentConfig) -> int:
+  """The k the feudal runs held their subgoals for, from their config.json (--extra may set
+  --feudal.k), else --k; runs that disagree are refused rather than evaluated at one k."""
+  saved = [read_json(path.parent / "config.json") for agent in FEUDAL for _, path in feudal_policies(config, agent)]
+  ks = sorted({run["feudal"]["k"] for run in saved if run})
+  check(len(ks) <= 1, "extra", "one --feudal.k for every feudal run that the evaluation walks", ks)
+  return ks[0] if ks else config.k
+
+
 def per_seed_reaction(flights_by_seed: list[list[list[dict]]]) -> dict:
   """Each training seed's mean over its counted flights, then the mean and t-interval over seeds."""
   out = {}
@@ -540,13 +551,13 @@ def reaction(config: ExperimentConfig) -> dict | None:
   """Figure 4: wdodge.eval of every seed's feudal checkpoints, full against partial observation."""
   from wdodge import eval as wdodge_eval  # noqa: PLC0415  (builds envs)
 
-  full, partial = feudal_policies(config, "feudal_full"), feudal_policies(config, "feudal_partial")
+  full, partial = (feudal_policies(config, agent) for agent in FEUDAL)
   observations = tuple(name for name, found in (("full", full), ("partial", partial)) if found)
   if not observations:
     return None
   eval_config = wdodge_eval.EvalConfig(
     task=config.task, controllers=("feudal",), low=config.low, high=tuple(p for _, p in full or partial),
-    high_partial=tuple(p for _, p in partial), observations=observations, k=config.k,
+    high_partial=tuple(p for _, p in partial), observations=observations, k=held_k(config),
     num_worlds=config.eval_worlds, seeds=config.eval_seeds, device=config.device or "cpu", out=config.out / "eval",
   )  # fmt: skip
   result = wdodge_eval.evaluate(eval_config)
@@ -575,15 +586,15 @@ def frame_strips(config: ExperimentConfig, steps: int = 110, every: int = 10) ->
   from wdodge.feudal import FeudalPolicy, FrozenLowLevel  # noqa: PLC0415
   from wdodge.sac.policy import FrozenPolicy  # noqa: PLC0415
 
-  paths = []
-  for agent in ("feudal_full", "feudal_partial"):
+  paths, k = [], held_k(config)
+  for agent in FEUDAL:
     policies = feudal_policies(config, agent)
     if not policies:
       continue
     device = config.device or "cpu"
     env = wdodge.make(config.task, 1, device, config.eval_seeds[0], partial=agent.endswith("partial"))
     low = FrozenLowLevel.from_checkpoint(config.low, env.device, state_size=env.state_size)
-    policy = FeudalPolicy(FrozenPolicy.from_checkpoint(policies[0][1], env.device), low, config.k)
+    policy = FeudalPolicy(FrozenPolicy.from_checkpoint(policies[0][1], env.device), low, k)
     qpos = render.record_qpos(env, policy, steps)
     frames = render.render(env.mjm, qpos[::every], height=240, width=320)
     path = config.out / f"frames_{agent}.png"

@@ -194,7 +194,8 @@ def test_wrong_checkpoints_are_refused_before_any_run(tmp_path):
   ant = wdodge.make("DodgeBall-v0", num_worlds=1, seed=0)
   paths = {}
   for name, obs_size, action_size in (("low", ant.state_size + 2, 8), ("high", ant.obs_size, 2),
-                                      ("high_go1", 41, 2), ("flat", ant.obs_size, 8)):  # fmt: skip
+                                      ("high_go1", 41, 2), ("flat", ant.obs_size, 8),
+                                      ("high_angle", ant.obs_size, 1)):  # fmt: skip
     agent = SAC(obs_size, action_size, SACConfig(hidden_sizes=(8,)), "cpu")
     paths[name] = tmp_path / f"{name}.pt"
     ckpt.save_atomic({"agent": agent.policy_state_dict()}, paths[name])
@@ -204,7 +205,7 @@ def test_wrong_checkpoints_are_refused_before_any_run(tmp_path):
     (dict(controllers=("still", "flat"), flat=(paths["high"],)),
      rf"flat '{paths['high']}': the policy outputs 2 actions; flat needs the ant's \(8\)"),
     (dict(controllers=("still", "feudal"), high=(paths["flat"],)),
-     rf"high '{paths['flat']}': the policy outputs 8 actions; feudal needs a 2-D subgoal \(2\)"),
+     rf"high '{paths['flat']}': the high level's action size \(the subgoal's\) must be 2 \(a vector\) or 1"),
     (dict(controllers=("still", "feudal"), high=(paths["high"],), high_partial=(paths["high_go1"],),
           observations=("full", "partial")),
      rf"high_partial '{paths['high_go1']}': the policy takes obs of size 41; the env gives 33 \(1 balls\)"),
@@ -217,6 +218,8 @@ def test_wrong_checkpoints_are_refused_before_any_run(tmp_path):
   assert lines == []
   with pytest.raises(SystemExit, match=r"wdodge.eval: error: flat '.*high.pt': the policy outputs 2 actions"):
     ev.main(ev.EvalConfig(**{**base, **cases[0][0]}))  # the command line: the message, no traceback
+  angle = ev.evaluate(ev.EvalConfig(**base, controllers=("feudal",), high=(paths["high_angle"],)), log=lines.append)
+  assert set(angle["results"]) == {"feudal"}  # a high level of --feudal.subgoal angle (one action) is walked
 
 
 def test_evaluate_end_to_end(tmp_path):

@@ -67,6 +67,9 @@ def test_agent_intervals_stay_within_what_the_metric_can_be():
   stats = experiment.agent_summary(runs)
   assert stats["return"]["hi"] == 0.0 and stats["dodged"]["hi"] == 10.0 and stats["hits"]["lo"] == 0.0
   assert stats["return"]["lo"] == pytest.approx(-10 / 3 - 4.303 * math.sqrt(100 / 3) / math.sqrt(3))
+  spread = [{"return": r, "dodged": 10 - h, "hits": h, **common} for r, h in ((0.0, 0), (-45.0, 9), (0.0, 0))]
+  stats = experiment.agent_summary(spread)  # t-intervals of +-12.9 hits about 3: cut at 10 hits, a return of -50
+  assert stats["hits"]["hi"] == 10.0 and stats["return"]["lo"] == -50.0 and stats["dodged"]["lo"] == 0.0
   # A positive reward for a hit (a config's choice) leaves the return unbounded above.
   assert experiment.metric_bounds([{**runs[0], "hit_reward": 1.0}])["return"] == (-math.inf, math.inf)
 
@@ -283,6 +286,20 @@ def test_experiment_refuses_what_would_fail_after_training(tmp_path):
   (tmp_path / "afile").write_text("")
   with pytest.raises(ValueError, match="out must be a folder"):
     experiment.ExperimentConfig(out=tmp_path / "afile")
+
+
+def test_the_evaluation_holds_the_subgoal_for_the_runs_k(tmp_path):
+  """--extra="--feudal.k 3" trains at k = 3 over --k's 5: the evaluation walks the runs' own k."""
+  config = experiment.ExperimentConfig(out=tmp_path, agents=("feudal_full", "feudal_partial"), seeds=(0,), k=5)
+  assert experiment.held_k(config) == 5  # no run yet: --k
+  for agent in experiment.FEUDAL:
+    (tmp_path / f"{agent}-seed0").mkdir()
+    (tmp_path / f"{agent}-seed0" / "policy.pt").write_bytes(b"")
+    (tmp_path / f"{agent}-seed0" / "config.json").write_text(json.dumps({"feudal": {"k": 3}}))
+  assert experiment.held_k(config) == 3
+  (tmp_path / "feudal_partial-seed0" / "config.json").write_text(json.dumps({"feudal": {"k": 10}}))
+  with pytest.raises(ValueError, match=r"extra must be one --feudal.k for every feudal run .*, got \[3, 10\]"):
+    experiment.held_k(config)
 
 
 def test_frames_tile_in_rows_padded_white():

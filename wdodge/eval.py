@@ -48,7 +48,7 @@ import wdodge
 from wdodge import robots
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, is_int
 from wdodge.envs.dodgeball import BALL_OBS
-from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, subgoal
+from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, check_subgoal_action_size, subgoal
 from wdodge.jsonfile import write_json
 from wdodge.sac.checkpoint import CheckpointError
 from wdodge.sac.policy import FrozenPolicy
@@ -206,9 +206,11 @@ def check_policies(config: EvalConfig, env) -> None:
     for path in getattr(config, name):
       with _blame(f"{name} '{path}'"):
         policy = FrozenPolicy.from_checkpoint(path, env.device)
-        wanted, what = (GOAL_SIZE, "a 2-D subgoal") if kind == "feudal" else (env.action_size, f"the {config.robot}'s")
-        if policy.action_size != wanted:
-          raise ValueError(f"the policy outputs {policy.action_size} actions; {kind} needs {what} ({wanted})")
+        if kind == "feudal":
+          check_subgoal_action_size(policy.action_size)
+        elif policy.action_size != env.action_size:
+          raise ValueError(f"the policy outputs {policy.action_size} actions; flat needs the {config.robot}'s "
+                           f"({env.action_size})")  # fmt: skip
         _fit(torch.zeros(1, env.obs_size, device=env.device), policy.obs_size, env)
 
 
