@@ -180,6 +180,16 @@ def target_epochs(config: ExperimentConfig) -> int:
   return train_high.PRESETS[config.preset][1].run.epochs
 
 
+def summarised_epochs(config: ExperimentConfig) -> int:
+  """The epochs of each run the summary and figures read: --at-epoch, else the target (a run
+  trained further by another command is read as far as this one asks)."""
+  return config.at_epoch or target_epochs(config)
+
+
+def read_rows(config: ExperimentConfig, agent: str, seed: int) -> list[dict]:
+  return logs.read_csv(config.out / run_name(agent, seed) / logs.CSV_NAME)[: summarised_epochs(config)]
+
+
 def run_state(directory: pathlib.Path, epochs: int) -> Literal["finished", "resume", "fresh", "restart"]:
   """What a launch does with a run directory: finished (its summary and epochs rows: skip),
   resume (from its checkpoint, or a missing or empty directory, which --run.resume starts),
@@ -412,7 +422,7 @@ def run_summary(config: ExperimentConfig, agent: str, seed: int, pretrain_s: flo
   and its time to dodge; over its first at_epoch epochs where that is set."""
   name = run_name(agent, seed)
   directory = config.out / name
-  rows = logs.read_csv(directory / logs.CSV_NAME)[: config.at_epoch]
+  rows = read_rows(config, agent, seed)
   summary = logs.summarize(rows, EPISODE_METRICS) if rows else {}
   run_config = read_json(directory / "config.json") or {}
   offset = pretrain_s if AGENTS[agent][0] == "train_high" else 0.0
@@ -479,17 +489,22 @@ def summarize(config: ExperimentConfig) -> dict:
   for agent in config.agents:
     runs = [run_summary(config, agent, seed, pretrain_s, runs_launched) for seed in config.seeds]
     agents[agent] = agent_summary(runs)
+    short = [f"seed {r['seed']} ({r['epochs']})" for r in runs if 0 < r["epochs"] < summarised_epochs(config)]
+    if short:
+      print(f"{agent}: fewer epochs than the {summarised_epochs(config)} summarised in {', '.join(short)}; "
+            "their numbers are over the epochs they have", file=sys.stderr, flush=True)  # fmt: skip
   cards = sorted({card for a in agents.values() for r in a["runs"] for card in r["cards"]})
   return {
     "preset": config.preset,
     "task": config.task,
     "config": json.loads(json.dumps(dataclasses.asdict(config), default=str)),
     "target_epochs": target_epochs(config),
+    "summarised_epochs": summarised_epochs(config),
     "cards": cards,
     "low_level": {"path": str(config.low), "pretrain_s": pretrain_s, "card": config.low_card},
     "statistics": "return, dodged, hits: each seed's episode-weighted mean over its last 10 epochs; mean over "
-    "seeds and its 95 % Student-t interval (n - 1 dof), cut to what the metric can be (hits >= 0, dodged in "
-    "[0, balls], return <= 0 for a hit penalty). time_to_dodge: the epochs' summed wall_s at the end of "
+    "seeds and its 95 % Student-t interval (n - 1 dof), cut to what the metric can be (hits and dodged in "
+    "[0, balls], return in [balls x hit penalty, 0]). time_to_dodge: the epochs' summed wall_s at the end of "
     f"the first {config.window}-epoch window whose balls dodged over balls shot reach the rate (no start-up, "
     "checkpoint or evaluation time; with_pretraining_s adds the low level's); median, min and max over seeds.",
     "agents": agents,
@@ -503,8 +518,7 @@ def figures(config: ExperimentConfig) -> list[pathlib.Path]:
   """Figure 3: return and balls dodged against epoch, env samples and wall-clock time."""
   groups = {}
   for agent in config.agents:
-    csvs = [config.out / run_name(agent, seed) / logs.CSV_NAME for seed in config.seeds]
-    runs = [rows for rows in (logs.read_csv(csv)[: config.at_epoch] for csv in csvs) if rows]
+    runs = [rows for rows in (read_rows(config, agent, seed) for seed in config.seeds) if rows]
     if runs:
       groups[agent] = runs
   if not groups:

@@ -322,6 +322,18 @@ def test_summary_at_an_epoch_by_hand(tmp_path):
   assert agent["time_to_dodge"]["0.9"]["train_s"]["median"] == 15.0
   assert agent["time_to_dodge"]["0.9"]["with_pretraining_s"]["median"] == 115.0
   assert agent["time_to_dodge"]["0.95"]["train_s"]["median"] is None  # 0.96 comes at epoch 12, the 13th
+  # An experiment of 12 epochs reads a run trained further as far as its own 12.
+  fewer = experiment.summarize(dataclasses.replace(config, epochs=12, at_epoch=None))["agents"]["feudal_full"]
+  assert fewer["epochs"] == [12] and fewer["dodged"] == agent["dodged"]
+
+
+def test_a_summary_past_the_runs_epochs_says_so(tmp_path, capsys):
+  write_progress(tmp_path / "feudal_full-seed3" / "progress.csv", synthetic_rows())
+  config = experiment.ExperimentConfig(out=tmp_path, agents=("feudal_full",), seeds=(3,), epochs=14, at_epoch=100,
+                                       evaluate=False)  # fmt: skip
+  summary = experiment.summarize(config)
+  assert summary["agents"]["feudal_full"]["epochs"] == [14] and summary["summarised_epochs"] == 100
+  assert "feudal_full: fewer epochs than the 100 summarised in seed 3 (14)" in capsys.readouterr().err
 
 
 def test_a_resummary_keeps_the_last_evaluation(tmp_path):
