@@ -270,6 +270,21 @@ def test_runs_of_another_config_are_refused_before_any_launch(tmp_path):
     experiment.train(dataclasses.replace(config, extra="--sac.no-such-flag 1"), RecordingLauncher())
 
 
+def test_a_device_the_runs_cannot_use_is_refused_before_any_launch(tmp_path):
+  import torch  # noqa: PLC0415
+
+  gpu = experiment.ExperimentConfig(preset="gpu", out=tmp_path, agents=("e2e_full",), seeds=(0,), device="cuda")
+  if not torch.cuda.is_available():
+    with pytest.raises(ValueError, match=r"e2e_full-seed0: device 'cuda' needs CUDA, which this machine lacks"):
+      experiment.train(gpu, RecordingLauncher())
+  cpu = dataclasses.replace(gpu, device="cpu")  # the gpu preset's graphed updates
+  with pytest.raises(ValueError, match=r"e2e_full-seed0: sac.cuda_graph needs a CUDA device .* got device 'cpu'"):
+    experiment.train(cpu, RecordingLauncher())
+  launcher = RecordingLauncher()
+  experiment.train(dataclasses.replace(cpu, extra="--sac.no-cuda-graph"), launcher)
+  assert [name for name, _ in launcher.jobs] == ["e2e_full-seed0"]
+
+
 def test_experiment_refuses_what_would_fail_after_training(tmp_path):
   with pytest.raises(ValueError, match="low must be an existing pretrain_low policy.pt"):
     experiment.preflight(experiment.ExperimentConfig(out=tmp_path, agents=("feudal_full",), low=tmp_path / "no.pt"))
