@@ -325,12 +325,12 @@ class Launcher:
 def script_config(name: str, cmd: list[str]):
   """The config the training script makes of a run's command: a flag it refuses stops the
   experiment here, before the first launch, rather than in every run's log."""
-  from wdodge.train import common  # noqa: PLC0415  (imports torch; the script's module does too)
+  from wdodge.sac.agent import check_device  # noqa: PLC0415  (imports torch; the script's module does too)
 
   module = importlib.import_module(cmd[2])
   try:
     run_config = tyro.extras.overridable_config_cli(module.PRESETS, prog=f"python -m {cmd[2]}", args=cmd[3:])
-    common.check_device_fits(run_config.device, run_config.sac)  # a missing GPU, here rather than in every run
+    check_device(run_config.sac, run_config.device)  # a missing GPU, here rather than in every run's log
     return run_config
   except SystemExit:  # tyro has printed why
     raise SystemExit(f"error: {name}: {cmd[2]} refuses the run's flags (above): {shlex.join(cmd[3:])}") from None

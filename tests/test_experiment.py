@@ -278,7 +278,7 @@ def test_a_device_the_runs_cannot_use_is_refused_before_any_launch(tmp_path):
     with pytest.raises(ValueError, match=r"e2e_full-seed0: device 'cuda' needs CUDA, which this machine lacks"):
       experiment.train(gpu, RecordingLauncher())
   cpu = dataclasses.replace(gpu, device="cpu")  # the gpu preset's graphed updates
-  with pytest.raises(ValueError, match=r"e2e_full-seed0: sac.cuda_graph needs a CUDA device .* got device 'cpu'"):
+  with pytest.raises(ValueError, match=r"e2e_full-seed0: sac.cuda_graph needs a CUDA device .*got device 'cpu'"):
     experiment.train(cpu, RecordingLauncher())
   launcher = RecordingLauncher()
   experiment.train(dataclasses.replace(cpu, extra="--sac.no-cuda-graph"), launcher)

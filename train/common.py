@@ -134,19 +134,6 @@ def setup_torch(seed: int, device: str, run: RunConfig) -> Placement:
   return Placement(str(rank_device), distributed.rank_seed(seed))
 
 
-def check_device_fits(device: str, sac: SACConfig) -> None:
-  """Refuses, before any env is built, a CUDA device this machine lacks and the CUDA-only
-  learner options on another device (a launcher of many runs checks each run's config)."""
-  where = torch.device(device)
-  if where.type == "cuda" and not torch.cuda.is_available():
-    raise ValueError(f"device {device!r} needs CUDA, which this machine lacks (torch.cuda.is_available() is False); "
-                     "pass --device cpu with the paper preset, or run on a GPU machine")  # fmt: skip
-  for flag, on in (("cuda_graph", sac.cuda_graph), ("precision='tf32'", sac.precision == "tf32")):
-    if on and where.type != "cuda":
-      raise ValueError(f"sac.{flag} needs a CUDA device (cuda, cuda:N), got device {device!r}: "
-                       "pass --sac.no-cuda-graph --sac.precision float32 with --device cpu")  # fmt: skip
-
-
 def check_common(num_worlds: int, device: str, buffer_size: int) -> None:
   check(isinstance(num_worlds, int) and num_worlds >= 1, "num_worlds", "an int >= 1", num_worlds)
   check(buffer_size >= num_worlds, "sac.buffer_size", f">= num_worlds ({num_worlds})", buffer_size)

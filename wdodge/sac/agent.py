@@ -104,6 +104,19 @@ def _apply_gradients(*steps: tuple[torch.optim.Optimizer, torch.Tensor, list[nn.
     optimizer.step()
 
 
+def check_device(config: SACConfig, device: torch.device | str) -> torch.device:
+  """``device``, refused where this machine lacks it (CUDA) or where config's CUDA-only
+  options cannot run: a launcher of many runs checks each run's before any starts."""
+  where = torch.device(device)
+  if where.type == "cuda" and not torch.cuda.is_available():
+    raise ValueError(f"device {str(where)!r} needs CUDA, which this machine lacks (torch.cuda.is_available() is "
+                     "False): pass --device cpu with the paper preset, or run on a GPU machine")  # fmt: skip
+  for flag, on in (("cuda_graph", config.cuda_graph), ("precision='tf32'", config.precision == "tf32")):
+    if on and where.type != "cuda":
+      raise ValueError(f"sac.{flag} needs a CUDA device (cuda, cuda:N), got device {str(where)!r}")
+  return where
+
+
 class SAC:
   """Actor, twin critics with Polyak targets, temperature and optional obs normaliser.
 
@@ -115,10 +128,7 @@ class SAC:
     self.obs_size = obs_size
     self.action_size = action_size
     self.config = config
-    self.device = torch.device(device)
-    for flag, on in (("cuda_graph", config.cuda_graph), ("precision='tf32'", config.precision == "tf32")):
-      if on and self.device.type != "cuda":
-        raise ValueError(f"sac.{flag} needs a CUDA device (cuda, cuda:N), got device {str(self.device)!r}")
+    self.device = check_device(config, device)
     self.target_entropy = -float(action_size) if config.target_entropy is None else config.target_entropy
     self.actor = Actor(obs_size, action_size, config.hidden_sizes).to(self.device)
     critic_type = FusedTwinQ if config.fused_critic else TwinQ
