@@ -253,16 +253,21 @@ def begin_episode(
 def _carry_obs(
   # In:
   done_in: wp.array(dtype=wp.bool),
+  bad_in: wp.array(dtype=wp.bool),
   obs_in: wp.array2d(dtype=float),
   # Out:
   final_obs_out: wp.array2d(dtype=float),
 ):
   worldid, i = wp.tid()
-  if not done_in[worldid]:
+  if bad_in[worldid]:
+    final_obs_out[worldid, i] = 0.0
+  elif not done_in[worldid]:
     final_obs_out[worldid, i] = obs_in[worldid, i]
 
 
-def carry_obs(done: wp.array, obs: wp.array, final_obs: wp.array):
+def carry_obs(done: wp.array, bad: wp.array, obs: wp.array, final_obs: wp.array):
   """Copies ``obs`` into ``final_obs`` (N, obs_size) in the worlds not ``done``: there the
-  step's successor obs is the one returned, shots of this step included."""
-  wp.launch(_carry_obs, dim=obs.shape, inputs=[done, obs], outputs=[final_obs], device=obs.device)
+  step's successor obs is the one returned, shots of this step included. Zeroes it in the
+  ``bad`` worlds: their last obs was read from a NaN or dropped-contact state, and a learner
+  that bootstraps from final_obs would carry its NaN into the critic."""
+  wp.launch(_carry_obs, dim=obs.shape, inputs=[done, bad, obs], outputs=[final_obs], device=obs.device)

@@ -320,8 +320,11 @@ def test_begin_episode_noises_the_joints_alone_when_asked(warp_rng, robot_layout
 
 def test_carry_obs_matches_reference():
   r = np.random.default_rng(3)
-  done = r.random(13) < 0.4
+  done = r.random(13) < 0.6
+  bad = done & (r.random(13) < 0.5)  # a bad world is always done: reset
   obs, final_obs = r.normal(size=(2, 13, 33)).astype(np.float32)
+  final_obs[bad] = np.nan  # observed from a broken state
   out = _f(final_obs)
-  episode.carry_obs(_b(done), _f(obs), out)
-  np.testing.assert_array_equal(out.numpy(), np.where(done[:, None], final_obs, obs))
+  episode.carry_obs(_b(done), _b(bad), _f(obs), out)
+  assert bad.any() and (done & ~bad).any() and (~done).any()
+  np.testing.assert_array_equal(out.numpy(), np.where(bad[:, None], 0.0, np.where(done[:, None], final_obs, obs)))

@@ -349,7 +349,7 @@ class BatchedEnv:
     self._observe(self._obs[parity])
     # Where no episode ended, the successor obs is the one returned: one copy rather than a
     # second observation of every world on each step.
-    episode.carry_obs(self._done, self._obs[parity], self._final_obs)
+    episode.carry_obs(self._done, self._bad, self._obs[parity], self._final_obs)
 
   def _end_episodes(self):
     self._observe(self._final_obs)  # the ended episodes' last obs, before their reset
@@ -426,14 +426,15 @@ class BatchedEnv:
 
     Returns (obs, reward, terminated, truncated, info). Worlds whose episode ended are
     reset inside the step: their ``obs`` is the next episode's first, and
-    ``info["final_obs"]`` their ended episode's last; elsewhere ``final_obs`` equals ``obs``,
-    so it is every world's successor obs (to bootstrap from). Where an episode ended,
+    ``info["final_obs"]`` their ended episode's last (zeros in a ``bad_reset`` world, which
+    has none); elsewhere ``final_obs`` equals ``obs``, so it is every world's successor obs
+    (to bootstrap from). Where an episode ended,
     ``info["episode_<m>"]`` for each m of ``episode_metrics`` holds its total (``return``
     float32, ``length`` int32 env steps; the task's counts); ``done``, ``bad_reset``,
     ``nan_physics``, ``overflow`` and ``bad_action`` are (N,) bools. A world is terminated
     or truncated, never both: a world unhealthy on the last step is terminated. The tensors
-    alias env buffers: ``obs`` stays valid until the step after next, the rest until the
-    next step.
+    alias env buffers, read-only (some of ``info`` is the task's state): ``obs`` stays valid
+    until the step after next, the rest until the next step.
     """
     if self._needs_reset:
       raise RuntimeError("call reset() before the first step()")
