@@ -176,6 +176,8 @@ def test_presets_are_registered():
     ({"num_balls": 0}, r"num_balls must be an int >= 1"),
     ({"num_balls": 2, "respawn_period": (10, 20, 30)}, r"respawn_period must be .* a tuple of num_balls \(2\)"),
     ({"respawn_phase": -1}, r"respawn_phase must be an int >= 0"),
+    # The default stagger too, which set_params(max_episode_steps=20) refuses as well.
+    ({"num_balls": 3, "max_episode_steps": 20}, r"respawn_phase must be < max_episode_steps \(20\).*got \(0, 33, 66\)"),
     ({"ball_speed": (3.0, 2.0)}, r"ball_speed must be a pair \(lo, hi\) of finite numbers with lo <= hi"),
     ({"ball_speed": float("nan")}, r"ball_speed must be a finite number > 0"),
     ({"ball_speed": (float("nan"), 2.0)}, r"ball_speed must be a pair \(lo, hi\) of finite numbers"),
@@ -221,7 +223,7 @@ def test_bad_params_are_refused(react, name, value, message):
 
 def test_several_balls_on_the_go1():
   """The task reads every address from the model: the Go1 carries balls and sees them the same way."""
-  env = wdodge.make("DodgeBallReact-v0", robot="go1", num_worlds=2, seed=0, max_episode_steps=60)
+  env = wdodge.make("DodgeBallReact-v0", robot="go1", num_worlds=2, seed=0, max_episode_steps=70)
   so = env.state_size
   obs = env.reset()
   assert env.obs_size == so + 18 and obs.shape == (2, so + 18)

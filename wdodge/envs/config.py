@@ -153,10 +153,10 @@ class DodgeBallConfig(SimConfig):
     check_per_ball(self, "respawn_period", lowest=1)
     if self.respawn_phase is not None:
       check_per_ball(self, "respawn_phase", lowest=0)
-      late = max(self.per_ball("respawn_phase"))
-      check(late < self.max_episode_steps, "respawn_phase",
-            f"< max_episode_steps ({self.max_episode_steps}) for every ball: a later first shot never comes",
-            self.respawn_phase)  # fmt: skip
+    phases = self.per_ball("respawn_phase")  # None: the default stagger, checked as well
+    check(max(phases) < self.max_episode_steps, "respawn_phase",
+          f"< max_episode_steps ({self.max_episode_steps}) for every ball: a later first shot never comes",
+          phases if self.respawn_phase is None else self.respawn_phase)  # fmt: skip
     check_number_or_range(self, "ball_speed", positive=True)
     check_number_or_range(self, "spawn_distance", positive=True)
     radius = self.ball_radius
