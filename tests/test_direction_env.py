@@ -30,6 +30,8 @@ def test_reward_is_velocity_along_goal_and_goal_resamples():
     goals.append(obs[:, 27:29].clone())
     assert truncated.all() == (step == 300) and not terminated.any()
   assert (info["episode_length"] == 300).all()
+  with pytest.raises(ValueError, match=r"set_params: name must be one of .*got 'dt'"):
+    env.set_params(dt=0.1)  # the physics steps frame_skip x timestep: a set dt would rescale the reward alone
 
 
 @pytest.mark.parametrize("min_up", [0.0, -1.0])

@@ -211,6 +211,7 @@ def react():
     ("respawn_period", torch.ones(3, 2, dtype=torch.int64), r"broadcast to shape \(3, 3\), got \(3, 2\)"),
     ("ball_gravity", float("inf"), r"params\['ball_gravity'\] must be a finite number >= 0"),
     ("lead_aim", 1.0, r"params\['lead_aim'\] must be True or False"),
+    ("ball_speed", "fast", r"params\['ball_speed'\] must be a finite number > 0, a scalar or tensor .*got 'fast'"),
   ],
 )
 def test_bad_params_are_refused(react, name, value, message):

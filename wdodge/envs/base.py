@@ -544,7 +544,10 @@ class BatchedEnv:
     """Checks and writes per-world parameters: ``set_params(visibility_radius=2.0)`` for
     every world, ``set_params(torch.arange(8), ball_speed=speeds)`` for some (an index
     tensor, bool mask or slice). A value is a scalar or a tensor that broadcasts to the
-    selected worlds. Nothing is written unless every value passes its rule."""
+    selected worlds' (W, ...) slice of ``params[name]``: a (B,) tensor is per ball for the
+    (N, B) ``respawn_*``, a (W, 1) one per world, and a config's (lo, hi) range is two
+    parameters here (``ball_speed`` lo and ``ball_speed_spread`` hi - lo). Nothing is written
+    unless every value passes its rule."""
     if worlds is not None:
       worlds = self._check_worlds(worlds)
     param_rules = self._param_rules()

@@ -33,7 +33,6 @@ class DirectionEnv(BatchedEnv):
     n, c = self.num_worlds, self.config
     return {
       "goal_period": per_world(c.goal_period, n, int),
-      "dt": per_world(self.mjm.opt.timestep * self.frame_skip, n, float),
       "progress_weight": per_world(c.progress_weight, n, float),
       "healthy_reward": per_world(c.healthy_reward, n, float),
       "ctrl_cost_weight": per_world(c.ctrl_cost_weight, n, float),
@@ -43,13 +42,15 @@ class DirectionEnv(BatchedEnv):
     return {
       **super()._param_rules(),
       "goal_period": rules.COUNT,
-      "dt": rules.POSITIVE,
       "progress_weight": rules.FINITE,
       "healthy_reward": rules.FINITE,
       "ctrl_cost_weight": rules.FINITE,
     }
 
   def _allocate_task(self):
+    # The env step's length, per world as the kernel reads it; not a parameter: the physics
+    # steps frame_skip x timestep whatever it says, so a set value would rescale the reward alone.
+    self._dt = wp.full(self.num_worlds, self.mjm.opt.timestep * self.frame_skip, dtype=float)
     self._goal = wp.zeros(self.num_worlds, dtype=wp.vec2)
     self._torso_xy = wp.zeros(self.num_worlds, dtype=wp.vec2)
 
@@ -65,7 +66,7 @@ class DirectionEnv(BatchedEnv):
   def _task_reward(self):
     p, d = self._params, self.data
     reward.direction_reward(
-      self._layout, self.mjm.nu, p["dt"], p["progress_weight"], p["healthy_reward"], p["ctrl_cost_weight"],
+      self._layout, self.mjm.nu, self._dt, p["progress_weight"], p["healthy_reward"], p["ctrl_cost_weight"],
       d.qpos, d.ctrl, self._torso_xy, self._goal, self._reward,
     )  # fmt: skip
 

@@ -74,7 +74,10 @@ def stage(label: str, rule: Rule, view: torch.Tensor, worlds, value) -> torch.Te
   errors name it ``label`` (``params['ball_speed']``, ``state['ball_speed']``)."""
   target = view if worlds is None else view[worlds]
   # Through NumPy, Python floats stay float64 (torch would round 1e39 to inf before the check).
-  value = torch.as_tensor(value if isinstance(value, torch.Tensor) else np.asarray(value), device=view.device)
+  try:
+    value = torch.as_tensor(value if isinstance(value, torch.Tensor) else np.asarray(value), device=view.device)
+  except (TypeError, ValueError, RuntimeError):  # a str, None, a ragged list: no number tensor
+    raise ValueError(f"{label} must be {rule.accepted}, a scalar or tensor of them, got {value!r}") from None
   wrong_int = rule.kind == "int" and (value.dtype.is_floating_point or value.dtype == torch.bool)
   if value.dtype.is_complex or wrong_int or (rule.kind == "bool" and value.dtype != torch.bool):
     shown = f"{value.item()!r} (dtype {value.dtype})" if value.numel() == 1 else f"dtype {value.dtype}"
