@@ -201,7 +201,7 @@ def test_vector_env_set_attr_checks_like_set_params(vec, name, values, match):
   [
     (np.zeros((3, 8), dtype=np.float32), ValueError, r"action must have shape \(4, 8\)"),
     (torch.zeros(4, 8, dtype=torch.float64), TypeError, r"action must have dtype torch.float32"),
-    (np.zeros((4, 8), dtype=np.int64), TypeError, r"action must have dtype torch.float32, got torch.int64"),
+    (np.zeros((4, 8), dtype=np.int64), TypeError, r"actions must be a float NumPy array .*dtype int64"),
     (torch.zeros(4, 8, device="meta"), ValueError, r"action must be on the env's device cpu"),
     (np.full((4, 8), np.nan, dtype=np.float32), ValueError, r"action must be finite.*worlds \[0, 1, 2, 3\]"),
     ([[0.0] * 8] * 4, TypeError, r"actions must be a torch.Tensor or a NumPy array, got list"),

@@ -44,9 +44,10 @@ def as_action(actions, device: torch.device) -> torch.Tensor:
   """NumPy actions as a float32 tensor on ``device`` (a NumPy float64 is NumPy's default, as
   the single-world env takes it); a tensor as it is, for the native checks to judge."""
   if isinstance(actions, np.ndarray):
-    if np.issubdtype(actions.dtype, np.floating):
-      actions = actions.astype(np.float32, copy=False)
-    return torch.from_numpy(actions).to(device)
+    if not np.issubdtype(actions.dtype, np.floating):
+      raise TypeError(f"actions must be a float NumPy array (float32, float64) or a float32 torch.Tensor, "
+                       f"got a NumPy array of dtype {actions.dtype}")  # fmt: skip
+    return torch.from_numpy(actions.astype(np.float32, copy=False)).to(device)
   if not isinstance(actions, torch.Tensor):
     raise TypeError(f"actions must be a torch.Tensor or a NumPy array, got {type(actions).__name__}")
   return actions
