@@ -68,6 +68,9 @@ def test_train_high_end_to_end_and_resumed(low_run, tmp_path, capsys):
   assert "per episode: hits " in capsys.readouterr().out and "dodged" in summary  # the metrics the env declares
   config = json.loads((tmp_path / "config.json").read_text())
   assert config["feudal"]["k"] == 4 and config["env"]["partial"] is False
+  train_high.main(tiny_args(tmp_path, epochs=1) + feudal + ["--run.resume"])  # fewer epochs than it has: said so
+  assert "has 2 epochs, --run.epochs 1 asks no more; nothing to train" in capsys.readouterr().err
+  check_run_dir(tmp_path, epochs=2)
 
 
 def test_train_high_with_the_angle_subgoal_plays_through_the_feudal_policy(low_run, tmp_path):

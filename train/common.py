@@ -413,6 +413,9 @@ def train(
     resuming = distributed.on_rank0(lambda: rundir.prepare(directory, run.resume, run.overwrite))
     if resuming:
       counters, restored = resume(directory, learner, config, run.allow_change)
+      if counters.epoch >= run.epochs and distributed.rank() == 0:
+        print(f"--run.resume: {directory} has {counters.epoch} epochs, --run.epochs {run.epochs} asks no more; "
+              "nothing to train (raise --run.epochs to continue)", file=sys.stderr, flush=True)  # fmt: skip
     else:
       counters, restored = Counters(), False
       start_ranks(learner.agent, seed)
