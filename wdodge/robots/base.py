@@ -6,7 +6,6 @@ import importlib.resources
 import json
 import math
 import os
-import pathlib
 import re
 import warnings
 
@@ -92,9 +91,8 @@ class Robot:
     resume over an edited robot is refused (files the asset includes are not read)."""
     fields = {name: value for name, value in dataclasses.asdict(self).items() if name != "asset"}
     digest = hashlib.sha256(json.dumps(fields, sort_keys=True).encode())
-    packaged = importlib.resources.files("wdodge.mjcf") / self.asset
-    path = pathlib.Path(self.asset) if os.path.isabs(self.asset) else packaged
-    digest.update(path.read_bytes())
+    with importlib.resources.as_file(importlib.resources.files("wdodge.mjcf")) as folder:
+      digest.update((folder / self.asset).read_bytes())  # as spec() reads it: an absolute path stays one
     return digest.hexdigest()
 
   def spec(self) -> mujoco.MjSpec:
