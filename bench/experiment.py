@@ -611,7 +611,7 @@ def frame_strips(config: ExperimentConfig, steps: int = 110, every: int = 10) ->
       continue
     device = config.device or "cpu"
     env = wdodge.make(config.task, 1, device, config.eval_seeds[0], partial=agent.endswith("partial"))
-    low = FrozenLowLevel.from_checkpoint(config.low, env.device, state_size=env.state_size)
+    low = FrozenLowLevel.from_checkpoint(config.low, env.device, state_size=env.state_size, robot=env.robot)
     policy = FeudalPolicy(FrozenPolicy.from_checkpoint(policies[0][1], env.device), low, k)
     qpos = render.record_qpos(env, policy, steps)
     frames = render.render(env.mjm, qpos[::every], height=240, width=320)

@@ -10,6 +10,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import warnings
 
 import pytest
 import torch
@@ -156,6 +157,13 @@ def test_resume_over_an_edited_robot_is_refused(low_run, tmp_path, monkeypatch):
     pretrain_low.main(tiny_args(tmp_path / "run", epochs=3) + ["--run.resume", "--run.allow-change", "robot_sha256"])
   assert "robot_sha256: " in str(error.value) and "the robot's asset or fields were edited" in str(error.value)
   assert ckpt.load(tmp_path / "run" / common.CHECKPOINT)["counters"]["epoch"] == 2
+  # A high level over that low level hears of it (train_high, eval and render load it so).
+  low = low_run[0] / common.POLICY
+  with pytest.warns(UserWarning, match=r"pretrained on another version of robot 'ant'"):
+    FrozenLowLevel.from_checkpoint(low, "cpu", robot=robots.get("ant"))
+  with warnings.catch_warnings():
+    warnings.simplefilter("error")
+    FrozenLowLevel.from_checkpoint(low, "cpu", robot=ant)  # the robot it learned: silent
   # The other fields count; where the file lies does not (a moved run directory's robot).
   assert dataclasses.replace(ant, frame_skip=4).fingerprint() != ant.fingerprint()
   edited.write_text(shipped)

@@ -162,7 +162,7 @@ def make_controller(name: str, env, config: EvalConfig, seed: int, checkpoint: p
   if name == "flat":
     flat = FrozenPolicy.from_checkpoint(checkpoint, device)
     return lambda obs: flat(_fit(obs, flat.obs_size, env))
-  low = FrozenLowLevel.from_checkpoint(config.low, device, state_size=env.state_size)
+  low = FrozenLowLevel.from_checkpoint(config.low, device, state_size=env.state_size, robot=env.robot)
   if name == "feudal":
     high = FrozenPolicy.from_checkpoint(checkpoint, device)
     feudal = FeudalPolicy(high, low, config.k)
@@ -198,7 +198,7 @@ def check_policies(config: EvalConfig, env) -> None:
   that a wrong file fails at once and names its argument, not after the runs before it."""
   if set(config.controllers) & {"steady", "random", "feudal"}:
     with _blame("low"):
-      FrozenLowLevel.from_checkpoint(config.low, env.device, state_size=env.state_size)
+      FrozenLowLevel.from_checkpoint(config.low, env.device, state_size=env.state_size, robot=env.robot)
   for name in _PATHS:
     kind = "feudal" if name.startswith("high") else "flat"
     if kind not in config.controllers:

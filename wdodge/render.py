@@ -120,7 +120,7 @@ def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
     if config.task != "DodgeBall-v0":
       raise ValueError(f"the feudal agent plays DodgeBall-v0, got task {config.task!r}")
     high = _policy_for(env, config, "high_checkpoint")
-    low = FrozenLowLevel.from_checkpoint(config.low_checkpoint, env.device, state_size=env.state_size)
+    low = FrozenLowLevel.from_checkpoint(config.low_checkpoint, env.device, state_size=env.state_size, robot=env.robot)
     return FeudalPolicy(high, low, config.k)
   if config.checkpoint is not None:
     return _policy_for(env, config, "checkpoint")

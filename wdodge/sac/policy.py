@@ -41,7 +41,9 @@ class FrozenPolicy(nn.Module):
     if state["obs_norm"] is not None:
       obs_norm = RunningNormalizer(state["obs_size"])
       obs_norm.load_state_dict(state["obs_norm"])
-    return cls(actor, obs_norm, deterministic).to(device)
+    policy = cls(actor, obs_norm, deterministic).to(device)
+    policy.trained_config = loaded.get("config") or {}  # the run's config, where the file holds it
+    return policy
 
   @property
   def obs_size(self) -> int:
