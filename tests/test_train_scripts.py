@@ -159,7 +159,7 @@ def test_resume_over_an_edited_robot_is_refused(low_run, tmp_path, monkeypatch):
   assert ckpt.load(tmp_path / "run" / common.CHECKPOINT)["counters"]["epoch"] == 2
   # A high level over that low level hears of it (train_high, eval and render load it so).
   low = low_run[0] / common.POLICY
-  with pytest.warns(UserWarning, match=r"pretrained on another version of robot 'ant'"):
+  with pytest.warns(UserWarning, match=r"trained on another version of robot 'ant'"):
     FrozenLowLevel.from_checkpoint(low, "cpu", robot=robots.get("ant"))
   with warnings.catch_warnings():
     warnings.simplefilter("error")

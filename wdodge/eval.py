@@ -206,6 +206,7 @@ def check_policies(config: EvalConfig, env) -> None:
     for path in getattr(config, name):
       with _blame(f"{name} '{path}'"):
         policy = FrozenPolicy.from_checkpoint(path, env.device)
+        policy.warn_if_trained_on_another(env.robot, path)
         if kind == "feudal":
           check_subgoal_action_size(policy.action_size)
         elif policy.action_size != env.action_size:

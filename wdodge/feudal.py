@@ -16,7 +16,6 @@ of a world make one transition (wdodge.sac.nstep).
 """
 
 import os
-import warnings
 from typing import TYPE_CHECKING
 
 import torch
@@ -86,16 +85,14 @@ class FrozenLowLevel(FrozenPolicy):
     """Loads the actor (and normaliser) of a pretrain_low policy.pt or checkpoint.pt onto
     device; ``state_size`` (the robot's s_o width) is checked against it when given, and a
     warning tells of a low level pretrained on another version of ``robot`` (its run's
-    robot_sha256: the asset or fields edited since; files of older runs hold none)."""  # fmt: skip
+    robot_sha256: the asset or fields edited since; files of older runs hold none)."""
     low = super().from_checkpoint(path, device, deterministic)
     if state_size is not None and low.obs_size != state_size + GOAL_SIZE:
       raise ValueError(
         f"a low level for this robot takes obs of size {state_size + GOAL_SIZE} (s_o, g); {path} has {low.obs_size}"
       )
-    trained_on = low.trained_config.get("robot_sha256")
-    if robot is not None and trained_on is not None and trained_on != robot.fingerprint():
-      warnings.warn(f"{path} was pretrained on another version of robot {robot.name!r} (its asset or fields differ "
-                    "from this one's): it may not walk this one", stacklevel=2)  # fmt: skip
+    if robot is not None:
+      low.warn_if_trained_on_another(robot, path)
     return low
 
   @property

@@ -1,6 +1,7 @@
 """A trained SAC actor (and its obs normaliser) loaded for acting only."""
 
 import os
+import warnings
 
 import torch
 from torch import nn
@@ -44,6 +45,15 @@ class FrozenPolicy(nn.Module):
     policy = cls(actor, obs_norm, deterministic).to(device)
     policy.trained_config = loaded.get("config") or {}  # the run's config, where the file holds it
     return policy
+
+  def warn_if_trained_on_another(self, robot, path: str | os.PathLike) -> None:
+    """Warns where the run that wrote this policy carried another version of ``robot`` (a
+    wdodge.robots.Robot; its robot_sha256: the asset or fields edited since). Files of
+    older runs hold no fingerprint and pass."""
+    trained_on = self.trained_config.get("robot_sha256")
+    if trained_on is not None and trained_on != robot.fingerprint():
+      warnings.warn(f"{path} was trained on another version of robot {robot.name!r} (its asset or fields differ "
+                    "from this one's): it may not control this one", stacklevel=3)  # fmt: skip
 
   @property
   def obs_size(self) -> int:
