@@ -162,7 +162,7 @@ def make_controller(name: str, env, config: EvalConfig, seed: int, checkpoint: p
   if name == "flat":
     flat = FrozenPolicy.from_checkpoint(checkpoint, device)
     return lambda obs: flat(_fit(obs, flat.obs_size, env))
-  low = FrozenLowLevel.from_checkpoint(config.low, device, state_size=env.state_size, robot=env.robot)
+  low = FrozenLowLevel.from_checkpoint(config.low, device, state_size=env.state_size)  # robot: check_policies
   if name == "feudal":
     high = FrozenPolicy.from_checkpoint(checkpoint, device)
     feudal = FeudalPolicy(high, low, config.k)

@@ -19,11 +19,18 @@ class FrozenPolicy(nn.Module):
   The mean action by default, a sample when deterministic is False.
   """
 
-  def __init__(self, actor: Actor, obs_norm: RunningNormalizer | None, deterministic: bool = True):
+  def __init__(
+    self,
+    actor: Actor,
+    obs_norm: RunningNormalizer | None,
+    deterministic: bool = True,
+    trained_config: dict | None = None,
+  ):
     super().__init__()
     self.actor = actor
     self.obs_norm = obs_norm
     self.deterministic = deterministic
+    self.trained_config = trained_config or {}  # the config of the run that wrote it, where known
     self.requires_grad_(False)
     self.eval()
 
@@ -42,9 +49,7 @@ class FrozenPolicy(nn.Module):
     if state["obs_norm"] is not None:
       obs_norm = RunningNormalizer(state["obs_size"])
       obs_norm.load_state_dict(state["obs_norm"])
-    policy = cls(actor, obs_norm, deterministic).to(device)
-    policy.trained_config = loaded.get("config") or {}  # the run's config, where the file holds it
-    return policy
+    return cls(actor, obs_norm, deterministic, loaded.get("config")).to(device)
 
   def warn_if_trained_on_another(self, robot, path: str | os.PathLike) -> None:
     """Warns where the run that wrote this policy carried another version of ``robot`` (a
