@@ -74,6 +74,27 @@ def test_train_high_end_to_end_and_resumed(low_run, tmp_path, capsys):
   check_run_dir(tmp_path, epochs=2)
 
 
+def test_a_resume_over_another_low_level_at_the_same_path_is_refused(low_run, tmp_path):
+  """The low level is held by its contents: another policy copied over the file is refused,
+  the same policy moved to another path is taken when the path is named."""
+  low_dir, _ = low_run
+  low = tmp_path / "low.pt"
+  shutil.copy(low_dir / common.POLICY, low)
+  feudal = ["--feudal.low-checkpoint", str(low), "--feudal.k", "4", "--env.respawn-period", "10"]
+  train_high.main(tiny_args(tmp_path / "run", epochs=1) + feudal)
+  shutil.copy(low_dir / "policy.prev.pt", low)  # the low level one epoch earlier
+  with pytest.raises(rundir.RunDirError, match="low_sha256: .*another policy than the one the high level"):
+    train_high.main(tiny_args(tmp_path / "run", epochs=2) + feudal + ["--run.resume"])
+  moved = tmp_path / "moved.pt"
+  shutil.copy(low_dir / common.POLICY, moved)
+  feudal[1] = str(moved)
+  with pytest.raises(rundir.RunDirError, match="--run.allow-change feudal.low_checkpoint"):
+    train_high.main(tiny_args(tmp_path / "run", epochs=2) + feudal + ["--run.resume"])
+  allow = ["--run.resume", "--run.allow-change", "feudal.low_checkpoint"]
+  train_high.main(tiny_args(tmp_path / "run", epochs=2) + feudal + allow)
+  assert ckpt.load(tmp_path / "run" / common.CHECKPOINT)["counters"]["epoch"] == 2
+
+
 def test_train_high_with_the_angle_subgoal_plays_through_the_feudal_policy(low_run, tmp_path):
   low_dir, _ = low_run
   low_path = low_dir / common.POLICY
@@ -126,8 +147,8 @@ def test_a_missing_low_level_is_named_before_the_env_is_built_and_without_a_trac
   args = tiny_args(tmp_path / "run") + ["--feudal.low-checkpoint", str(missing)]
   with pytest.raises(SystemExit) as exit_info:
     common.cli(lambda: train_high.main(args))
-  assert exit_info.value.code == f"error: feudal.low_checkpoint must be a pretrain_low run's policy.pt " \
-    f"(python -m wdodge.train.pretrain_low paper), got '{missing}'"  # fmt: skip
+  assert exit_info.value.code == f"error: feudal.low_checkpoint must be an existing file, a pretrain_low run's " \
+    f"policy.pt (python -m wdodge.train.pretrain_low paper), got '{missing}'"  # fmt: skip
 
 
 def test_resume_applies_the_changes_allowed_on_the_command_line(low_run, tmp_path):

@@ -18,6 +18,7 @@ epoch every rank has on disk.
 
 import contextlib
 import dataclasses
+import hashlib
 import json
 import math
 import os
@@ -512,9 +513,14 @@ def train_dodge(make_learner: Callable[[], Learner], config, script: str, agent:
 
 
 def saved_config(config) -> dict:
-  """A script's config as its checkpoints and config.json hold it, with its robot's
-  fingerprint: a resume compares both (an edited MJCF keeps the robot's name)."""
-  return {**dataclasses.asdict(config), "robot_sha256": robots.get(config.env.robot).fingerprint()}
+  """A script's config as its checkpoints and config.json hold it, with the fingerprints of
+  what the run is built on: a resume compares them (an edited MJCF keeps the robot's name, a
+  low level retrained or copied over keeps its path)."""
+  saved = {**dataclasses.asdict(config), "robot_sha256": robots.get(config.env.robot).fingerprint()}
+  feudal = getattr(config, "feudal", None)
+  if feudal is not None:
+    saved["low_sha256"] = hashlib.sha256(Path(feudal.low_checkpoint).read_bytes()).hexdigest()
+  return saved
 
 
 def cli(main: Callable[[], object]) -> None:

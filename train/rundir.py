@@ -34,11 +34,12 @@ FREE = {
 # Fields a resume changes when named in --run.allow-change: the learner is built from the new
 # config and reads them on every update (sac.*_lr are written into the restored optimisers),
 # the collector and the env's step are built with the new settings; env.<name> for every name
-# in env.params is written into the restored env (fixed_reason).
+# in env.params is written into the restored env (fixed_reason). feudal.low_checkpoint is a
+# path: a moved file may be named, another policy is refused by its low_sha256.
 NAMED = {
   "sac.actor_lr", "sac.critic_lr", "sac.alpha_lr", "sac.discount", "sac.tau", "sac.batch_size",
   "sac.target_entropy", "sac.compile", "sac.precision", "sac.fused_critic", "run.samples_per_epoch", "feudal.k",
-  "feudal.low_deterministic",
+  "feudal.low_deterministic", "feudal.low_checkpoint",
   "env.check_actions", "env.graph",
 }  # fmt: skip
 # Why a live run cannot take a new value of these, even when named.
@@ -54,7 +55,7 @@ FIXED = {
   "sac.learning_starts": "the update schedule counts the updates owed since the run's first sample",
   "sac.cuda_graph": "the optimisers' capturable state is set when they are built",
   "sac.n_step": "the buffer's transitions and the pending ones were summed over n steps",
-  "feudal.low_checkpoint": "the high level was trained over that low level",
+  "low_sha256": "the low level's file holds another policy than the one the high level was trained over",
   "robot_sha256": "the robot's asset or fields were edited since the run started; its policy learned the old robot",
 }
 ENV_FIXED = "it is built into the model or the captured step; only per-world env.params change live"

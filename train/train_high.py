@@ -56,7 +56,7 @@ PRESETS = common.dodge_presets(Config)
 
 def feudal_learner(config: Config, where: common.Placement) -> common.Learner:
   low_path = config.feudal.low_checkpoint
-  accepted = "a pretrain_low run's policy.pt (python -m wdodge.train.pretrain_low paper)"
+  accepted = "an existing file, a pretrain_low run's policy.pt (python -m wdodge.train.pretrain_low paper)"
   check(os.path.isfile(low_path), "feudal.low_checkpoint", accepted, low_path)  # before the env's build
   env = wdodge.make("DodgeBall-v0", config.num_worlds, where.device, where.seed, **dataclasses.asdict(config.env))
   low = FrozenLowLevel.from_checkpoint(
