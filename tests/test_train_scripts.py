@@ -41,6 +41,7 @@ def check_run_dir(run_dir, epochs: int) -> list[dict]:
     assert (run_dir / name).stat().st_size > 0, name
   assert any((run_dir / "tb").iterdir())
   assert not list(run_dir.glob("*.tmp"))
+  assert ckpt.load(run_dir / common.POLICY)["counters"]["epoch"] == epochs  # the epoch whose actor it holds
   return rows
 
 
@@ -69,9 +70,11 @@ def test_train_high_end_to_end_and_resumed(low_run, tmp_path, capsys):
   assert "per episode: hits " in capsys.readouterr().out and "dodged" in summary  # the metrics the env declares
   config = json.loads((tmp_path / "config.json").read_text())
   assert config["feudal"]["k"] == 4 and config["env"]["partial"] is False
+  kept = {name: (tmp_path / name).read_bytes() for name in ("config.json", "resumes.jsonl", common.CHECKPOINT)}
   train_high.main(tiny_args(tmp_path, epochs=1) + feudal + ["--run.resume"])  # fewer epochs than it has: said so
   assert "has 2 epochs, --run.epochs 1 asks no more; nothing to train" in capsys.readouterr().err
   check_run_dir(tmp_path, epochs=2)
+  assert kept == {name: (tmp_path / name).read_bytes() for name in kept}  # no resume recorded, config kept
 
 
 def test_a_resume_over_another_low_level_at_the_same_path_is_refused(low_run, tmp_path):
@@ -165,6 +168,19 @@ def test_resume_applies_the_changes_allowed_on_the_command_line(low_run, tmp_pat
   assert state["collector"]["env"]["ctrl_cost_weight"].tolist() == [0.5] * 4
   ran = json.loads((tmp_path / "config.json").read_text())
   assert ran["sac"]["actor_lr"] == 0.001 and ran["run"]["allow_change"] == ["sac.actor-lr", "env.ctrl_cost_weight"]
+
+
+def test_a_resume_drops_a_row_cut_short_in_progress_csv(low_run, tmp_path):
+  """progress.csv is appended to: a write cut short (a full disk, a crash) leaves a fragment
+  that the resume drops, rather than rewriting it as an epoch of blanks."""
+  run_dir = tmp_path / "run"
+  shutil.copytree(low_run[0], run_dir)
+  with open(run_dir / logs.CSV_NAME, "a") as f:
+    f.write("1,12")
+  with pytest.warns(UserWarning, match=r"progress.csv: dropped 1 incomplete row"):
+    summary = pretrain_low.main(tiny_args(run_dir, epochs=3) + ["--run.resume"])
+  check_run_dir(run_dir, epochs=3)
+  assert summary["episodes"] == 12  # 4 worlds' episodes in each of the 3 epochs summarised
 
 
 def test_resume_over_an_edited_robot_is_refused(low_run, tmp_path, monkeypatch):
@@ -296,6 +312,14 @@ def test_a_signal_stops_the_run_after_its_epoch_with_a_checkpoint(times, tmp_pat
   pretrain_low.main(args + ["--run.resume"])
   rows = check_run_dir(tmp_path, epochs=4)
   assert [int(r["env_samples"]) for r in rows] == [120 * (e + 1) for e in range(4)]
+
+
+def test_a_signal_in_the_last_epoch_lets_the_run_finish(tmp_path, monkeypatch, capsys):
+  signal_during_epoch(monkeypatch, at_epoch=1, times=1)
+  summary = pretrain_low.main(tiny_args(tmp_path, epochs=2))  # returns: done, so no 128 + SIGTERM
+  assert "finished all 2 epochs as the signal came; nothing is left to resume" in capsys.readouterr().err
+  assert summary["episodes"] == 8
+  check_run_dir(tmp_path, epochs=2)
 
 
 def test_a_later_second_signal_stops_the_run_at_once(tmp_path, monkeypatch, capsys):

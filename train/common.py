@@ -231,7 +231,8 @@ def save_checkpoint(path: Path, learner: Learner, counters: Counters, config: di
     "world_size": distributed.world_size(),
   }
   ckpt.save_atomic(state, path, keep_previous=True)
-  policy = {"agent": learner.agent.policy_state_dict(), "config": config}
+  # Its counters say which epoch's actor it holds (a kill between the two saves leaves it one behind).
+  policy = {"agent": learner.agent.policy_state_dict(), "config": config, "counters": dataclasses.asdict(counters)}
   ckpt.save_atomic(policy, path.with_name(POLICY), keep_previous=True)
 
 
@@ -342,10 +343,14 @@ def live_env_params(learner: Learner) -> dict[str, torch.Tensor]:
   return getattr(getattr(learner.collector, "env", None), "params", {})
 
 
-def resume(directory: Path, learner: Learner, config: dict, allow_change: tuple[str, ...]) -> tuple[Counters, bool]:
+def resume(
+  directory: Path, learner: Learner, config: dict, allow_change: tuple[str, ...]
+) -> tuple[Counters, bool, Callable[[], None]]:
   """load_checkpoint from the run directory, after checking the config against the
   checkpoint's, then applies the allowed changes that the restored state overwrote: the
-  optimisers' learning rates and the env's per-world parameters."""
+  optimisers' learning rates and the env's per-world parameters. Returns the counters,
+  whether the open episodes came back, and what records the resume in resumes.jsonl (rank
+  0's to call once the resume trains: one that trains nothing leaves the run's files as they are)."""
   latest = directory / CHECKPOINT
   params = live_env_params(learner)
   loaded = {}
@@ -374,8 +379,7 @@ def resume(directory: Path, learner: Learner, config: dict, allow_change: tuple[
     for latest_file, used in ((latest, path), *((rank_path(latest, r + 1), p) for r, p in enumerate(shares))):
       if used != latest_file:
         set_aside(latest_file)
-    rundir.record_resume(directory, counters.epoch, path, changes)
-  return counters, episodes_restored
+  return counters, episodes_restored, lambda: rundir.record_resume(directory, counters.epoch, path, changes)
 
 
 @contextlib.contextmanager
@@ -413,10 +417,13 @@ def train(
   with rank0_lock(directory), signals.handled(stop):
     resuming = distributed.on_rank0(lambda: rundir.prepare(directory, run.resume, run.overwrite))
     if resuming:
-      counters, restored = resume(directory, learner, config, run.allow_change)
-      if counters.epoch >= run.epochs and distributed.rank() == 0:
-        print(f"--run.resume: {directory} has {counters.epoch} epochs, --run.epochs {run.epochs} asks no more; "
-              "nothing to train (raise --run.epochs to continue)", file=sys.stderr, flush=True)  # fmt: skip
+      counters, restored, record = resume(directory, learner, config, run.allow_change)
+      if counters.epoch >= run.epochs:
+        message = (f"--run.resume: {directory} has {counters.epoch} epochs, --run.epochs {run.epochs} asks no more; "
+                   "nothing to train (raise --run.epochs to continue)")  # fmt: skip
+        distributed.on_rank0(lambda: print(message, file=sys.stderr, flush=True))
+        return distributed.on_rank0(lambda: finish(directory, learner.collector.stats.names, title))
+      distributed.on_rank0(record)
     else:
       counters, restored = Counters(), False
       start_ranks(learner.agent, seed)
@@ -489,6 +496,9 @@ def run_epochs(
     message = f"stopped at epoch {counters.epoch} of {run.epochs} with a checkpoint; --run.resume continues"
     distributed.on_rank0(lambda: print(message, file=sys.stderr, flush=True))
     raise signals.Stopped(signalled)
+  if signalled is not None:  # the last epoch was under way: the run is done, not stopped (exit status 0)
+    message = f"finished all {run.epochs} epochs as the signal came; nothing is left to resume"
+    distributed.on_rank0(lambda: print(message, file=sys.stderr, flush=True))
   return summary
 
 

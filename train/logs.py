@@ -29,8 +29,7 @@ class EpochLog:
     self.path = directory / CSV_NAME
     self.metrics = tuple(metrics)
     self.fields = csv_fields(self.metrics)
-    kept = [row for row in read_csv(self.path) if int(row["epoch"]) < resume_epoch] if resume_epoch else []
-    self._write_rows(kept)
+    self._write_rows(self._kept_rows(resume_epoch))
     self.writer = None
     try:
       from torch.utils.tensorboard import SummaryWriter  # noqa: PLC0415  (slow import, only when logging)
@@ -38,6 +37,17 @@ class EpochLog:
       warnings.warn("tensorboard is not installed: scalars go to progress.csv only", stacklevel=2)
       return
     self.writer = SummaryWriter(str(directory / "tb"), purge_step=resume_step + 1 if resume_epoch else None)
+
+  def _kept_rows(self, resume_epoch: int) -> list[dict]:
+    """The rows of the epochs before resume_epoch; a row cut short (a full disk or a crash
+    mid-write: the file is appended to) is dropped with a warning rather than kept as blanks."""
+    if not resume_epoch:
+      return []
+    rows = read_csv(self.path)
+    whole = [row for row in rows if None not in row.values() and None not in row and row["epoch"].isdigit()]
+    if len(whole) < len(rows):
+      warnings.warn(f"{self.path}: dropped {len(rows) - len(whole)} incomplete row(s) on resume", stacklevel=3)
+    return [row for row in whole if int(row["epoch"]) < resume_epoch]
 
   def _write_rows(self, rows: list[dict]) -> None:
     tmp = self.path.with_name(self.path.name + ".tmp")
