@@ -166,5 +166,5 @@ def test_overwrite_deletes_every_rank_share(tmp_path):
   names = ["checkpoint.rank1.pt", "checkpoint.rank12.prev.pt", "checkpoint.rank3.pt.bad", "checkpoint.rankA.pt"]
   for name in names:
     (tmp_path / name).write_bytes(b"x")
-  rundir.delete_run_files(tmp_path, rundir.run_entries(tmp_path))
+  rundir.delete_run_files(tmp_path, rundir.run_entries(tmp_path), "--run.overwrite:")
   assert rundir.run_entries(tmp_path) == ["checkpoint.rankA.pt"]  # not a rank's share: kept

@@ -59,6 +59,25 @@ def test_resume_needs_a_checkpoint_in_a_directory_that_is_not_empty(tmp_path, ca
   assert epochs_logged(tmp_path / "new") == [0, 1]
 
 
+def test_resume_restarts_a_run_that_stopped_before_its_first_checkpoint(tmp_path, capsys):
+  """A requeued job repeats its command: --run.resume over a run that died in its first
+  epochs starts it afresh; a directory that once held a checkpoint is never cleared unasked."""
+  pendulum_run(tmp_path, dataclasses.replace(RUN, epochs=1))
+  for name in ("checkpoint.pt", "checkpoint.prev.pt", "policy.pt", "policy.prev.pt", "summary.json", "return.png"):
+    (tmp_path / name).unlink(missing_ok=True)
+  (tmp_path / "checkpoint.pt.tmp").write_bytes(b"cut short")
+  pendulum_run(tmp_path, dataclasses.replace(RUN, resume=True))
+  assert "--run.resume: no checkpoint to continue yet, starting afresh; deleted" in capsys.readouterr().err
+  assert epochs_logged(tmp_path) == [0, 1] and not (tmp_path / "checkpoint.pt.tmp").exists()
+
+  for name in ("checkpoint.pt", "checkpoint.prev.pt"):  # a policy.pt is left: it held a checkpoint once
+    (tmp_path / name).unlink()
+  before = run_files(tmp_path)
+  with pytest.raises(rundir.RunDirError, match=r"--run.resume: .* holds no checkpoint"):
+    pendulum_run(tmp_path, dataclasses.replace(RUN, resume=True))
+  assert run_files(tmp_path) == before
+
+
 def test_overwrite_deletes_the_run_files_names_them_and_keeps_the_rest(tmp_path, capsys):
   pendulum_run(tmp_path)
   (tmp_path / "notes.txt").write_text("mine")

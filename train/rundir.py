@@ -4,7 +4,9 @@ and resumed only with the config it ran with (or with changes the user names).
 What a run does in its directory (the lock file aside):
   empty or missing             starts (with --run.resume too, saying so)
   holds a checkpoint           --run.resume continues it, --run.overwrite deletes the run files first; else refused
-  holds files, no checkpoint   --run.overwrite deletes the run files first; else refused, --run.resume too
+  holds a run's first epochs   --run.resume starts afresh (the run there stopped before its first checkpoint:
+  alone (FIRST_EPOCHS_FILES)   its files are deleted, named), --run.overwrite too; else refused
+  holds other files            --run.overwrite deletes the run files first; else refused, --run.resume too
 """
 
 import datetime
@@ -25,6 +27,9 @@ RUN_FILES = (
   "summary.json", "return.png", "tb",
 )  # fmt: skip
 RANK_FILE = re.compile(r"checkpoint\.rank\d+(\.prev)?\.pt(\.bad)?")  # a data-parallel rank's share
+# What a run holds before its first checkpoint (a .tmp: a save cut short); any other run file
+# means a checkpoint was written once (a policy.pt, a .bad one): never deleted unasked.
+FIRST_EPOCHS_FILES = ("config.json", "progress.csv", "tb")
 
 # Fields a resume may change freely: the budget and the logging, not what is learned.
 FREE = {
@@ -107,8 +112,11 @@ def prepare(directory: Path, resume: bool, overwrite: bool) -> bool:
   """Applies the table of the module docstring to directory (held under RunLock); returns
   whether to resume from its checkpoint."""
   resuming = plan(directory, resume, overwrite)
+  entries = run_entries(directory)
   if overwrite:
-    delete_run_files(directory, run_entries(directory))
+    delete_run_files(directory, entries, "--run.overwrite:")
+  elif resume and not resuming and entries:  # a requeued job that died before its first checkpoint
+    delete_run_files(directory, entries, "--run.resume: no checkpoint to continue yet, starting afresh;")
   elif resume and not resuming:
     print(f"--run.resume: {directory} holds no run yet; starting a fresh run", file=sys.stderr, flush=True)
   return resuming
@@ -134,7 +142,7 @@ def plan(directory: Path, resume: bool, overwrite: bool) -> bool:
     return False
   if resume and any(name in entries for name in CHECKPOINTS):
     return True
-  if not entries:
+  if not entries or (resume and all(name in FIRST_EPOCHS_FILES or name.endswith(".tmp") for name in entries)):
     return False
   listing = ", ".join(entries[:8]) + (f" and {len(entries) - 8} more" if len(entries) > 8 else "")
   if resume:
@@ -145,9 +153,14 @@ def plan(directory: Path, resume: bool, overwrite: bool) -> bool:
                     "--run.overwrite to delete its run files and start afresh, or use another --run.dir")  # fmt: skip
 
 
-def delete_run_files(directory: Path, entries: list[str]) -> None:
-  """--run.overwrite: deletes what a run writes (RUN_FILES, RANK_FILE, *.tmp), naming each; keeps the rest."""
-  doomed = [name for name in entries if name in RUN_FILES or RANK_FILE.fullmatch(name) or name.endswith(".tmp")]
+def is_run_file(name: str) -> bool:
+  """Whether a run writes name (RUN_FILES, RANK_FILE, *.tmp)."""
+  return name in RUN_FILES or RANK_FILE.fullmatch(name) is not None or name.endswith(".tmp")
+
+
+def delete_run_files(directory: Path, entries: list[str], why: str) -> None:
+  """Deletes what a run writes (is_run_file), naming each after why; keeps the rest."""
+  doomed = [name for name in entries if is_run_file(name)]
   for name in doomed:
     path = directory / name
     if path.is_dir():
@@ -155,7 +168,7 @@ def delete_run_files(directory: Path, entries: list[str]) -> None:
     else:
       path.unlink()
   kept = [name for name in entries if name not in doomed]
-  print(f"--run.overwrite: deleted {', '.join(doomed) or 'nothing'} in {directory}"
+  print(f"{why} deleted {', '.join(doomed) or 'nothing'} in {directory}"
         + (f"; kept {', '.join(kept)}" if kept else ""), file=sys.stderr, flush=True)  # fmt: skip
 
 
