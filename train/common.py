@@ -34,7 +34,7 @@ import torch
 import wdodge
 from wdodge import robots
 from wdodge.checks import check, check_counts
-from wdodge.jsonfile import write_json
+from wdodge.jsonfile import write_atomic, write_json
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule, UpdateStep, distributed
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.collect import BatchedEnv, Collector, FlatCollector
@@ -52,7 +52,8 @@ class RunConfig:
   epochs: int = 2_000
   """Number of epochs."""
   samples_per_epoch: int = 2_000
-  """Env samples (world steps) per epoch, rounded up to a multiple of num_worlds."""
+  """Env samples (world steps) per epoch, rounded up to a multiple of num_worlds; a resume
+  changes it only when named in allow_change (the epochs' x axis changes with it)."""
   checkpoint_every: int = 10
   """Write a checkpoint every this many epochs (and after the last)."""
   dir: str | None = None
@@ -60,7 +61,8 @@ class RunConfig:
   resume: bool = False
   """Continue the run in the run directory from its checkpoint (from the previous one if the
   latest cannot be read); the config must be the checkpoint's but for the budget and logging
-  fields and those named in allow_change. An empty or missing directory starts a fresh run."""
+  fields and those named in allow_change. An empty or missing directory, or one whose run
+  stopped before its first checkpoint, starts a fresh run."""
   overwrite: bool = False
   """Start a fresh run in a run directory that is not empty: first delete the files a run
   writes there (checkpoints, policies, progress.csv, config.json, resumes.jsonl, summary.json,
@@ -452,7 +454,7 @@ def run_epochs(
   metrics = learner.collector.stats.names
   log = None
   if lead:
-    (directory / "config.json").write_text(json.dumps(config, indent=2, default=str))
+    write_atomic(directory / "config.json", json.dumps(config, indent=2, default=str))
     log = logs.EpochLog(directory, counters.epoch, counters.env_samples * ranks, metrics)
   schedule = UpdateSchedule(learner.agent.config.utd_ratio, learner.agent.config.learning_starts, counters.updates)
   steps = math.ceil(run.samples_per_epoch / learner.num_worlds)

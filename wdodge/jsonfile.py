@@ -2,6 +2,7 @@
 
 import json
 import math
+import os
 import pathlib
 
 
@@ -16,4 +17,13 @@ def strict(value):
 
 def write_json(obj: dict, path: pathlib.Path) -> None:
   """Strict JSON (what every parser reads): NaN and infinities become null."""
-  pathlib.Path(path).write_text(json.dumps(strict(obj), indent=2, allow_nan=False) + "\n")
+  write_atomic(path, json.dumps(strict(obj), indent=2, allow_nan=False) + "\n")
+
+
+def write_atomic(path: pathlib.Path, text: str) -> None:
+  """Writes text to path through a temporary file beside it: a reader (or a run killed
+  mid-write) sees the old file or the new one, never half of one."""
+  path = pathlib.Path(path)
+  tmp = path.with_name(path.name + ".tmp")
+  tmp.write_text(text)
+  os.replace(tmp, path)
