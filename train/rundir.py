@@ -153,14 +153,9 @@ def plan(directory: Path, resume: bool, overwrite: bool) -> bool:
                     "--run.overwrite to delete its run files and start afresh, or use another --run.dir")  # fmt: skip
 
 
-def is_run_file(name: str) -> bool:
-  """Whether a run writes name (RUN_FILES, RANK_FILE, *.tmp)."""
-  return name in RUN_FILES or RANK_FILE.fullmatch(name) is not None or name.endswith(".tmp")
-
-
 def delete_run_files(directory: Path, entries: list[str], why: str) -> None:
-  """Deletes what a run writes (is_run_file), naming each after why; keeps the rest."""
-  doomed = [name for name in entries if is_run_file(name)]
+  """Deletes what a run writes (RUN_FILES, RANK_FILE, *.tmp), naming each after why; keeps the rest."""
+  doomed = [name for name in entries if name in RUN_FILES or RANK_FILE.fullmatch(name) or name.endswith(".tmp")]
   for name in doomed:
     path = directory / name
     if path.is_dir():
