@@ -2,11 +2,12 @@
 the final summary."""
 
 import csv
+import io
 import math
-import os
 import warnings
 from pathlib import Path
 
+from wdodge.jsonfile import write_atomic
 from wdodge.sac.collect import FAULT_KEYS
 
 CSV_NAME = "progress.csv"
@@ -50,12 +51,11 @@ class EpochLog:
     return [row for row in whole if int(row["epoch"]) < resume_epoch]
 
   def _write_rows(self, rows: list[dict]) -> None:
-    tmp = self.path.with_name(self.path.name + ".tmp")
-    with open(tmp, "w", newline="") as f:
-      writer = csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore")  # rows of older versions too
-      writer.writeheader()
-      writer.writerows(rows)
-    os.replace(tmp, self.path)
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=self.fields, extrasaction="ignore")  # rows of older versions too
+    writer.writeheader()
+    writer.writerows(rows)
+    write_atomic(self.path, text.getvalue())
 
   def add(self, row: dict) -> None:
     with open(self.path, "a", newline="") as f:

@@ -21,9 +21,9 @@ def write_json(obj: dict, path: pathlib.Path) -> None:
 
 
 def write_atomic(path: pathlib.Path, text: str) -> None:
-  """Writes text to path through a temporary file beside it: a reader (or a run killed
-  mid-write) sees the old file or the new one, never half of one."""
+  """Writes text to path as it is (no newline translation) through a temporary file beside
+  it: a reader (or a run killed mid-write) sees the old file or the new one, never half of one."""
   path = pathlib.Path(path)
   tmp = path.with_name(path.name + ".tmp")
-  tmp.write_text(text)
+  tmp.write_text(text, newline="")
   os.replace(tmp, path)
