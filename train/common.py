@@ -352,7 +352,7 @@ def resume(
   checkpoint's, then applies the allowed changes that the restored state overwrote: the
   optimisers' learning rates and the env's per-world parameters. Returns the counters,
   whether the open episodes came back, and what records the resume in resumes.jsonl (rank
-  0's to call once the resume trains: one that trains nothing leaves the run's files as they are)."""
+  0's to call once the resume trains: one that trains nothing records nothing)."""
   latest = directory / CHECKPOINT
   params = live_env_params(learner)
   loaded = {}
