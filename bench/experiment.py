@@ -410,8 +410,12 @@ def read_json(path: pathlib.Path) -> dict | None:
 
 
 def launches(out: pathlib.Path) -> dict[str, list[dict]]:
+  """Each run's launches since its last start from epoch 0: those before it trained epochs that
+  a restart deleted (another machine's, say), so their time and card are not the run's."""
   by_run: dict[str, list[dict]] = {}
-  for record in read_jsonl(out / "launches.jsonl"):
+  for record in sorted(read_jsonl(out / "launches.jsonl"), key=lambda r: r["started"]):
+    if record["epochs_before"] == 0:
+      by_run[record["run"]] = []
     by_run.setdefault(record["run"], []).append(record)
   return by_run
 

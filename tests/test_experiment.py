@@ -193,6 +193,25 @@ def test_a_resume_is_recorded_from_its_checkpoint_epoch(tmp_path):
   assert (record["epochs_before"], record["epochs_after"]) == (4, 6)
 
 
+def test_a_runs_launches_count_from_its_last_start_at_epoch_0(tmp_path):
+  def launch(run, started, card, before, after):
+    return {"run": run, "started": started, "wall_s": 10.0, "rc": 0, "card": card,
+            "epochs_before": before, "epochs_after": after}  # fmt: skip
+
+  records = [  # out of order, as two runs at once finish
+    launch("a", "2026-01-02T00:00:00+00:00", "new", 0, 5),
+    launch("a", "2026-01-01T00:00:00+00:00", "old", 0, 3),
+    launch("b", "2026-01-01T00:00:00+00:00", "old", 0, 2),
+    launch("a", "2026-01-01T01:00:00+00:00", "old", 3, 4),
+    launch("a", "2026-01-03T00:00:00+00:00", "new", 5, 6),
+    launch("b", "2026-01-02T00:00:00+00:00", "new", 2, 4),
+  ]
+  (tmp_path / "launches.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+  by_run = experiment.launches(tmp_path)
+  assert [(r["card"], r["epochs_before"]) for r in by_run["a"]] == [("new", 0), ("new", 5)]
+  assert [(r["card"], r["epochs_before"]) for r in by_run["b"]] == [("old", 0), ("new", 2)]
+
+
 def test_the_console_hears_of_the_running_runs(tmp_path, capsys):
   config = experiment.ExperimentConfig(out=tmp_path, agents=("e2e_full",), seeds=(0,), epochs=3, progress_s=0.2)
   progress = tmp_path / "e2e_full-seed0" / "progress.csv"
