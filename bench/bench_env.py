@@ -20,6 +20,7 @@ import mujoco_warp as mjw
 import torch
 import tyro
 import warp as wp
+from machine import card_name
 
 import wdodge
 from wdodge import models, robots
@@ -113,8 +114,9 @@ def bench_env(config: BenchConfig, num_worlds: int) -> dict:
   row["ratio"] = row["env_steps_per_s"] / row["bare_env_steps_per_s"]
   row["ratio_nocheck"] = row["env_steps_per_s_nocheck"] / row["bare_env_steps_per_s"]
   row["bad_resets"] = int(env.counters["bad_resets"][0])
+  row["machine"] = card_name(config.device)
   if device.is_cuda:
-    row["gpu"] = torch.cuda.get_device_name(env.device)
+    row["gpu"] = row["machine"]
     used = torch.cuda.max_memory_allocated(env.device) + wp.get_mempool_used_mem_current(device)
     row["warp_mem_gib"] = used / 2**30
   return row

@@ -13,13 +13,13 @@ import dataclasses
 import json
 import os
 import pathlib
-import platform
 import statistics
 import time
 
 import torch
 import tyro
 import warp as wp
+from machine import card_name
 
 import wdodge
 from wdodge.gym import SingleWorldEnv, VectorEnv
@@ -38,13 +38,6 @@ class BenchConfig:
   each path's rate over the native one of the same round (robust to a shared, drifting CPU)."""
   out: pathlib.Path | None = None
   """Append the results as JSON lines to this file."""
-
-
-def cpu_name() -> str:
-  for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
-    if line.startswith("model name"):
-      return line.split(":", 1)[1].strip()
-  return platform.processor() or platform.machine()
 
 
 def native_paths(c: BenchConfig, actions: torch.Tensor) -> dict:
@@ -122,7 +115,7 @@ def main(c: BenchConfig):
     for name, (step, worlds) in paths.items():
       rates[name].append(steps_per_s(step, actions, c.seconds) * worlds)
   native = rates["native (zero-copy)"]
-  cpu, versions = cpu_name(), library_versions()
+  cpu, versions = card_name("cpu"), library_versions()
   print(f"{c.task}, {c.num_worlds} worlds, {cpu} ({os.cpu_count()} cores), torch {torch.__version__}")
   print("| path | env steps/s | vs native |\n| --- | ---: | ---: |")
   rows = []

@@ -24,7 +24,6 @@ import gc
 import json
 import math
 import pathlib
-import platform
 import statistics
 import time
 
@@ -36,6 +35,7 @@ import warp as wp
 from bench_env import _capture, _timed
 from bench_update import measure as measure_update
 from dodge_baselines import SO_SIZE, episode_hits, random_goals
+from machine import card_name
 
 import wdodge
 from wdodge.envs.physics import PhysicsConfig
@@ -452,7 +452,7 @@ def meta(config: SpeedConfig) -> dict:
   cuda = config.device.startswith("cuda")
   return {
     "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-    "device": torch.cuda.get_device_name(torch.device(config.device)) if cuda else platform.processor() or "cpu",
+    "device": card_name(config.device),
     "cuda_driver": wp.get_cuda_driver_version() if cuda else None, "torch_threads": torch.get_num_threads(),
     "torch": torch.__version__, "warp": wp.__version__, "mujoco": mujoco.__version__,
     "mujoco_warp": mjw.__version__, "cuda": torch.version.cuda, "config": _config_dict(config),

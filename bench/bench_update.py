@@ -21,6 +21,7 @@ import time
 
 import torch
 import tyro
+from machine import card_name
 
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateStep
 
@@ -93,7 +94,7 @@ def measure(mode: str, batch_size: int, config: BenchConfig) -> dict:
   device = torch.device(config.device)
   start = time.perf_counter()
   rate = updates_per_second(build(mode, batch_size, config), device, config.seconds)
-  name = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
+  name = card_name(config.device)
   return {"mode": mode, "batch_size": batch_size, "updates_per_s": rate, "samples_per_s": rate * batch_size,
           "hidden_sizes": list(config.hidden_sizes), "wall_s": time.perf_counter() - start, "device": name,
           "torch": torch.__version__}  # fmt: skip

@@ -27,7 +27,6 @@ import importlib
 import json
 import math
 import pathlib
-import platform
 import shlex
 import socket
 import subprocess
@@ -42,6 +41,7 @@ import numpy as np
 import plot_runs
 import run_stats
 import tyro
+from machine import card_name
 
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts
 from wdodge.jsonfile import write_json
@@ -218,22 +218,6 @@ def run_command(config: ExperimentConfig, agent: str, seed: int, state: str) -> 
   if script == "train_high":
     cmd += ["--feudal.low-checkpoint", str(config.low), "--feudal.k", str(config.k)]
   return cmd + [*agent_args, *shlex.split(config.env_args), *shlex.split(config.extra)]
-
-
-def card_name(device: str | None) -> str:
-  """The CUDA card's name, or the CPU's with its core count."""
-  if device is not None and device.startswith("cuda"):
-    import torch  # noqa: PLC0415
-
-    if torch.cuda.is_available():
-      return torch.cuda.get_device_name(torch.device(device))
-    return "CUDA device (none visible)"
-  try:
-    lines = pathlib.Path("/proc/cpuinfo").read_text().splitlines()
-  except OSError:
-    lines = []
-  models = [line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")]
-  return f"{models[0]} ({len(models)} cores)" if models else platform.processor() or platform.machine()
 
 
 def read_jsonl(path: pathlib.Path) -> list[dict]:

@@ -19,6 +19,7 @@ sys.path.insert(0, str(BENCH))
 
 import bench_ddp  # noqa: E402
 import experiment  # noqa: E402
+import machine  # noqa: E402
 import run_stats  # noqa: E402
 
 FIELDS = ("epoch", "env_samples", "updates", "episodes", "return", "hits", "dodged", "balls", "wall_s")
@@ -210,6 +211,12 @@ def test_a_runs_launches_count_from_its_last_start_at_epoch_0(tmp_path):
   by_run = experiment.launches(tmp_path)
   assert [(r["card"], r["epochs_before"]) for r in by_run["a"]] == [("new", 0), ("new", 5)]
   assert [(r["card"], r["epochs_before"]) for r in by_run["b"]] == [("old", 0), ("new", 2)]
+
+
+def test_a_cpu_is_named_by_its_model_and_cores(monkeypatch):
+  cpuinfo = "processor\t: 0\nmodel name\t: Some CPU 9\n\nprocessor\t: 1\nmodel name\t: Some CPU 9\n"
+  monkeypatch.setattr(machine.pathlib.Path, "read_text", lambda self: cpuinfo)
+  assert machine.card_name("cpu") == machine.card_name(None) == "Some CPU 9 (2 cores)"
 
 
 def test_the_console_hears_of_the_running_runs(tmp_path, capsys):
