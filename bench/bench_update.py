@@ -44,8 +44,9 @@ class BenchConfig:
   """Torch device."""
   batch_sizes: tuple[int, ...] = (256, 8192)
   """Batch sizes to measure."""
-  modes: tuple[str, ...] = ("eager", "graph")
-  """"+"-joined options among eager, compile, graph, fused, tf32, bf16 (graph and tf32 need CUDA)."""
+  modes: tuple[str, ...] | None = None
+  """"+"-joined options among eager, compile, graph, fused, tf32, bf16 (graph and tf32 need CUDA);
+  None: eager and graph on CUDA, eager and compile on the CPU."""
   hidden_sizes: tuple[int, ...] = (256, 256)
   """Network widths."""
   seconds: float = 2.0
@@ -100,11 +101,26 @@ def measure(mode: str, batch_size: int, config: BenchConfig) -> dict:
           "torch": torch.__version__}  # fmt: skip
 
 
-def main(config: BenchConfig) -> None:
-  for mode in config.modes:
+CUDA_ONLY = ("graph", "tf32")
+
+
+def chosen_modes(config: BenchConfig) -> tuple[str, ...]:
+  """The modes to measure, checked before the first one runs."""
+  cuda = torch.device(config.device).type == "cuda"
+  modes = config.modes or (("eager", "graph") if cuda else ("eager", "compile"))
+  for mode in modes:
     mode_fields(mode)
+  needs_cuda = [mode for mode in modes if set(mode.split("+")) & set(CUDA_ONLY)]
+  if needs_cuda and not cuda:
+    raise ValueError(f"modes {needs_cuda} need a CUDA device (--device cuda): {' and '.join(CUDA_ONLY)} "
+                     f"run only there; got --device {config.device}")  # fmt: skip
+  return modes
+
+
+def main(config: BenchConfig) -> None:
+  modes = chosen_modes(config)
   for batch_size in config.batch_sizes:
-    for mode in config.modes:
+    for mode in modes:
       row = measure(mode, batch_size, config)
       print(f"batch {batch_size:>6}  {mode:>24}: {row['updates_per_s']:8.1f} updates/s", flush=True)
       if config.out is not None:
