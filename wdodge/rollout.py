@@ -13,6 +13,7 @@ import tqdm
 import tyro
 import warp as wp
 
+from wdodge.checks import check_counts
 from wdodge.envs import make
 
 
@@ -23,7 +24,8 @@ class RolloutConfig:
   num_worlds: int = 64
   """Worlds stepped together."""
   steps: int = 1_000
-  """Env steps (one DodgeBall episode is 1,000)."""
+  """Env steps (one DodgeBall episode is 1,000, a Direction one 300); the totals count the
+  episodes that end within them."""
   device: str = "cpu"
   """Warp/torch device: cpu, cuda or cuda:N."""
   seed: int = 0
@@ -32,6 +34,9 @@ class RolloutConfig:
   """random: uniform actions in [-1, 1]; still: zero torques."""
   partial: bool = False
   """DodgeBall only: see the ball only within 4 m."""
+
+  def __post_init__(self):
+    check_counts(self, "num_worlds", "steps")
 
 
 def rollout(config: RolloutConfig) -> dict[str, float]:
@@ -67,7 +72,7 @@ def rollout(config: RolloutConfig) -> dict[str, float]:
   episodes, ret, balls, hit = totals.tolist()
   return {
     "episodes": episodes,
-    "mean_return": ret / max(episodes, 1.0),
+    "mean_return": ret / episodes if episodes else float("nan"),  # no episode ended: no mean
     "balls_spawned": balls,
     "balls_hit": hit,
     "balls_dodged": balls - hit,
@@ -83,6 +88,8 @@ def main():
   print(f"{config.task}, {config.num_worlds} worlds x {config.steps} steps, {config.policy} policy:")
   for key, value in result.items():
     print(f"  {key:>16}: {value:,.1f}")
+  if not result["episodes"]:
+    print(f"  no episode ended in {config.steps} steps: the totals count ended episodes only")
 
 
 if __name__ == "__main__":
