@@ -35,8 +35,9 @@ def _b(x) -> wp.array:
 def test_check_overflow_matches_reference(shared):
   nworld, naconmax, njmax = 17, 40, 12
   r = np.random.default_rng(len(shared))
-  nacon = naconmax + (1 if shared == "contacts" else -r.integers(0, 5))
-  ncollision = naconmax + (3 if shared == "pairs" else -r.integers(0, 5))
+  # The buffer not overflowing is exactly full: nacon == naconmax still holds every contact.
+  nacon = naconmax + (1 if shared == "contacts" else 0)
+  ncollision = naconmax + (3 if shared == "pairs" else 0)
   nefc = r.integers(0, 2 * njmax, nworld).astype(np.int32)
   nefc[:2] = njmax, njmax + 1  # on the limit: fits; one past it: overflows
   prior = r.random(nworld) < 0.2  # flags of an earlier substep are kept
@@ -80,6 +81,7 @@ def _step_inputs(nworld: int, seed: int) -> dict:
   min_up = r.uniform(-1.0, 0.5, nworld).astype(np.float32)
   min_up[[8, 9, 10, 11, 13]] = -3.0  # below any up value of the random quaternions: z alone decides
   qpos[14, _TORSO_Z_ADR], min_up[14], terminate[14] = z_range[14].mean(), 0.9, True  # tilted only
+  qpos[9, _TORSO_Z_ADR + 1 : _TORSO_Z_ADR + 5], min_up[9] = (1.0, 0.0, 0.0, 0.0), 1.0  # upright, on the up bound
   overflow = r.random(nworld) < 0.15
   bad_action = r.random(nworld) < 0.15
   overflow[8:15] = bad_action[8:15] = False

@@ -149,6 +149,26 @@ def test_many_contacts_count_once():
   np.testing.assert_allclose(reward.numpy(), hit_reward, rtol=1e-6)
 
 
+def test_a_contact_with_no_geom_scores_nothing():
+  """A ball's contact with geom -1 (a flex or heightfield element) is no touch of the robot,
+  whatever the last geom is: Warp reads index -1 as the last element, here a robot geom."""
+  rows = np.array([[0, _BALL, -1], [0, -1, _BALL], [1, _BALL, int(_ANT[0])]], dtype=np.int32)
+  naconmax = len(rows)
+  buf = {
+    "nacon": np.array([naconmax], dtype=np.int32),
+    "dist": np.full(naconmax, -0.01, dtype=np.float32),
+    "includemargin": np.zeros(naconmax, dtype=np.float32),
+    "geom": rows[:, 1:3],
+    "worldid": rows[:, 0],
+  }
+  geom_ball, robot_geom_last = np.r_[_GEOM_BALL, -1], np.r_[_GEOM_IS_ANT, True]
+  ball_hit = wp.zeros((2, 1), dtype=int, device=_DEVICE)
+  hits_, reward = wp.zeros(2, dtype=int, device=_DEVICE), wp.zeros(2, dtype=float, device=_DEVICE)
+  _detect(buf, naconmax, np.float32([-5.0, -5.0]), ball_hit, hits_, reward, geom_ball, robot_geom_last)
+  np.testing.assert_array_equal(hits_.numpy(), [0, 1])
+  np.testing.assert_array_equal(reward.numpy(), [0.0, -5.0])
+
+
 def test_each_ball_counts_once_per_flight():
   """B balls per world, touching in shuffled contacts: a ball in flight scores once, a ball
   already hit or still waiting never does, and hits of several balls in one call all count."""

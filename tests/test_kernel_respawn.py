@@ -450,3 +450,20 @@ def test_ballistic_launch_reaches_the_aim_point_in_mujoco(robot):
       step_travel = np.linalg.norm(velocity) * dt + arrays["ball_gravity"][w] * flight * dt
       assert miss.min() < step_travel, (w, b, miss.min(), step_travel)
       assert abs(np.argmin(miss) + 1 - flight / dt) <= 1.0, "reached the aim point at another time"
+
+
+def test_balls_in_flight_and_hit_fall_and_waiting_ones_float():
+  """A ball that hit keeps its flight's weight (its world's ball_gravity); only a waiting ball is weightless."""
+  status = np.array(
+    [[respawn.IN_FLIGHT, respawn.HIT, respawn.WAITING], [respawn.HIT, respawn.WAITING, respawn.IN_FLIGHT]]
+  )
+  gravity, mass, first_ball, nbody = np.float32([9.81, 3.0]), 0.25, 2, 6
+  xfrc = wp.array(np.full((2, nbody, 6), 7.0, np.float32), dtype=wp.spatial_vector, device=_DEVICE)
+  respawn.apply_ball_gravity(
+    first_ball, mass, wp.array(gravity, dtype=float, device=_DEVICE), wp.array(status, dtype=int, device=_DEVICE), xfrc
+  )
+  expected = np.full((2, nbody, 6), 7.0, np.float32)  # other bodies' forces untouched
+  balls = slice(first_ball, first_ball + status.shape[1])
+  expected[:, balls] = 0.0
+  expected[:, balls, 2] = np.where(status == respawn.WAITING, 0.0, -mass * gravity[:, None])
+  np.testing.assert_allclose(xfrc.numpy(), expected, rtol=1e-6)
