@@ -226,3 +226,15 @@ def test_final_obs_is_every_worlds_successor_obs():
   assert info["ball_spawned"][:, 0].all() and info["done"].tolist() == [True, True, False, False]
   torch.testing.assert_close(info["final_obs"][2:], obs[2:], rtol=0, atol=0)
   assert (info["final_obs"][:2, 27:] != obs[:2, 27:]).any(1).all()
+
+
+def test_final_obs_is_the_ended_episodes_last_step():
+  # Two envs alike but for the step limit: where one truncates, its final_obs is the other's obs.
+  ends, runs_on = (wdodge.make("DodgeBall-v0", 2, max_episode_steps=limit) for limit in (6, 30))
+  ends.reset(seed=5), runs_on.reset(seed=5)
+  actions = torch.rand(6, 2, 8, generator=torch.Generator().manual_seed(0)) * 2 - 1
+  for action in actions:
+    _, _, _, truncated, info = ends.step(action)
+    obs, *_ = runs_on.step(action)
+  assert truncated.all()
+  torch.testing.assert_close(info["final_obs"], obs, rtol=0, atol=0)

@@ -21,11 +21,12 @@ OBS_SIZE = SO_SIZE + 6
 
 
 def test_subgoal_is_a_unit_direction():
-  action = torch.tensor([[0.3, -0.4], [-1.0, 0.0], [1e-3, 1e-3]])
+  action = torch.tensor([[0.3, -0.4], [-1.0, 0.0], [1e-3, 1e-3], [3.0, 4.0]])  # shorter and longer than 1
   goal = subgoal(action)
-  torch.testing.assert_close(goal.norm(dim=-1), torch.ones(3))
+  torch.testing.assert_close(goal.norm(dim=-1), torch.ones(4))
   torch.testing.assert_close(goal[0], torch.tensor([0.6, -0.8]))
   torch.testing.assert_close(goal[2], torch.tensor([math.sqrt(0.5)] * 2))
+  torch.testing.assert_close(goal[3], torch.tensor([0.6, 0.8]))
 
 
 def test_zero_subgoal_maps_to_default_direction():
@@ -192,7 +193,7 @@ def assert_rows(replay: ReplayBuffer, actions: list[torch.Tensor], expected: lis
 
 
 def test_windows_close_after_k_steps_or_at_episode_end(scripted_run):
-  _, _, replay, _, actions, _, _ = scripted_run
+  collector, _, replay, _, actions, _, _ = scripted_run
   # Closed windows, in insertion order: (world, closing step t, decision obs (t, episode step),
   # next obs, reward sum, bootstrap). World 0's window of t = 4..5 ends in a NaN reset: dropped.
   expected = [
@@ -203,6 +204,8 @@ def test_windows_close_after_k_steps_or_at_episode_end(scripted_run):
     (1, 5, (2, 0), (5, 3), 13 + 14 + 15, 1.0),  # opened on the reset obs of t = 2
   ]
   assert_rows(replay, actions, expected)
+  # The normaliser folds in the decision obs of the stored windows alone, not the dropped one.
+  assert collector.high.obs_norm.count.item() == len(expected)
 
 
 def test_two_window_returns_by_hand(tmp_path):
