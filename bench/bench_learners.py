@@ -116,7 +116,7 @@ def main(c: BenchConfig):
       rates[name].append(steps_per_s(step, actions, c.seconds) * worlds)
   native = rates["native (zero-copy)"]
   cpu, versions = card_name("cpu"), library_versions()
-  print(f"{c.task}, {c.num_worlds} worlds, {cpu} ({os.cpu_count()} cores), torch {torch.__version__}")
+  print(f"{c.task}, {c.num_worlds} worlds, {cpu}, torch {torch.__version__}")
   print("| path | env steps/s | vs native |\n| --- | ---: | ---: |")
   rows = []
   for name, values in rates.items():
