@@ -22,8 +22,12 @@ def write_json(obj: dict, path: pathlib.Path) -> None:
 
 def write_atomic(path: pathlib.Path, text: str) -> None:
   """Writes text to path as it is (no newline translation) through a temporary file beside
-  it: a reader (or a run killed mid-write) sees the old file or the new one, never half of one."""
+  it: a reader (or a run killed mid-write) sees the old file or the new one, never half of one.
+  The fsync before the rename keeps that true across a power cut, as in checkpoint.save_atomic."""
   path = pathlib.Path(path)
   tmp = path.with_name(path.name + ".tmp")
-  tmp.write_text(text, newline="")
+  with open(tmp, "w", encoding="utf-8", newline="") as f:
+    f.write(text)
+    f.flush()
+    os.fsync(f.fileno())
   os.replace(tmp, path)
