@@ -151,6 +151,28 @@ def test_same_seed_same_run_and_graph_matches_eager():
   assert not torch.equal(first, run(12, graph=True))
 
 
+def test_a_worlds_run_depends_on_its_seed_and_index_alone():
+  """World 0 steps the same alone as beside other worlds doing other things (its random
+  stream is keyed by the seed and its index), balls and hits included."""
+
+  def world0(num_worlds, others):
+    env = wdodge.make("DodgeBall-v0", num_worlds=num_worlds, seed=5, respawn_period=10, spawn_distance=1.0)
+    env.reset()
+    generator = torch.Generator().manual_seed(0)
+    trajectory = []
+    for _ in range(40):
+      action = torch.full((num_worlds, env.action_size), others)
+      action[0] = torch.rand(env.action_size, generator=generator) * 2 - 1
+      obs, reward, *_ = env.step(action)
+      trajectory.append(torch.cat([obs[0], reward[:1], env.info["hits"][:1].float()]).clone())
+    return torch.stack(trajectory)
+
+  alone = world0(1, 0.0)
+  assert alone[:, -1].max() > 0  # a ball hit it: the respawn and hit streams are in the comparison
+  np.testing.assert_array_equal(alone, world0(3, 1.0))
+  np.testing.assert_array_equal(alone, world0(3, -1.0))
+
+
 def test_reset_with_seed_reproduces_and_without_continues():
   env = wdodge.make("DodgeBall-v0", num_worlds=3, seed=0)
   first = env.reset(seed=7).clone()
