@@ -45,13 +45,25 @@ def test_single_world_returns_last_obs_at_episode_end():
   env = SingleWorldEnv("Direction-v0", max_episode_steps=5)
   env.reset(seed=0)
   for _ in range(4):
-    _, _, _, truncated, _ = env.step(np.zeros(8, dtype=np.float32))
+    _, _, _, truncated, info = env.step(np.zeros(8, dtype=np.float32))
     assert not truncated
+    # Per-episode entries come at the episode's end only, never a stale earlier episode's.
+    assert not any(k.startswith("episode_") for k in info) and "done" not in info
   obs, _, _, truncated, info = env.step(np.zeros(8, dtype=np.float32))
   assert truncated and info["episode_length"] == 5
+  assert "episode_length" not in env.step(np.zeros(8, dtype=np.float32))[4]  # the next episode's first step
   # The last obs, not the next episode's first: the torso has moved off its start.
   first, _ = env.reset(seed=0)
   assert not np.allclose(obs, first)
+
+
+def test_both_faces_render_at_the_envs_own_frame_rate():
+  """render_fps is env steps per simulated second (RecordVideo plays in real time)."""
+  single = SingleWorldEnv("Direction-v0", frame_skip=10)
+  vec = wdodge.gym.VectorEnv("Direction-v0", num_envs=2, frame_skip=10)
+  fps = 1.0 / (single.env.mjm.opt.timestep * 10)
+  assert single.metadata["render_fps"] == vec.metadata["render_fps"] == round(fps)
+  assert SingleWorldEnv("Direction-v0").metadata["render_fps"] == round(2 * fps)
 
 
 def test_single_world_refuses_an_action_of_another_shape():
@@ -77,6 +89,24 @@ def test_vector_env_spaces_and_same_step_autoreset():
   assert truncated.all() and info["_final_obs"].all()
   assert not torch.equal(info["final_obs"], obs)
   assert isinstance(reward, torch.Tensor) and reward.shape == (3,)
+
+
+def test_sync_vectorization_takes_the_observation_wrappers():
+  """make_vec's "sync" mode (next-step autoreset) runs NormalizeObservation through episode
+  ends, and its running mean is that of the raw obs."""
+  from gymnasium.wrappers.vector import NormalizeObservation  # noqa: PLC0415
+
+  def make():
+    return gymnasium.make_vec("wdodge/Direction-v0", num_envs=2, vectorization_mode="sync", max_episode_steps=3)
+
+  raw, normalized = make(), NormalizeObservation(make())
+  seen = [raw.reset(seed=0)[0]]
+  normalized.reset(seed=0)
+  for _ in range(5):  # through one episode end and the autoreset step after it
+    action = np.zeros((2, 8), np.float32)
+    seen.append(raw.step(action)[0])
+    normalized.step(action)
+  np.testing.assert_allclose(normalized.obs_rms.mean, np.concatenate(seen).mean(axis=0), rtol=1e-3, atol=1e-6)
 
 
 # ---- VectorEnv conformance ------------------------------------------------------------------
@@ -253,6 +283,14 @@ def test_vector_env_renders_one_frame_per_world():
   assert len(frames) == 2 and frames[0].shape == (360, 480, 3) and frames[0].dtype == np.uint8
   assert not np.array_equal(frames[0], frames[1])  # two worlds, two poses
   assert vec.call("render")[1].shape == (360, 480, 3)
+  # One renderer kept over calls draws what a fresh one draws, and close() lets it go.
+  from wdodge.render import render  # noqa: PLC0415  (needs an OpenGL context)
+
+  fresh = render(vec.env.mjm, vec.env.state["qpos"].numpy())
+  assert all(np.array_equal(a, b) for a, b in zip(vec.render(), fresh, strict=True))
+  vec.close()
+  vec.close()
+  assert np.array_equal(vec.render()[0], fresh[0])  # a closed face renders again on request
 
 
 def test_wdodge_imports_no_learner_library():

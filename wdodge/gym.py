@@ -35,6 +35,11 @@ def spaces_of(env: BatchedEnv) -> tuple[spaces.Box, spaces.Box]:
   return obs, act
 
 
+def _env_fps(env: BatchedEnv) -> int:
+  """Env steps per simulated second: frames at this rate play in real time."""
+  return round(1.0 / (env.mjm.opt.timestep * env.frame_skip))
+
+
 def _metadata(render_fps: int = 20) -> dict:
   autoreset = gymnasium.vector.AutoresetMode.SAME_STEP
   return {"autoreset_mode": autoreset, "render_modes": ["rgb_array"], "render_fps": render_fps}
@@ -87,7 +92,8 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     self.num_envs = num_envs
     self.device = self.env.device
     self.render_mode = render_mode
-    self.metadata = _metadata(round(1.0 / (self.env.mjm.opt.timestep * self.env.frame_skip)))
+    self.metadata = _metadata(_env_fps(self.env))
+    self._renderer = None
     self.single_observation_space, self.single_action_space = spaces_of(self.env)
     self.observation_space = batch_space(self.single_observation_space, num_envs)
     self.action_space = batch_space(self.single_action_space, num_envs)
@@ -212,11 +218,10 @@ class VectorEnv(gymnasium.vector.VectorEnv):
 
   def render(self) -> tuple[np.ndarray, ...] | None:
     """One RGB frame (height, width, 3) per world where ``render_mode="rgb_array"``, else None."""
-    if self.render_mode is None:
-      return None
-    from wdodge.render import render  # noqa: PLC0415  (needs an OpenGL context)
+    return None if self.render_mode is None else tuple(_render_worlds(self))
 
-    return tuple(render(self.env.mjm, self.env.state["qpos"].cpu().numpy()))
+  def close_extras(self, **kwargs) -> None:
+    _close_renderer(self)
 
   def call(self, name: str, *args, **kwargs) -> tuple:
     """``name`` of this env (or else of the native one), called with the arguments if
@@ -252,13 +257,15 @@ class SingleWorldEnv(gymnasium.Env):
 
   When an episode ends, the returned obs is its last one; call ``reset()`` next, as with
   any Gymnasium Env. Built by ``gymnasium.make``, episodes end at its TimeLimit, which the
-  env never sees: info's ``hits`` and ``balls_spawned`` count the episode so far, while
-  ``episode_*`` entries only describe episodes the env itself ended. The env runs on past
+  env never sees: info's ``hits`` and ``balls_spawned`` count the episode so far, and the
+  ``episode_*`` entries are there only at the step of an end the env itself made (a
+  termination; RecordEpisodeStatistics counts TimeLimit's episodes). The env runs on past
   that limit, so a ball shot at the end of the last step (step 1,000 of DodgeBall-v0) is
   counted in ``balls_spawned`` and shown in the last obs, as it would be without a limit;
   it has not flown, so balls dodged are ``balls_spawned - hits - ball_spawned.sum()``.
   """
 
+  # gymnasium.make reads the class's render_modes; each instance has its env's frame rate.
   metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
   def __init__(
@@ -268,6 +275,8 @@ class SingleWorldEnv(gymnasium.Env):
     self._spec = None
     self.env = make(task, num_worlds=1, device=device, seed=seed, **config)
     self.render_mode = render_mode
+    self.metadata = {"render_modes": ["rgb_array"], "render_fps": _env_fps(self.env)}
+    self._renderer = None
     self.observation_space, self.action_space = spaces_of(self.env)
 
   @property
@@ -292,9 +301,15 @@ class SingleWorldEnv(gymnasium.Env):
       raise ValueError(f"action must have shape ({self.env.action_size},), got {np.shape(action)}")
     action = np.asarray(action, dtype=np.float32).reshape(1, -1)
     obs, reward, terminated, truncated, info = self.env.step(torch.from_numpy(action).to(self.env.device))
-    if bool(info["done"][0]):
+    ended = bool(info["done"][0])
+    if ended:
       obs = info["final_obs"]
-    step_info = {k: v[0].cpu().numpy().copy() for k, v in info.items() if k != "final_obs"}
+    # episode_* describe an episode that ended at this step: absent otherwise, as Gymnasium
+    # envs give per-episode entries only at its end (and the obs returned is final_obs).
+    kept = [
+      k for k in info if k not in _NOT_PER_WORLD and k != "final_obs" and (ended or not k.startswith(_ENDED_PREFIXES))
+    ]
+    step_info = {k: info[k][0].cpu().numpy().copy() for k in kept}
     return (
       obs[0].cpu().numpy().copy(),
       float(reward[0]),
@@ -304,8 +319,22 @@ class SingleWorldEnv(gymnasium.Env):
     )
 
   def render(self) -> np.ndarray | None:
-    if self.render_mode is None:
-      return None
-    from wdodge.render import render  # noqa: PLC0415  (needs an OpenGL context)
+    return None if self.render_mode is None else _render_worlds(self)[0]
 
-    return render(self.env.mjm, self.env.state["qpos"].cpu().numpy())[0]
+  def close(self) -> None:
+    _close_renderer(self)
+
+
+def _render_worlds(face: VectorEnv | SingleWorldEnv) -> list[np.ndarray]:
+  """Every world's frame, through the one renderer ``face`` keeps until its close()."""
+  if face._renderer is None:
+    from wdodge.render import FrameRenderer  # noqa: PLC0415  (needs an OpenGL context)
+
+    face._renderer = FrameRenderer(face.env.mjm)
+  return face._renderer(face.env.state["qpos"].cpu().numpy())
+
+
+def _close_renderer(face: VectorEnv | SingleWorldEnv) -> None:
+  renderer, face._renderer = face._renderer, None
+  if renderer is not None:
+    renderer.close()

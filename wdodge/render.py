@@ -45,19 +45,41 @@ def view(mjm: mujoco.MjModel) -> str | mujoco.MjvCamera:
   return camera
 
 
+class FrameRenderer:
+  """A MuJoCo renderer kept open over calls, for envs rendered every step: each new one
+  makes a GL context (0.4 s a frame on osmesa, against 0.09 s reused). ``close()`` frees it."""
+
+  def __init__(self, mjm: mujoco.MjModel, height: int = 360, width: int = 480, camera=None):
+    self.mjm = mjm
+    self.camera = view(mjm) if camera is None else camera
+    self._data = mujoco.MjData(mjm)
+    self._renderer = mujoco.Renderer(mjm, height, width)
+
+  def __call__(self, qpos: np.ndarray) -> list[np.ndarray]:
+    """One RGB frame (height, width, 3) per row of ``qpos``."""
+    frames = []
+    for q in qpos:
+      self._data.qpos[:] = q
+      mujoco.mj_forward(self.mjm, self._data)
+      self._renderer.update_scene(self._data, camera=self.camera)
+      frames.append(self._renderer.render().copy())
+    return frames
+
+  def close(self) -> None:
+    self._renderer.close()
+
+  def __enter__(self):
+    return self
+
+  def __exit__(self, *exc):
+    self.close()
+
+
 def render(mjm: mujoco.MjModel, qpos: np.ndarray, height: int = 360, width: int = 480, camera=None):
   """One RGB frame (height, width, 3) per row of ``qpos``, from ``camera`` (a name or an
   MjvCamera; None: ``view(mjm)``)."""
-  camera = view(mjm) if camera is None else camera
-  data = mujoco.MjData(mjm)
-  with mujoco.Renderer(mjm, height, width) as renderer:
-    frames = []
-    for q in qpos:
-      data.qpos[:] = q
-      mujoco.mj_forward(mjm, data)
-      renderer.update_scene(data, camera=camera)
-      frames.append(renderer.render().copy())
-  return frames
+  with FrameRenderer(mjm, height, width, camera) as renderer:
+    return renderer(qpos)
 
 
 def save_video(frames: list[np.ndarray], path: pathlib.Path, fps: int = 20) -> pathlib.Path:
