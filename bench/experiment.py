@@ -148,7 +148,7 @@ PRESETS = {
     ExperimentConfig(device="cpu", num_worlds=8),
   ),
   "gpu": (
-    "The gpu preset (4,096 worlds, batch 8,192, CUDA-graphed updates, epochs of 4,096,000 env samples) on one card.",
+    "The gpu preset (16,384 worlds, batch 8,192, graphed TF32 updates, epochs of 4,096,000 env samples) on one card.",
     ExperimentConfig(preset="gpu", out=pathlib.Path("runs/experiment-gpu"), device="cuda"),
   ),
   "react": (

@@ -13,7 +13,7 @@
 #   EVAL_TASKS=DodgeBallReact-v0 EVAL_SEEDS="11 12" ...  # one preset, two env seeds
 #   bash bench/gpu_session.sh balls               # the env step with 1, 3 and 8 balls against bare mujoco-warp
 #   MINUTES=4 bash bench/gpu_session.sh ddp       # train_high gpu plain, then under torchrun --nproc-per-node 1
-#   MINUTES=3 bash bench/gpu_session.sh arith     # train_high gpu at float32, then at --sac.precision tf32
+#   MINUTES=3 bash bench/gpu_session.sh arith     # train_high gpu at float32 and at tf32, 4,096 worlds each
 #   VARIANTS="tf32_w16k bf16" ...                # other variants (the arith stage's table), in this order;
 #                                                 # a later call's table adds the variants run before it
 #   MINUTES=2 GPUS="1 2 4 8" bash bench/gpu_session.sh scaling  # train_high gpu data-parallel on n GPUs (multi-GPU host)
@@ -41,6 +41,9 @@ export PYTHONUNBUFFERED=1
 # A source checkout that is not pip-installed (the GPU machines run from the tree, with the
 # wheels on PYTHONPATH) has no wdodge.kernels/mjcf/train: link them where the wheel puts them.
 python -c "import wdodge.kernels, wdodge.train" 2>/dev/null || for p in kernels mjcf train; do ln -sfn "$PWD/$p" "wdodge/$p"; done
+# What every stage imports, checked before any of them: a missing wheel fails here, not minutes in.
+python -c "import tyro, gymnasium, mujoco, mujoco_warp, warp, matplotlib, wdodge.train.common" ||
+  { echo "missing packages: stage their wheels with the others (tyro, docstring_parser, typeguard)" >&2; exit 1; }
 budget=(--run.max-minutes "$MINUTES" --run.no-progress --run.resume --run.checkpoint-every 10)
 SHIPPED_LOW=bench/training-cpu
 # The ant's frozen low level (dodge picks its own, the Go1 stages theirs): $LOW, else the H200's.
@@ -148,14 +151,17 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
   arith)
     # One run per variant, one after the other (not at once: they would share the card), MINUTES
     # each; their rates, minutes to 90 % dodged and curves against env samples and wall time.
-    # The w8k and w16k variants collect the epoch's 4,096,000 env samples over more worlds in
-    # fewer steps, at the same updates per sample (4 and 8 updates per step). tf32_u1 makes half the
-    # updates (1 a step): at the paper's protocol half the updates per sample ended level (REPRODUCTION.md).
+    # Every variant names its worlds and precision, whatever the preset's: float32 is the gpu preset
+    # before TF32 (4,096 worlds), tf32_w16k today's. The w8k and w16k variants collect the epoch's
+    # 4,096,000 env samples over more worlds in fewer steps, at the same updates per sample (4 and 8
+    # updates per step). tf32_u1 makes half the updates (1 a step): at the paper's protocol half the
+    # updates per sample ended level (REPRODUCTION.md).
+    w4k="--num-worlds 4096 --run.samples-per-epoch 4096000"
     declare -A variants=(
-      [float32]="--sac.precision float32" [tf32]="--sac.precision tf32" [bf16]="--sac.precision bf16"
+      [float32]="--sac.precision float32 $w4k" [tf32]="--sac.precision tf32 $w4k" [bf16]="--sac.precision bf16 $w4k"
       [tf32_w8k]="--sac.precision tf32 --num-worlds 8192 --run.samples-per-epoch 4096000"
       [tf32_w16k]="--sac.precision tf32 --num-worlds 16384 --run.samples-per-epoch 4096000"
-      [tf32_u1]="--sac.precision tf32 --sac.utd-ratio 0.000244140625"
+      [tf32_u1]="--sac.precision tf32 $w4k --sac.utd-ratio 0.000244140625"
     )
     card=$(card)
     low=(--feudal.low-checkpoint "$FROZEN_LOW")
@@ -181,7 +187,7 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     ;;
   scaling)
     # train_high gpu data-parallel on n GPUs of this host for each n of GPUS (MINUTES each:
-    # 1 2 4 8 at MINUTES=2 fits one call); 4,096 worlds and batches of 8,192 on every rank.
+    # 1 2 4 8 at MINUTES=2 fits one call); the preset's worlds and batches of 8,192 on every rank.
     card=$(card)
     count=$(nvidia-smi -L | wc -l)
     low=(--feudal.low-checkpoint "$FROZEN_LOW")

@@ -303,11 +303,13 @@ def test_a_device_the_runs_cannot_use_is_refused_before_any_launch(tmp_path):
   if not torch.cuda.is_available():
     with pytest.raises(ValueError, match=r"e2e_full-seed0: device 'cuda' needs CUDA, which this machine lacks"):
       experiment.train(gpu, RecordingLauncher())
-  cpu = dataclasses.replace(gpu, device="cpu")  # the gpu preset's graphed updates
+  cpu = dataclasses.replace(gpu, device="cpu")  # the gpu preset's graphed TF32 updates
   with pytest.raises(ValueError, match=r"e2e_full-seed0: sac.cuda_graph needs a CUDA device .*got device 'cpu'"):
     experiment.train(cpu, RecordingLauncher())
+  with pytest.raises(ValueError, match=r"e2e_full-seed0: sac.precision='tf32' needs a CUDA device"):
+    experiment.train(dataclasses.replace(cpu, extra="--sac.no-cuda-graph"), RecordingLauncher())
   launcher = RecordingLauncher()
-  experiment.train(dataclasses.replace(cpu, extra="--sac.no-cuda-graph"), launcher)
+  experiment.train(dataclasses.replace(cpu, extra="--sac.no-cuda-graph --sac.precision float32"), launcher)
   assert [name for name, _ in launcher.jobs] == ["e2e_full-seed0"]
 
 

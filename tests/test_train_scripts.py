@@ -234,6 +234,18 @@ def test_resume_after_sigkill(tmp_path):
 
 
 @pytest.mark.parametrize("script", [pretrain_low, train_high, train_e2e])
+def test_the_gpu_presets_description_is_its_config(script):
+  """--help's line for the gpu preset states its worlds, batch, updates and steps per epoch."""
+  doc, config = script.PRESETS["gpu"]
+  updates = config.sac.utd_ratio * config.num_worlds
+  steps = config.run.samples_per_epoch // config.num_worlds
+  tf32 = " TF32" if config.sac.precision == "tf32" else ""
+  assert config.sac.precision in ("float32", "tf32") and config.sac.cuda_graph
+  expected = f"{config.num_worlds:,} worlds, batch {config.sac.batch_size:,}, {updates:g} CUDA-graphed{tf32} updates"
+  assert expected in doc and f"{steps:,} env steps per epoch" in doc
+
+
+@pytest.mark.parametrize("script", [pretrain_low, train_high, train_e2e])
 def test_help_lists_every_knob(script, capsys):
   with pytest.raises(SystemExit) as exit_info:
     script.main(["paper", "--help"])

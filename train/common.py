@@ -96,20 +96,24 @@ class RunConfig:
 GPU_SAC = SACConfig(
   batch_size=8192, buffer_size=4_194_304, utd_ratio=1 / 512, learning_starts=4096 * 10, cuda_graph=True
 )
-# The dodge-ball learners (feudal high level, end-to-end) take 2 updates per 4,096-world step:
-# a high-level transition spans k env steps, so this is already 20 high-level samples
-# trained on per transition at k = 5.
-GPU_DODGE_SAC = dataclasses.replace(GPU_SAC, utd_ratio=1 / 2048)
-# One 1,000-step dodge-ball episode of each of 4,096 worlds per epoch.
+# The dodge-ball learners (feudal high level, end-to-end) take 1 update per 2,048 env samples
+# (8 per 16,384-world step): a high-level transition spans k env steps, so this is already 20
+# high-level samples trained on per transition at k = 5. TF32 matmuls and 16,384 worlds (for
+# 4,096 at float32) trained at 1.65x the env samples/s on an H100 and held 90 % dodged after
+# 1.7 minutes against 2.7, at the same updates per sample (bench/RESULTS.md, "Physics options").
+GPU_DODGE_SAC = dataclasses.replace(GPU_SAC, utd_ratio=1 / 2048, precision="tf32")
+GPU_DODGE_WORLDS = 16384
+# 4,096,000 env samples an epoch: 250 steps of each world, so episodes end every 4th epoch.
 GPU_DODGE_RUN = RunConfig(epochs=100, samples_per_epoch=4096 * 1000, checkpoint_every=5)
 
 
 def dodge_presets(config_type) -> dict:
   """The paper and gpu presets of the dodge-ball scripts (train_high, train_e2e): one place, so
   that a change to the large-batch settings reaches the feudal agent and its baseline alike."""
-  gpu = config_type(device="cuda", num_worlds=4096, env=wdodge.DodgeBallConfig(check_actions=False),
+  gpu = config_type(device="cuda", num_worlds=GPU_DODGE_WORLDS, env=wdodge.DodgeBallConfig(check_actions=False),
                     sac=GPU_DODGE_SAC, run=GPU_DODGE_RUN)  # fmt: skip
-  gpu_doc = "Large batch: 4,096 worlds, batch 8,192, 2 CUDA-graphed updates per env step, 1,000 env steps per epoch."
+  gpu_doc = ("Large batch: 16,384 worlds, batch 8,192, 8 CUDA-graphed TF32 updates per env step, "
+             "250 env steps per epoch.")  # fmt: skip
   return {"paper": (PAPER_PRESET, config_type()), "gpu": (gpu_doc, gpu)}
 
 
