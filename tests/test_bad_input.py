@@ -63,7 +63,8 @@ def test_good_action_after_bad_ones_still_steps(env):
     ({"respawn_phase": 5000}, r"respawn_phase must be < max_episode_steps \(1000\) for every ball.*got 5000"),
     ({"respawn_period": 0}, r"respawn_period must be an int >= 1"),
     ({"max_episode_steps": 0}, r"max_episode_steps must be an int >= 1"),
-    ({"frame_skip": 0}, r"frame_skip must be an int >= 1"),
+    ({"frame_skip": 0}, r"frame_skip must be an int in \[1, 1000\] or None"),
+    ({"frame_skip": 2**31 - 1}, r"frame_skip must be an int in \[1, 1000\] or None"),  # not 2**31 physics steps
     ({"cone": "round"}, r"cone must be 'pyramidal', 'elliptic' or None"),
     ({"device": "tpu"}, r"device must be one of \['cpu'.*got 'tpu'"),
     ({"device": "cuda:9"}, r"device must be one of .*got 'cuda:9'"),

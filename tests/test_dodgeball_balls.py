@@ -173,7 +173,8 @@ def test_presets_are_registered():
 @pytest.mark.parametrize(
   ("fields", "message"),
   [
-    ({"num_balls": 0}, r"num_balls must be an int >= 1"),
+    ({"num_balls": 0}, r"num_balls must be an int in \[1, 64\]"),
+    ({"num_balls": 1000}, r"num_balls must be an int in \[1, 64\]"),  # not a model compiled for minutes
     ({"num_balls": 2, "respawn_period": (10, 20, 30)}, r"respawn_period must be .* a tuple of num_balls \(2\)"),
     ({"respawn_phase": -1}, r"respawn_phase must be an int >= 0"),
     # The default stagger too, which set_params(max_episode_steps=20) refuses as well.
@@ -186,7 +187,13 @@ def test_presets_are_registered():
     ({"spawn_distance": (0.1, 4.0)}, r"spawn_distance must be > ball_radius \(0.15\)"),
     ({"spawn_arc": (1.0, 1.0)}, r"spawn_arc must be a pair \(lo, hi\) with lo < hi <= lo \+ 2 pi"),
     ({"spawn_arc": (0.0, 7.0)}, r"spawn_arc must be a pair \(lo, hi\) with lo < hi <= lo \+ 2 pi"),
-    ({"aim_noise": -0.1}, r"aim_noise must be a finite number >= 0"),
+    ({"aim_noise": -0.1}, r"aim_noise must be a finite number in \[0, 10000\] \(m\)"),
+    # Finite but past float32's squares: a shot from 1e30 m gave inf obs.
+    ({"spawn_distance": 1e30}, r"spawn_distance must be at most 10000 in magnitude"),
+    ({"ball_speed": (1.0, 1e30)}, r"ball_speed must be at most 10000 in magnitude"),
+    ({"spawn_height": (0.3, 1e30)}, r"spawn_height must be at most 10000 in magnitude"),
+    ({"hit_reward": -3e38}, r"hit_reward must be at most 1e\+06 in magnitude"),  # an inf return after 2 hits
+    ({"reset_noise_scale": 1e12}, r"reset_noise_scale must be in \[0, 10.0\]"),
     ({"ball_gravity": -9.81}, r"ball_gravity must be a finite number >= 0"),
     ({"lead_aim": 1}, r"lead_aim must be True or False"),
   ],
@@ -204,14 +211,18 @@ def react():
 @pytest.mark.parametrize(
   ("name", "value", "message"),
   [
-    ("ball_speed", float("nan"), r"params\['ball_speed'\] must be a finite number > 0, got nan"),
+    (
+      "ball_speed",
+      float("nan"),
+      r"params\['ball_speed'\] must be a finite number > 0, at most 10000 in magnitude, got nan",
+    ),
     ("ball_speed_spread", -1.0, r"params\['ball_speed_spread'\] must be a finite number >= 0"),
     ("spawn_arc", (2.0, 2.0), r"params\['spawn_arc'\] must be a pair \(lo, hi\) of finite angles \(rad\) with lo < hi"),
     ("respawn_phase", -3, r"params\['respawn_phase'\] must be an int >= 0"),
     ("respawn_period", torch.ones(3, 2, dtype=torch.int64), r"broadcast to shape \(3, 3\), got \(3, 2\)"),
     ("ball_gravity", float("inf"), r"params\['ball_gravity'\] must be a finite number >= 0"),
     ("lead_aim", 1.0, r"params\['lead_aim'\] must be True or False"),
-    ("ball_speed", "fast", r"params\['ball_speed'\] must be a finite number > 0, a scalar or tensor .*got 'fast'"),
+    ("ball_speed", "fast", r"params\['ball_speed'\] must be a finite number > 0, at most 10000.*tensor .*got 'fast'"),
   ],
 )
 def test_bad_params_are_refused(react, name, value, message):

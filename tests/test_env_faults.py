@@ -118,16 +118,31 @@ def test_action_that_requires_grad_leaves_no_graph_in_the_env(dodge):
     ("respawn_period", 2**40, r"must be an int >= 1 and <= 2147483647, got 1099511627776"),
     ("respawn_period", 2.5, r"must be an int >= 1.*got 2.5 \(dtype torch.float64\)"),
     ("max_episode_steps", 0, r"params\['max_episode_steps'\] must be an int >= 1"),
-    ("hit_reward", float("nan"), r"params\['hit_reward'\] must be a finite number, got nan"),
-    ("hit_reward", float("inf"), r"must be a finite number, got inf"),
+    (
+      "hit_reward",
+      float("nan"),
+      r"params\['hit_reward'\] must be a finite number, at most 1e\+06 in magnitude, got nan",
+    ),
+    ("hit_reward", float("inf"), r"must be a finite number, at most 1e\+06 in magnitude, got inf"),
     ("visibility_radius", float("nan"), r"params\['visibility_radius'\] must be a number > 0 \(inf: everywhere\)"),
     ("visibility_radius", -1.0, r"must be a number > 0"),
     ("spawn_distance", 0.1, r"params\['spawn_distance'\] must be a finite number > ball_radius \(0.15\)"),
     ("spawn_height", (1.0, 0.5), r"params\['spawn_height'\] must be a pair \(lo, hi\)"),
-    ("spawn_height", (0.1, 0.5), r"with ball_radius \(0.15\) <= lo <= hi, got \[0.1, 0.5\]"),
-    ("ball_speed", 1e39, r"ball_speed'\] must be at most 3.403e\+38 in magnitude \(stored as float32\), got 1e\+39"),
-    ("hit_reward", torch.tensor(-1e39, dtype=torch.float64), r"at most 3.403e\+38 in magnitude"),
+    (
+      "spawn_height",
+      (0.1, 0.5),
+      r"with ball_radius \(0.15\) <= lo <= hi, at most 10000 in magnitude, got \[0.1, 0.5\]",
+    ),
+    ("ball_speed", 1e39, r"ball_speed'\] must be a finite number > 0, at most 10000 in magnitude, got 1e\+39"),
+    ("hit_reward", torch.tensor(-1e39, dtype=torch.float64), r"at most 1e\+06 in magnitude"),
+    ("healthy_z_range", (0.2, 1e39), r"at most 3.403e\+38 in magnitude \(stored as float32\)"),
     ("healthy_min_up", 2.0, r"params\['healthy_min_up'\] must be a finite number in \[-1.0, 1.0\]"),
+    # Finite float32 values whose squares or sums are not: a shot from 1e30 m gave inf obs.
+    ("spawn_distance", 1e30, r"params\['spawn_distance'\] must be .*, at most 10000 in magnitude, got 1e\+30"),
+    ("spawn_height", (0.3, 1e30), r"params\['spawn_height'\] must be .*, at most 10000 in magnitude"),
+    ("ball_speed", 2e4, r"params\['ball_speed'\] must be a finite number > 0, at most 10000 in magnitude"),
+    ("hit_reward", -3e38, r"params\['hit_reward'\] must be a finite number, at most 1e\+06 in magnitude"),
+    ("ball_gravity", -1.0, r"params\['ball_gravity'\] must be a finite number >= 0"),
     ("terminate_when_unhealthy", 1, r"must be True or False, got 1 \(dtype torch.int64\)"),
     ("ball_speed", torch.ones(5), r"must be a scalar or broadcast to shape \(3,\), got \(5,\)"),
     ("ball_colour", 1.0, r"set_params: name must be one of \["),
@@ -145,6 +160,11 @@ def test_set_params_refuses_bad_values_and_writes_nothing(dodge, name, value, ma
     dodge.set_params(reset_noise_scale=0.2, **{name: value})  # a good value first: all or nothing
   for key, view in dodge.params.items():
     np.testing.assert_array_equal(view, before[key], err_msg=key)
+
+
+def test_set_params_refuses_a_start_noise_past_its_bound(dodge):
+  with pytest.raises(ValueError, match=r"params\['reset_noise_scale'\] must be a finite number in \[0.0, 10.0\]"):
+    dodge.set_params(reset_noise_scale=50.0)  # 1e12 made every world NaN at its reset
 
 
 def test_first_shots_and_episode_lengths_are_checked_together(dodge):
@@ -209,7 +229,8 @@ def test_raw_nan_weight_gives_a_flagged_world_not_a_nan_return():
     ({"graph": 1}, r"graph must be True or False, got 1"),
     ({"spawn_height": (0.3, float("inf"))}, r"spawn_height must be a pair \(lo, hi\) of finite numbers"),
     ({"spawn_distance": 0.1}, r"spawn_distance must be > ball_radius \(0.15\)"),
-    ({"nconmax": 0}, r"nconmax must be an int >= 1 or None"),
+    ({"nconmax": 0}, r"nconmax must be an int in \[1, 1,048,576\] or None"),
+    ({"njmax": 2**31 - 1}, r"njmax must be an int in \[1, 1,048,576\] or None"),  # before an 8 GiB allocation
     ({"num_worlds": 10**8}, r"num_worlds must be at most [\d,]+ on cpu \(\d+ KiB of physics data a world"),
   ],
 )

@@ -161,8 +161,13 @@ def test_bad_config_is_refused(tmp_path):
   presets = r"task must be a dodge-ball preset, one of \['DodgeBall-v0', 'DodgeBallReact-v0'\], got 'Direction-v0'"
   with pytest.raises(ValueError, match=presets):
     ev.EvalConfig(task="Direction-v0", controllers=("still",))
-  with pytest.raises(ValueError, match=r"reaction_speed must be > 0"):
-    ev.EvalConfig(controllers=("still",), reaction_speed=0.0)
+  for speed in (0.0, float("inf"), True):  # inf: nothing could ever count as a reaction
+    with pytest.raises(ValueError, match=r"reaction_speed must be a finite number > 0 \(m/s\)"):
+      ev.EvalConfig(controllers=("still",), reaction_speed=speed)
+  with pytest.raises(ValueError, match=r"controllers must be among .*, at least one, got \[\]"):
+    ev.EvalConfig(controllers=())
+  with pytest.raises(ValueError, match=r"controllers must be a tuple, got None"):
+    ev.EvalConfig(controllers=None)
   with pytest.raises(
     ValueError, match=r"robot must be one of \['ant', 'go1'\] \(wdodge.robots.register adds one\), got 'spot'"
   ):

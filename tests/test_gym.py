@@ -211,12 +211,20 @@ def test_vector_env_call_get_attr_set_attr(vec):
 @pytest.mark.parametrize(
   "name, values, match",
   [
-    ("ball_speed", -1.0, r"params\['ball_speed'\] must be a finite number > 0, got -1.0"),
-    ("ball_speed", [1.0, 2.0, float("nan"), 4.0], r"params\['ball_speed'\] must be a finite number > 0, got nan"),
+    ("ball_speed", -1.0, r"params\['ball_speed'\] must be a finite number > 0, at most 10000 in magnitude, got -1.0"),
+    (
+      "ball_speed",
+      [1.0, 2.0, float("nan"), 4.0],
+      r"params\['ball_speed'\] must be a finite number > 0, at most 10000 in magnitude, got nan",
+    ),
     ("ball_speed", [1.0, 2.0], r"values must be one value, or a list of 4 \(one per world\)"),
     ("respawn_period", 0, r"params\['respawn_period'\] must be an int >= 1"),
     ("respawn_period", 50.7, r"must be an int >= 1 and <= 2147483647, got 50.7"),
-    ("hit_reward", float("nan"), r"params\['hit_reward'\] must be a finite number, got nan"),
+    (
+      "hit_reward",
+      float("nan"),
+      r"params\['hit_reward'\] must be a finite number, at most 1e\+06 in magnitude, got nan",
+    ),
   ],
 )
 def test_vector_env_set_attr_checks_like_set_params(vec, name, values, match):

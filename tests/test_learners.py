@@ -116,7 +116,9 @@ def test_sb3_set_attr_writes_checked_values_in_the_indexed_worlds():
   env = SB3VecEnv("DodgeBall-v0", num_envs=NUM_ENVS)
   env.set_attr("ball_speed", 3.0, indices=[0, 2])
   assert env.get_attr("ball_speed") == [3.0, 2.0, 3.0, 2.0]
-  with pytest.raises(ValueError, match=r"params\['ball_speed'\] must be a finite number > 0, got -3.0"):
+  with pytest.raises(
+    ValueError, match=r"params\['ball_speed'\] must be a finite number > 0, at most 10000 in magnitude, got -3.0"
+  ):
     env.set_attr("ball_speed", -3.0, indices=[1])
   assert env.get_attr("ball_speed")[1] == 2.0, "a refused value was written"
 

@@ -115,7 +115,7 @@ def test_state_round_trip_goes_on_as_the_uninterrupted_writer():
 
 @pytest.mark.parametrize("n", [0, -1, 2.5, "3"])
 def test_bad_n_step_is_refused(n):
-  with pytest.raises(ValueError, match="n_step must be an int >= 1"):
+  with pytest.raises(ValueError, match=r"n_step must be an int in \[1, 1000\]"):
     SACConfig(n_step=n)
   with pytest.raises(ValueError, match="n_step must be an int >= 1"):
     NStepWriter(ReplayBuffer(10, 1, 1, "cpu"), n, GAMMA, 2)

@@ -74,8 +74,10 @@ def test_default_is_the_assets_and_presets_resolve():
     ({"solver": "pgs"}, "physics.solver must be one of"),
     ({"iterations": 0}, "physics.iterations must be an int in [1, 1000]"),
     ({"ls_iterations": 2.5}, "physics.ls_iterations must be an int"),
-    ({"tolerance": -1e-6}, "physics.tolerance must be a finite number >= 0"),
-    ({"margin": float("nan")}, "physics.margin must be a finite number >= 0"),
+    ({"tolerance": -1e-6}, "physics.tolerance must be a finite number in [0, 1]"),
+    ({"tolerance": 1e39}, "physics.tolerance must be a finite number in [0, 1]"),
+    ({"margin": float("nan")}, "physics.margin must be a finite number in [0, 1]"),
+    ({"margin": 1000.0}, "physics.margin must be a finite number in [0, 1]"),  # every ball touches at once
     ({"floor_geoms": ()}, "physics.floor_geoms must be a non-empty tuple"),
     ({"broadphase": "bvh"}, "physics.broadphase must be one of"),
   ],

@@ -18,6 +18,7 @@ import torch
 import wdodge
 from wdodge import robots
 from wdodge.feudal import FeudalPolicy, FrozenLowLevel
+from wdodge.sac import SACConfig
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.policy import FrozenPolicy
 from wdodge.train import common, logs, pretrain_low, rundir, signals, train_e2e, train_high
@@ -291,7 +292,34 @@ def test_bad_values_raise_value_error_in_code():
   with pytest.raises(ValueError, match="subgoal must be 'vector' or 'angle', got 'polar'"):
     train_high.FeudalConfig(subgoal="polar")
   with pytest.raises(ValueError, match=r"sac.buffer_size must be >= num_worlds \(8\)"):
-    train_e2e.Config(num_worlds=8, sac=dataclasses.replace(common.GPU_SAC, buffer_size=4))
+    train_e2e.Config(num_worlds=8, sac=dataclasses.replace(common.GPU_SAC, buffer_size=4, batch_size=4))
+
+
+@pytest.mark.parametrize(
+  "make, message",
+  [
+    (lambda: SACConfig(hidden_sizes=(3.0,)), r"hidden_sizes must be a non-empty tuple of ints in \[1, 65,536\]"),
+    (lambda: SACConfig(hidden_sizes=256), r"hidden_sizes must be a non-empty tuple of ints"),
+    (lambda: SACConfig(actor_lr="a"), r"actor_lr must be a finite float > 0, got 'a'"),
+    (lambda: SACConfig(init_alpha=True), r"init_alpha must be a finite float > 0, got True"),
+    (lambda: SACConfig(actor_lr=1e39), r"actor_lr must be at most 3.403e\+38 in magnitude"),
+    (lambda: SACConfig(utd_ratio=1e12), r"utd_ratio must be a finite float in \(0, 100.0\]"),  # not 1e13 updates
+    (lambda: SACConfig(batch_size=2**31), r"batch_size must be an int >= 1 and <= 2147483647"),
+    (lambda: SACConfig(batch_size=1000, buffer_size=8), r"batch_size must be <= buffer_size \(8\)"),
+    (lambda: SACConfig(n_step=2**31 - 1), r"n_step must be an int in \[1, 1000\]"),
+    (lambda: SACConfig(learning_starts=2.5), r"learning_starts must be an int >= 0, got 2.5"),
+    (lambda: SACConfig(compile="no"), r"compile must be True or False, got 'no'"),  # not truthy: on
+    (lambda: SACConfig(discount=None), r"discount must be in \[0, 1\], got None"),
+    (lambda: common.RunConfig(resume="no"), r"resume must be True or False, got 'no'"),
+    (lambda: common.RunConfig(torch_threads=2.5), r"torch_threads must be an int >= 1 or None, got 2.5"),
+    (lambda: common.RunConfig(max_minutes=True), r"max_minutes must be a float > 0 or None, got True"),
+    (lambda: train_high.FeudalConfig(low_deterministic=0), r"low_deterministic must be True or False, got 0"),
+    (lambda: train_e2e.Config(device=None), r"device must be a torch device string"),
+  ],
+)
+def test_nonsense_config_values_are_refused_by_name(make, message):
+  with pytest.raises(ValueError, match=message):
+    make()
 
 
 def signal_during_epoch(monkeypatch, at_epoch: int, times: int) -> None:

@@ -33,7 +33,7 @@ import torch
 
 import wdodge
 from wdodge import robots
-from wdodge.checks import check, check_counts
+from wdodge.checks import check, check_bools, check_counts, is_finite, is_int
 from wdodge.jsonfile import write_atomic, write_json
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule, UpdateStep, distributed
 from wdodge.sac import checkpoint as ckpt
@@ -82,10 +82,11 @@ class RunConfig:
 
   def __post_init__(self):
     check_counts(self, "epochs", "samples_per_epoch", "checkpoint_every")
+    check_bools(self, "resume", "overwrite", "progress")
     threads = self.torch_threads
-    check(threads is None or threads >= 1, "torch_threads", "an int >= 1 or None", threads)
+    check(threads is None or (is_int(threads) and threads >= 1), "torch_threads", "an int >= 1 or None", threads)
     minutes = self.max_minutes
-    check(minutes is None or (math.isfinite(minutes) and minutes > 0), "max_minutes", "a float > 0 or None", minutes)
+    check(minutes is None or (is_finite(minutes) and minutes > 0), "max_minutes", "a float > 0 or None", minutes)
     check(not (self.resume and self.overwrite), "overwrite", "False when resume is True (one or the other)", True)
 
 
@@ -142,11 +143,11 @@ def setup_torch(seed: int, device: str, run: RunConfig) -> Placement:
 
 
 def check_common(num_worlds: int, device: str, buffer_size: int) -> None:
-  check(isinstance(num_worlds, int) and num_worlds >= 1, "num_worlds", "an int >= 1", num_worlds)
+  check(is_int(num_worlds) and num_worlds >= 1, "num_worlds", "an int >= 1", num_worlds)
   check(buffer_size >= num_worlds, "sac.buffer_size", f">= num_worlds ({num_worlds})", buffer_size)
   try:
     torch.device(device)
-  except RuntimeError:
+  except (RuntimeError, TypeError):  # TypeError: not a string (None, True)
     raise ValueError(f"device must be a torch device string such as 'cpu' or 'cuda', got {device!r}") from None
 
 

@@ -14,7 +14,7 @@ from typing import Literal
 import tyro
 
 import wdodge
-from wdodge.checks import check, check_counts
+from wdodge.checks import check, check_bools, check_counts
 from wdodge.feudal import SUBGOAL_ACTION_SIZES, FeudalCollector, FrozenLowLevel
 from wdodge.sac import SAC, ReplayBuffer
 from wdodge.train import common
@@ -37,6 +37,7 @@ class FeudalConfig:
 
   def __post_init__(self):
     check_counts(self, "k")
+    check_bools(self, "low_deterministic")
     forms = " or ".join(map(repr, SUBGOAL_ACTION_SIZES))
     check(self.subgoal in SUBGOAL_ACTION_SIZES, "subgoal", forms, self.subgoal)
 

@@ -37,6 +37,7 @@ episode is one), and first the training seeds where a controller has several che
 import collections
 import contextlib
 import dataclasses
+import os
 import pathlib
 from collections.abc import Callable
 
@@ -46,7 +47,7 @@ import tyro
 
 import wdodge
 from wdodge import robots
-from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, is_int
+from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, is_finite, is_int
 from wdodge.envs.dodgeball import BALL_OBS
 from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, check_subgoal_action_size, subgoal
 from wdodge.jsonfile import write_json
@@ -101,9 +102,11 @@ class EvalConfig:
   device: str = "cpu"
 
   def __post_init__(self):
+    for name in ("controllers", "observations", "seeds", *_PATHS):  # before they are iterated
+      check(isinstance(getattr(self, name), (tuple, list)), name, "a tuple", getattr(self, name))
     unknown = sorted(set(self.controllers) - set(BUILT_INS) - set(POLICIES))
-    if unknown:
-      raise ValueError(f"controllers must be among {list(BUILT_INS + POLICIES)}, got {unknown}")
+    if unknown or not self.controllers:
+      raise ValueError(f"controllers must be among {list(BUILT_INS + POLICIES)}, at least one, got {unknown}")
     if self.task not in wdodge.TASKS or not self.task.startswith("DodgeBall"):
       presets = sorted(t for t in wdodge.TASKS if t.startswith("DodgeBall"))
       raise ValueError(f"task must be a dodge-ball preset, one of {presets}, got {self.task!r}")
@@ -126,10 +129,10 @@ class EvalConfig:
     for name in ("low", *_PATHS):
       paths = getattr(self, name)
       for path in (paths,) if name == "low" else paths:
-        if path is not None and not pathlib.Path(path).is_file():
+        if path is not None and not (isinstance(path, (str, os.PathLike)) and pathlib.Path(path).is_file()):
           raise ValueError(f"{name} must name an existing policy.pt file, got '{path}'")
-    if not self.reaction_speed > 0.0:
-      raise ValueError(f"reaction_speed must be > 0 (m/s), got {self.reaction_speed!r}")
+    speed = self.reaction_speed
+    check(is_finite(speed) and speed > 0.0, "reaction_speed", "a finite number > 0 (m/s)", speed)
     check(are_seeds(self.seeds), "seeds", f"env seeds, {SEEDS_ACCEPTED}", list(self.seeds))
 
 

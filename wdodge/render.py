@@ -16,7 +16,7 @@ import numpy as np
 import torch
 import tyro
 
-from wdodge.checks import check_counts
+from wdodge.checks import check, check_counts
 from wdodge.envs import BatchedEnv, make
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
@@ -131,6 +131,7 @@ class RenderConfig:
 
   def __post_init__(self):
     check_counts(self, "k", "steps")
+    check(self.policy in ("random", "still"), "policy", "'random' or 'still'", self.policy)
 
 
 def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:

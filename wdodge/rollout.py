@@ -13,7 +13,7 @@ import tqdm
 import tyro
 import warp as wp
 
-from wdodge.checks import check_counts
+from wdodge.checks import check, check_counts
 from wdodge.envs import make
 
 
@@ -37,6 +37,7 @@ class RolloutConfig:
 
   def __post_init__(self):
     check_counts(self, "num_worlds", "steps")
+    check(self.policy in ("random", "still"), "policy", "'random' or 'still'", self.policy)
 
 
 def rollout(config: RolloutConfig) -> dict[str, float]:

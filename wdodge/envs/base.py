@@ -24,7 +24,7 @@ from wdodge import models, robots
 from wdodge.checks import check, check_count, is_seed, plain
 from wdodge.envs import params as rules
 from wdodge.envs import physics
-from wdodge.envs.config import SimConfig
+from wdodge.envs.config import MAX_RESET_NOISE, SimConfig
 from wdodge.kernels import action as action_kernels
 from wdodge.kernels import episode, rng
 
@@ -292,7 +292,7 @@ class BatchedEnv:
       "healthy_z_range": rules.PAIR,
       "healthy_min_up": rules.within(-1.0, 1.0),
       "terminate_when_unhealthy": rules.FLAG,
-      "reset_noise_scale": rules.NON_NEGATIVE,
+      "reset_noise_scale": rules.within(0.0, MAX_RESET_NOISE),
     }
 
   def _allocate_task(self):

@@ -14,6 +14,18 @@ from wdodge.checks import INT32_MAX, check, check_bools, check_counts, check_fin
 from wdodge.envs.physics import PhysicsConfig, as_physics
 
 MIN_BALL_RADIUS = 1e-3  # below ~1e-5 m the ball's mass and inertia fall under mjMINVAL and MuJoCo refuses the model
+MAX_FRAME_SKIP = 1000  # physics steps an env step: 10 s of the ant's; beyond, one step never seems to end
+MAX_BALLS = 64  # balls a world: each is a body of the model, compiled in seconds up to here (1,000 take minutes)
+# Contacts and constraint rows a world: far above any model's bound here (the ant's 39 and 164), and
+# small enough that the memory check's one-world allocation stays under a GiB.
+MAX_BUFFER_ROWS = 2**20
+# Lengths (m) and speeds (m/s) of a shot, and reward weights: bounds far past any task's, inside
+# which positions, their squares and an episode's return stay finite in float32 (a shot from 1e30 m
+# gives inf obs).
+MAX_LENGTH = 1e4
+MAX_SPEED = 1e4
+MAX_REWARD = 1e6
+MAX_RESET_NOISE = 10.0  # the start noise's scale (rad, m; qvel per s): 1e12 made every world NaN at once
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,15 +80,18 @@ class SimConfig:
       robots.register(self.robot)
       object.__setattr__(self, "robot", self.robot.name)
     robots.get(self.robot)
-    if self.frame_skip is not None:
-      check_counts(self, "frame_skip", int32=True)
+    skip = self.frame_skip
+    check(skip is None or (is_int(skip) and 1 <= skip <= MAX_FRAME_SKIP), "frame_skip",
+          f"an int in [1, {MAX_FRAME_SKIP}] or None (the robot's)", skip)  # fmt: skip
     for name in ("nconmax", "njmax"):
       value = getattr(self, name)
-      check(value is None or (is_int(value) and value >= 1), name, "an int >= 1 or None (from the model)", value)
+      ok = value is None or (is_int(value) and 1 <= value <= MAX_BUFFER_ROWS)
+      check(ok, name, f"an int in [1, {MAX_BUFFER_ROWS:,}] or None (from the model)", value)
     check_bools(self, "terminate_when_unhealthy", "check_actions", "graph")
     if self.reset_noise_scale is not None:
       check_finite(self, "reset_noise_scale")
-      check(self.reset_noise_scale >= 0.0, "reset_noise_scale", ">= 0", self.reset_noise_scale)
+      check(0.0 <= self.reset_noise_scale <= MAX_RESET_NOISE, "reset_noise_scale", f"in [0, {MAX_RESET_NOISE}]",
+            self.reset_noise_scale)  # fmt: skip
     if self.healthy_z_range is not None:
       check_range("healthy_z_range", self.healthy_z_range)
     check_finite(self, "healthy_min_up")
@@ -133,7 +148,9 @@ class DodgeBallConfig(SimConfig):
 
   def __post_init__(self):
     super().__post_init__()
-    check_counts(self, "max_episode_steps", "num_balls", int32=True)
+    check_counts(self, "max_episode_steps", int32=True)
+    check(is_int(self.num_balls) and 1 <= self.num_balls <= MAX_BALLS, "num_balls", f"an int in [1, {MAX_BALLS}]",
+          self.num_balls)  # fmt: skip
     check_bools(self, "partial", "lead_aim", "ball_collisions")
     check_finite(self, "ball_radius", "visibility_radius", positive=True)
     if not self.partial and self.visibility_radius != DodgeBallConfig.visibility_radius:
@@ -144,11 +161,15 @@ class DodgeBallConfig(SimConfig):
           f"a radius >= {MIN_BALL_RADIUS} m: MuJoCo refuses a smaller ball's mass and inertia",
           self.ball_radius)  # fmt: skip
     check_finite(self, "hit_reward", "aim_noise", "ball_gravity")
-    check(self.aim_noise >= 0.0, "aim_noise", "a finite number >= 0", self.aim_noise)
+    check_at_most(self, MAX_REWARD, "hit_reward")
+    check(0.0 <= self.aim_noise <= MAX_LENGTH, "aim_noise", f"a finite number in [0, {MAX_LENGTH:g}] (m)",
+          self.aim_noise)  # fmt: skip
     check(self.ball_gravity >= 0.0, "ball_gravity", "a finite number >= 0 (m/s^2)", self.ball_gravity)
     check_range("spawn_height", self.spawn_height)
+    check_at_most(self, MAX_LENGTH, "spawn_height")
     check(self.spawn_height[0] >= self.ball_radius, "spawn_height",
-          f"a pair (lo, hi) with lo >= ball_radius ({self.ball_radius}): the ball starts above the floor",
+          f"a pair (lo, hi) with lo >= ball_radius ({self.ball_radius}): the ball starts above the floor "
+          "(or a smaller ball_radius)",
           self.spawn_height)  # fmt: skip
     check_per_ball(self, "respawn_period", lowest=1)
     if self.respawn_phase is not None:
@@ -159,6 +180,8 @@ class DodgeBallConfig(SimConfig):
           phases if self.respawn_phase is None else self.respawn_phase)  # fmt: skip
     check_number_or_range(self, "ball_speed", positive=True)
     check_number_or_range(self, "spawn_distance", positive=True)
+    check_at_most(self, MAX_SPEED, "ball_speed")
+    check_at_most(self, MAX_LENGTH, "spawn_distance")
     radius = self.ball_radius
     check(span(self.spawn_distance)[0] > radius, "spawn_distance",
           f"> ball_radius ({radius}): the ball spawns clear of the torso", self.spawn_distance)  # fmt: skip
@@ -178,6 +201,14 @@ class DodgeBallConfig(SimConfig):
 def span(value) -> tuple[float, float]:
   """A number or a range as (lo, hi)."""
   return tuple(value) if isinstance(value, (tuple, list)) else (value, value)
+
+
+def check_at_most(config, bound: float, *names: str) -> None:
+  """Each named field (a number, or each end of a range) is at most ``bound`` in magnitude."""
+  for name in names:
+    value = getattr(config, name)
+    ends = value if isinstance(value, (tuple, list)) else (value,)
+    check(all(abs(v) <= bound for v in ends), name, f"at most {bound:g} in magnitude", value)
 
 
 def check_number_or_range(config, name: str, positive: bool = False) -> None:
@@ -224,3 +255,4 @@ class DirectionConfig(SimConfig):
     super().__post_init__()
     check_counts(self, "max_episode_steps", "goal_period", int32=True)
     check_finite(self, "progress_weight", "healthy_reward", "ctrl_cost_weight")
+    check_at_most(self, MAX_REWARD, "progress_weight", "healthy_reward", "ctrl_cost_weight")

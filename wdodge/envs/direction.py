@@ -6,7 +6,7 @@ import warp as wp
 from wdodge import models, robots
 from wdodge.envs import params as rules
 from wdodge.envs.base import BatchedEnv, per_world
-from wdodge.envs.config import DirectionConfig
+from wdodge.envs.config import MAX_REWARD, DirectionConfig
 from wdodge.kernels.direction import goals, observe, reward
 
 
@@ -42,9 +42,9 @@ class DirectionEnv(BatchedEnv):
     return {
       **super()._param_rules(),
       "goal_period": rules.COUNT,
-      "progress_weight": rules.FINITE,
-      "healthy_reward": rules.FINITE,
-      "ctrl_cost_weight": rules.FINITE,
+      "progress_weight": rules.at_most(rules.FINITE, MAX_REWARD),
+      "healthy_reward": rules.at_most(rules.FINITE, MAX_REWARD),
+      "ctrl_cost_weight": rules.at_most(rules.FINITE, MAX_REWARD),
     }
 
   def _allocate_task(self):

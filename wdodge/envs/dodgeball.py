@@ -10,7 +10,7 @@ import warp as wp
 from wdodge import models, robots
 from wdodge.envs import params as rules
 from wdodge.envs.base import BatchedEnv, per_world
-from wdodge.envs.config import DodgeBallConfig, span
+from wdodge.envs.config import MAX_LENGTH, MAX_REWARD, MAX_SPEED, DodgeBallConfig, span
 from wdodge.kernels.dodgeball import hits, observe, respawn
 
 BALL_OBS = 6  # per ball: position relative to the root (3), velocity (3)
@@ -94,16 +94,16 @@ class DodgeBallEnv(BatchedEnv):
       **super()._param_rules(),
       "respawn_period": rules.COUNT,
       "respawn_phase": rules.STEP,
-      "spawn_distance": rules.above(self.config.ball_radius, "ball_radius"),
-      "spawn_distance_spread": rules.NON_NEGATIVE,
-      "spawn_height": rules.pair_from(self.config.ball_radius, "ball_radius"),
+      "spawn_distance": rules.at_most(rules.above(self.config.ball_radius, "ball_radius"), MAX_LENGTH),
+      "spawn_distance_spread": rules.at_most(rules.NON_NEGATIVE, MAX_LENGTH),
+      "spawn_height": rules.at_most(rules.pair_from(self.config.ball_radius, "ball_radius"), MAX_LENGTH),
       "spawn_arc": rules.ARC,
-      "ball_speed": rules.POSITIVE,
-      "ball_speed_spread": rules.NON_NEGATIVE,
+      "ball_speed": rules.at_most(rules.POSITIVE, MAX_SPEED),
+      "ball_speed_spread": rules.at_most(rules.NON_NEGATIVE, MAX_SPEED),
       "lead_aim": rules.FLAG,
-      "aim_noise": rules.NON_NEGATIVE,
+      "aim_noise": rules.at_most(rules.NON_NEGATIVE, MAX_LENGTH),
       "ball_gravity": rules.NON_NEGATIVE,
-      "hit_reward": rules.FINITE,
+      "hit_reward": rules.at_most(rules.FINITE, MAX_REWARD),
       "visibility_radius": rules.radius_or_inf(),
     }
 

@@ -64,6 +64,16 @@ def within(lo: float, hi: float) -> Rule:
   return Rule(f"a finite number in [{lo}, {hi}]", lambda x: torch.isfinite(x) & (x >= lo) & (x <= hi))
 
 
+def at_most(rule: Rule, bound: float) -> Rule:
+  """``rule``, with every entry at most ``bound`` in magnitude (config.MAX_*: what keeps float32 finite)."""
+
+  def ok(x):
+    inside = x.abs() <= bound
+    return rule.ok(x) & (inside.all(-1) if rule.kind == "pair" else inside)
+
+  return Rule(f"{rule.accepted}, at most {bound:g} in magnitude", ok, rule.kind)
+
+
 def radius_or_inf() -> Rule:
   """A distance > 0, inf meaning everywhere."""
   return Rule("a number > 0 (inf: everywhere)", lambda x: ~torch.isnan(x) & (x > 0))

@@ -67,11 +67,13 @@ class PhysicsConfig:
       value = getattr(self, name)
       check(value is None or (is_int(value) and 1 <= value <= 1000), f"physics.{name}", "an int in [1, 1000] or None",
             value)  # fmt: skip
+    # Tolerances are relative (past 1 the solver stops at once); a margin is metres (past 1 m a
+    # ball 5 m away touches at once).
     for name in ("tolerance", "ls_tolerance", "margin"):
       value = getattr(self, name)
       ok = value is None or (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-                             and value >= 0.0)  # fmt: skip
-      check(ok, f"physics.{name}", "a finite number >= 0 or None", value)
+                             and 0.0 <= value <= 1.0)  # fmt: skip
+      check(ok, f"physics.{name}", "a finite number in [0, 1] or None", value)
     geoms = self.floor_geoms
     ok = geoms is None or (isinstance(geoms, (tuple, list)) and len(geoms) > 0
                            and all(isinstance(g, str) for g in geoms))  # fmt: skip

@@ -15,11 +15,16 @@ from typing import Literal
 import torch
 from torch import nn
 
-from wdodge.checks import check, check_counts
+from wdodge.checks import check, check_bools, check_counts, check_float32, is_finite, is_int, plain
 from wdodge.sac import distributed, losses
 from wdodge.sac.networks import Actor, FusedTwinQ, TwinQ
 from wdodge.sac.normalizer import RunningNormalizer
 from wdodge.sac.replay import Batch
+
+# Bounds that turn a typo into an error rather than an allocation failure or a run that never ends.
+MAX_WIDTH = 65536  # a hidden layer: two of them are 16 GiB of float32 weights
+MAX_UTD = 100.0  # updates per env sample (the paper's 0.1)
+MAX_N_STEP = 1000  # transitions summed into one (an episode's length)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,20 +78,28 @@ class SACConfig:
   regresses on n discounted rewards and gamma^n V(s_t+n). 1 is the paper's one-step SAC."""
 
   def __post_init__(self):
+    for field in dataclasses.fields(self):  # NumPy scalars as Python numbers: the checks and JSON take them
+      object.__setattr__(self, field.name, plain(getattr(self, field.name)))
     sizes = self.hidden_sizes
-    check(len(sizes) >= 1 and all(int(h) == h and h >= 1 for h in sizes), "hidden_sizes",
-            "a non-empty tuple of ints >= 1", sizes)  # fmt: skip
+    ok = isinstance(sizes, (tuple, list)) and len(sizes) >= 1 and all(is_int(h) and 1 <= h <= MAX_WIDTH for h in sizes)
+    check(ok, "hidden_sizes", f"a non-empty tuple of ints in [1, {MAX_WIDTH:,}]", sizes)
     for name in ("actor_lr", "critic_lr", "alpha_lr", "utd_ratio", "init_alpha"):
       value = getattr(self, name)
-      check(math.isfinite(value) and value > 0, name, "a finite float > 0", value)
-    check(0.0 <= self.discount <= 1.0, "discount", "in [0, 1]", self.discount)
-    check(0.0 < self.tau <= 1.0, "tau", "in (0, 1]", self.tau)
-    check_counts(self, "batch_size", "buffer_size", "n_step")
-    check(self.learning_starts >= 0, "learning_starts", "an int >= 0", self.learning_starts)
+      check(is_finite(value) and value > 0, name, "a finite float > 0", value)
+      check_float32(name, value)
+    check(self.utd_ratio <= MAX_UTD, "utd_ratio", f"a finite float in (0, {MAX_UTD}] (updates per env sample)",
+          self.utd_ratio)  # fmt: skip
+    check(is_finite(self.discount) and 0.0 <= self.discount <= 1.0, "discount", "in [0, 1]", self.discount)
+    check(is_finite(self.tau) and 0.0 < self.tau <= 1.0, "tau", "in (0, 1]", self.tau)
+    check_counts(self, "batch_size", "buffer_size", int32=True)
+    check(self.batch_size <= self.buffer_size, "batch_size", f"<= buffer_size ({self.buffer_size:,})", self.batch_size)
+    check(is_int(self.n_step) and 1 <= self.n_step <= MAX_N_STEP, "n_step", f"an int in [1, {MAX_N_STEP}]", self.n_step)
+    check(is_int(self.learning_starts) and self.learning_starts >= 0, "learning_starts", "an int >= 0",
+          self.learning_starts)  # fmt: skip
     entropy = self.target_entropy
-    check(entropy is None or math.isfinite(entropy), "target_entropy", "a finite float or None", entropy)
+    check(entropy is None or is_finite(entropy), "target_entropy", "a finite float or None", entropy)
     check(self.precision in ("float32", "tf32", "bf16"), "precision", "'float32', 'tf32' or 'bf16'", self.precision)
-    check(isinstance(self.fused_critic, bool), "fused_critic", "True or False", self.fused_critic)
+    check_bools(self, "normalize_obs", "compile", "cuda_graph", "fused_critic")
 
 
 def _apply_gradients(*steps: tuple[torch.optim.Optimizer, torch.Tensor, list[nn.Parameter]]) -> None:
