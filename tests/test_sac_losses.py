@@ -143,6 +143,15 @@ def test_replay_rejects_a_batch_larger_than_capacity():
     add_rows(buffer, [1.0, 2.0, 3.0])
 
 
+def test_replay_larger_than_the_machine_is_refused_before_allocating(monkeypatch):
+  """Not torch's allocator error with a traceback: the bound, per transition, on this device."""
+  monkeypatch.setattr("os.sysconf", lambda name: {"SC_PHYS_PAGES": 1000, "SC_PAGE_SIZE": 4096}[name])
+  # 4,096,000 bytes at 4 * (2 * 3 + 2 + 2) = 40 bytes a transition: 102,400 rows, one of them scratch.
+  with pytest.raises(ValueError, match=r"capacity must be at most 102,399 transitions on cpu \(40 bytes each"):
+    ReplayBuffer(capacity=102_400, obs_size=3, action_size=2, device="cpu")
+  assert ReplayBuffer(capacity=102_399, obs_size=3, action_size=2, device="cpu").capacity == 102_399
+
+
 def test_update_schedule_paper_protocol():
   # 2,000 samples from 8 worlds at 0.1 updates per sample after a 400-sample warm-up.
   schedule = UpdateSchedule(utd_ratio=0.1, learning_starts=400)

@@ -403,3 +403,14 @@ def test_a_run_whose_launcher_is_gone_stops_after_its_epoch(tmp_path, monkeypatc
   monkeypatch.setenv(signals.LAUNCHER_PID, str(os.getppid()))  # launched by its parent: it runs on
   pretrain_low.main(tiny_args(tmp_path, epochs=3) + ["--run.resume"])
   assert len(logs.read_csv(tmp_path / logs.CSV_NAME)) == 3
+
+
+def test_a_run_that_would_make_no_update_says_so():
+  """learning_starts past the run's env samples is taken (random actions can be the point) but said."""
+  sac = SACConfig(learning_starts=100)
+  message = r"sac.learning_starts \(100\) >= the run's 96 env samples: it will make no update"
+  with pytest.warns(UserWarning, match=message):
+    train_e2e.Config(num_worlds=4, sac=sac, run=common.RunConfig(epochs=3, samples_per_epoch=30))  # 8 steps of 4
+  with warnings.catch_warnings():
+    warnings.simplefilter("error")
+    train_e2e.Config(num_worlds=4, sac=sac, run=common.RunConfig(epochs=4, samples_per_epoch=30))

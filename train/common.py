@@ -25,6 +25,7 @@ import os
 import signal
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -170,6 +171,11 @@ class ScriptConfig:
 
   def __post_init__(self):
     check_common(self.num_worlds, self.device, self.sac.buffer_size)
+    steps = math.ceil(self.run.samples_per_epoch / self.num_worlds)
+    samples = self.run.epochs * steps * self.num_worlds
+    if self.sac.learning_starts >= samples:  # a warning: random actions alone can be the point (a benchmark)
+      warnings.warn(f"sac.learning_starts ({self.sac.learning_starts:,}) >= the run's {samples:,} env samples: "
+                    "it will make no update", stacklevel=3)  # fmt: skip
 
 
 PAPER_PRESET = "The paper's protocol: 2,000 epochs of 2,000 env samples and 200 updates (batch 256)."

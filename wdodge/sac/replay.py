@@ -1,5 +1,6 @@
 """Circular replay buffer of preallocated tensors on the env's device."""
 
+import os
 from typing import NamedTuple
 
 import torch
@@ -13,6 +14,19 @@ class Batch(NamedTuple):
   reward: torch.Tensor  # (B,)
   next_obs: torch.Tensor  # (B, obs_size)
   bootstrap: torch.Tensor  # (B,) 0.0 where next_obs is terminal, else 1.0
+
+
+def _check_fits(rows: int, row_bytes: int, device: torch.device) -> None:
+  """Refuses a buffer larger than the device's whole memory (a typo such as 2**40), which
+  torch's allocator would refuse with a traceback; what merely does not fit now is its to say."""
+  if device.type == "cuda":
+    total = torch.cuda.get_device_properties(device).total_memory
+  else:
+    total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+  if rows * row_bytes > total:
+    raise ValueError(f"capacity must be at most {total // row_bytes - 1:,} transitions on {device} ({row_bytes} "
+                     f"bytes each, {total / 2**30:.1f} GiB in all; sac.buffer_size of the training scripts), "
+                     f"got {rows - 1:,}")  # fmt: skip
 
 
 class ReplayBuffer:
@@ -32,6 +46,7 @@ class ReplayBuffer:
     self.capacity = capacity
     self.device = torch.device(device)
     rows = capacity + 1
+    _check_fits(rows, (2 * obs_size + action_size + 2) * 4, self.device)
     self.storage = {
       "obs": torch.zeros(rows, obs_size, device=self.device),
       "action": torch.zeros(rows, action_size, device=self.device),
