@@ -258,8 +258,8 @@ class SingleWorldEnv(gymnasium.Env):
   When an episode ends, the returned obs is its last one; call ``reset()`` next, as with
   any Gymnasium Env. Built by ``gymnasium.make``, episodes end at its TimeLimit, which the
   env never sees: info's ``hits`` and ``balls_spawned`` count the episode so far, and the
-  ``episode_*`` entries are there only at the step of an end the env itself made (a
-  termination; RecordEpisodeStatistics counts TimeLimit's episodes). The env runs on past
+  ``episode_*`` entries are there only at the step of an end the env itself made (under
+  gymnasium.make, a termination; RecordEpisodeStatistics counts TimeLimit's episodes). The env runs on past
   that limit, so a ball shot at the end of the last step (step 1,000 of DodgeBall-v0) is
   counted in ``balls_spawned`` and shown in the last obs, as it would be without a limit;
   it has not flown, so balls dodged are ``balls_spawned - hits - ball_spawned.sum()``.
