@@ -1,6 +1,7 @@
 """Argument checks that raise ValueError naming the argument, the accepted range and the
 value given: the one error style of envs, learner and training configs."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -25,6 +26,12 @@ def plain(value):
   if isinstance(value, (tuple, list)):
     return type(value)(plain(v) for v in value)
   return value
+
+
+def plain_fields(config) -> None:
+  """Every field of a frozen dataclass made ``plain`` in place (from its __post_init__)."""
+  for field in dataclasses.fields(config):
+    object.__setattr__(config, field.name, plain(getattr(config, field.name)))
 
 
 def is_finite(value) -> bool:

@@ -10,7 +10,7 @@ import math
 import warnings
 from typing import Literal
 
-from wdodge.checks import INT32_MAX, check, check_bools, check_counts, check_finite, check_range, is_int, plain
+from wdodge.checks import INT32_MAX, check, check_bools, check_counts, check_finite, check_range, is_int, plain_fields
 from wdodge.envs.physics import PhysicsConfig, as_physics
 
 MIN_BALL_RADIUS = 1e-3  # below ~1e-5 m the ball's mass and inertia fall under mjMINVAL and MuJoCo refuses the model
@@ -74,8 +74,7 @@ class SimConfig:
   def __post_init__(self):
     from wdodge import robots  # noqa: PLC0415  (robots import the kernels; configs stay light to import)
 
-    for field in dataclasses.fields(self):
-      object.__setattr__(self, field.name, plain(getattr(self, field.name)))
+    plain_fields(self)
     if isinstance(self.robot, robots.Robot):
       robots.register(self.robot)
       object.__setattr__(self, "robot", self.robot.name)

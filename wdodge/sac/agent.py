@@ -15,7 +15,7 @@ from typing import Literal
 import torch
 from torch import nn
 
-from wdodge.checks import check, check_bools, check_counts, check_float32, is_finite, is_int, plain
+from wdodge.checks import check, check_bools, check_counts, check_float32, is_finite, is_int, plain_fields
 from wdodge.sac import distributed, losses
 from wdodge.sac.networks import Actor, FusedTwinQ, TwinQ
 from wdodge.sac.normalizer import RunningNormalizer
@@ -78,8 +78,7 @@ class SACConfig:
   regresses on n discounted rewards and gamma^n V(s_t+n). 1 is the paper's one-step SAC."""
 
   def __post_init__(self):
-    for field in dataclasses.fields(self):  # NumPy scalars as Python numbers: the checks and JSON take them
-      object.__setattr__(self, field.name, plain(getattr(self, field.name)))
+    plain_fields(self)  # NumPy scalars as Python numbers: the checks and JSON take them
     sizes = self.hidden_sizes
     ok = isinstance(sizes, (tuple, list)) and len(sizes) >= 1 and all(is_int(h) and 1 <= h <= MAX_WIDTH for h in sizes)
     check(ok, "hidden_sizes", f"a non-empty tuple of ints in [1, {MAX_WIDTH:,}]", sizes)
