@@ -81,6 +81,10 @@ class RunConfig:
   """Torch intra-op threads; None: 1 on a CPU device (the simulator shares the cores, and
   torch's spinning OpenMP workers stall it and are stalled by it), torch's default otherwise."""
 
+  def steps_per_epoch(self, num_worlds: int) -> int:
+    """Env steps of every world an epoch: samples_per_epoch over num_worlds, rounded up."""
+    return math.ceil(self.samples_per_epoch / num_worlds)
+
   def __post_init__(self):
     check_counts(self, "epochs", "samples_per_epoch", "checkpoint_every")
     check_bools(self, "resume", "overwrite", "progress")
@@ -171,8 +175,7 @@ class ScriptConfig:
 
   def __post_init__(self):
     check_common(self.num_worlds, self.device, self.sac.buffer_size)
-    steps = math.ceil(self.run.samples_per_epoch / self.num_worlds)
-    samples = self.run.epochs * steps * self.num_worlds
+    samples = self.run.epochs * self.run.steps_per_epoch(self.num_worlds) * self.num_worlds
     if self.sac.learning_starts >= samples:  # a warning: random actions alone can be the point (a benchmark)
       warnings.warn(f"sac.learning_starts ({self.sac.learning_starts:,}) >= the run's {samples:,} env samples: "
                     "it will make no update", stacklevel=3)  # fmt: skip
@@ -468,7 +471,7 @@ def run_epochs(
     write_atomic(directory / "config.json", json.dumps(config, indent=2, default=str))
     log = logs.EpochLog(directory, counters.epoch, counters.env_samples * ranks, metrics)
   schedule = UpdateSchedule(learner.agent.config.utd_ratio, learner.agent.config.learning_starts, counters.updates)
-  steps = math.ceil(run.samples_per_epoch / learner.num_worlds)
+  steps = run.steps_per_epoch(learner.num_worlds)
   if not episodes_restored:
     learner.collector.reset(seed=env_seed(distributed.rank_seed(seed), counters.epoch))
   bar = tqdm(total=run.epochs, initial=counters.epoch, disable=not (run.progress and lead), unit="epoch",
