@@ -8,13 +8,12 @@ asset's. ``describe`` reads back what the simulator holds, so a result can say w
 """
 
 import dataclasses
-import math
 from typing import Literal
 
 import mujoco
 import numpy as np
 
-from wdodge.checks import check, is_int
+from wdodge.checks import check, is_finite, is_int
 
 _SOLVERS = {"newton": mujoco.mjtSolver.mjSOL_NEWTON, "cg": mujoco.mjtSolver.mjSOL_CG}
 _BROADPHASES = ("nxn", "sap_tile", "sap_segmented")  # mujoco_warp.BroadphaseType's names, lower case
@@ -71,8 +70,7 @@ class PhysicsConfig:
     # ball 5 m away touches at once).
     for name in ("tolerance", "ls_tolerance", "margin"):
       value = getattr(self, name)
-      ok = value is None or (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-                             and 0.0 <= value <= 1.0)  # fmt: skip
+      ok = value is None or (is_finite(value) and 0.0 <= value <= 1.0)
       check(ok, f"physics.{name}", "a finite number in [0, 1] or None", value)
     geoms = self.floor_geoms
     ok = geoms is None or (isinstance(geoms, (tuple, list)) and len(geoms) > 0
