@@ -454,6 +454,11 @@ def metric_bounds(runs: list[dict]) -> dict[str, tuple[float, float]]:
 
 
 def agent_summary(runs: list[dict]) -> dict:
+  """The statistics over the seeds that ran (at least one epoch); missing_seeds names the others,
+  so that a summary over seeds 0-2 of a seed-0-only agent does not claim three seeds."""
+  missing = [r["seed"] for r in runs if r["epochs"] == 0]
+  runs = [r for r in runs if r["epochs"] > 0]
+
   def value(run, name):
     return math.nan if run[name] is None else run[name]
 
@@ -462,11 +467,12 @@ def agent_summary(runs: list[dict]) -> dict:
   times = {
     rate: {kind: run_stats.median_range([r["time_to_dodge"][rate][kind] for r in runs])
            for kind in ("train_s", "with_pretraining_s")}
-    for rate in runs[0]["time_to_dodge"]
+    for rate in (f"{rate:g}" for rate in RATES)
   }  # fmt: skip
   return {
     "seeds": [r["seed"] for r in runs],
-    "finished": all(r["finished"] for r in runs),
+    "missing_seeds": missing,
+    "finished": bool(runs) and not missing and all(r["finished"] for r in runs),
     "epochs": sorted({r["epochs"] for r in runs}),
     **stats,
     "time_to_dodge": times,
@@ -616,8 +622,9 @@ def report(summary: dict) -> str:
     t95 = stats["time_to_dodge"]["0.95"]["train_s"]
     reached = f"{t95['n']} of {len(stats['seeds'])} seeds"
     t95_line = f"{t95['median']:.0f} s (median of the {reached})" if t95["median"] is not None else "not reached"
+    missing = f" (no run of seeds {stats['missing_seeds']})" if stats["missing_seeds"] else ""
     lines.append(f"{agent:>15}: return {ci['return']}, dodged {ci['dodged']}, epochs {stats['epochs']}, "
-                 f"seeds {stats['seeds']}, 95 % dodged after {t95_line}")  # fmt: skip
+                 f"seeds {stats['seeds']}{missing}, 95 % dodged after {t95_line}")  # fmt: skip
   return "\n".join(lines)
 
 

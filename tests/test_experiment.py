@@ -63,7 +63,14 @@ def test_t_interval_by_hand():
 
 
 def test_agent_intervals_stay_within_what_the_metric_can_be():
-  common = {"balls": 10.0, "hit_reward": -5.0, "seed": 0, "finished": True, "epochs": 3, "time_to_dodge": {}}
+  common = {
+    "balls": 10.0,
+    "hit_reward": -5.0,
+    "seed": 0,
+    "finished": True,
+    "epochs": 3,
+    "time_to_dodge": {rate: {"train_s": None, "with_pretraining_s": None} for rate in ("0.9", "0.95")},
+  }
   runs = [{"return": r, "dodged": d, "hits": h, **common} for r, d, h in ((0.0, 10, 0), (-10.0, 8, 2), (0.0, 10, 0))]
   stats = experiment.agent_summary(runs)
   assert stats["return"]["hi"] == 0.0 and stats["dodged"]["hi"] == 10.0 and stats["hits"]["lo"] == 0.0
@@ -368,6 +375,19 @@ def test_summary_at_an_epoch_by_hand(tmp_path):
   # An experiment of 12 epochs reads a run trained further as far as its own 12.
   fewer = experiment.summarize(dataclasses.replace(config, epochs=12, at_epoch=None))["agents"]["feudal_full"]
   assert fewer["epochs"] == [12] and fewer["dodged"] == agent["dodged"]
+
+
+def test_a_seed_without_a_run_is_named_missing_not_summarised(tmp_path, capsys):
+  write_progress(tmp_path / "feudal_full-seed3" / "progress.csv", synthetic_rows())
+  config = experiment.ExperimentConfig(out=tmp_path, agents=("feudal_full", "feudal_partial"), seeds=(3, 4),
+                                       epochs=14, evaluate=False)  # fmt: skip
+  summary = experiment.summarize(config)
+  ran, none = summary["agents"]["feudal_full"], summary["agents"]["feudal_partial"]
+  assert ran["seeds"] == [3] and ran["missing_seeds"] == [4] and ran["dodged"]["n"] == 1
+  assert ran["epochs"] == [14] and not ran["finished"]  # seed 4 is still to run
+  assert none["seeds"] == [] and none["missing_seeds"] == [3, 4] and none["dodged"]["n"] == 0
+  assert none["time_to_dodge"]["0.9"]["train_s"]["n"] == 0
+  assert "seeds [3] (no run of seeds [4])" in experiment.report(summary)
 
 
 def test_a_summary_past_the_runs_epochs_says_so(tmp_path, capsys):
