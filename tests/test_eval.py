@@ -5,6 +5,7 @@ import json
 import math
 import pathlib
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -15,12 +16,13 @@ from wdodge import eval as ev
 DT = 0.05
 
 
-def _frames(steps, root_pos, root_vel, ball_pos, ball_vel, hit=None, seen=None):
+def _frames(steps, root_pos, root_vel, ball_pos, ball_vel, hit=None, seen=None, root_up=None):
   """Frames of one world with one ball shot at frame 0."""
   spawned = np.zeros((steps, 1, 1), bool)
   spawned[0] = True
   return {
     "root_pos": root_pos[:, None], "root_vel": root_vel[:, None],
+    "root_up": np.ones((steps, 1)) if root_up is None else root_up[:, None],
     "ball_pos": ball_pos[:, None, None], "ball_vel": ball_vel[:, None, None], "spawned": spawned,
     "hit": np.zeros((steps, 1, 1), bool) if hit is None else hit[:, None, None],
     "seen": np.ones((steps, 1, 1), bool) if seen is None else seen[:, None, None], "dt": np.float64(DT),
@@ -105,6 +107,40 @@ def test_short_flights_are_not_counted():
   root, root_vel = _root(steps, 0, (0.0, 0.0, 0.0))
   (flight,) = ev.flights(_frames(steps, root, root_vel, ball, ball_vel), ev.EvalConfig(controllers=("still",)))[0]
   assert not flight["counted"]
+
+
+def test_flights_shot_at_a_flipped_robot_are_counted_apart():
+  """Three episodes of one flight each, by hand: upright and missed, upright and hit, on its back
+  and hit. Flipped 1 of 3; hit rates 1 of 2 upright, 1 of 1 flipped; up 0 (on its side) is upright."""
+  steps = 80
+  ball, ball_vel = _straight_ball(steps)
+  root, root_vel = _root(steps, 0, (0.0, 0.0, 0.0))
+  hit = np.zeros(steps, bool)
+  hit[50:] = True
+  config = ev.EvalConfig(controllers=("still",))
+  cases = ((np.zeros(steps), None), (np.zeros(steps), hit), (np.full(steps, -0.4), hit))
+  episodes = [
+    ev.flights(_frames(steps, root, root_vel, ball, ball_vel, hit=h, root_up=up), config)[0] for up, h in cases
+  ]
+  assert [ep[0]["flipped"] for ep in episodes] == [False, False, True]
+  stats = ev.summarise([episodes], resamples=50)
+  assert stats["flipped"]["mean"] == pytest.approx(1 / 3) and stats["flipped"]["n"] == 3
+  assert stats["hit_rate_upright"]["mean"] == 0.5 and stats["hit_rate_upright"]["n"] == 2
+  assert stats["hit_rate_flipped"] == {"mean": 1.0, "lo": 1.0, "hi": 1.0, "n": 1}
+  assert stats["hit_rate"]["mean"] == pytest.approx(2 / 3)
+
+
+def test_root_up_against_mujoco_on_random_orientations():
+  """env.root_up is the z-z entry of the root's rotation matrix (mju_quat2Mat) for any unit quaternion."""
+  env = wdodge.make("DodgeBall-v0", 8)
+  quat = np.random.default_rng(3).normal(size=(8, 4))
+  quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+  adr = env._layout.root_qposadr + 3
+  env.state["qpos"][:, adr : adr + 4] = torch.as_tensor(quat, dtype=env.state["qpos"].dtype)
+  matrix = np.zeros(9)
+  for q, up in zip(quat, env.root_up.numpy()):
+    mujoco.mju_quat2Mat(matrix, q)
+    assert up == pytest.approx(matrix[8], abs=1e-6)
 
 
 def test_away_speed_on_the_line():

@@ -26,6 +26,10 @@ Per flight (a ball's shot, until its next shot or the episode's end):
     (so that being knocked away by the ball is no reaction). Reported: its time after the first
     seen step (s) and the ball's distance to the root then (m); none where there is no
     such step. A robot already moving away when it first sees the ball reacts at time 0.
+  flipped: the robot was past its side when the ball was shot (its root's up axis pointing
+    down, ``env.root_up`` < 0): an ant on its back cannot walk, so its hits are the low
+    level's falls rather than the high level's dodging. Reported: the share of flights shot
+    at a flipped robot, and the hit rates of the upright and the flipped ones apart.
 A flight counts only if it lasted long enough to arrive: its steps reach past the shot's
 distance over its speed, plus ``arrival_margin`` steps. Hit rates are hits over counted
 flights.
@@ -237,13 +241,14 @@ def _blame(name: str):
 def rollout(env, controller: Controller, steps: int, seed: int | None = None) -> dict[str, np.ndarray]:
   """One episode of every world from a reset (with ``seed``, if given). Returns frames 0
   (after the reset) .. steps: root_pos, root_vel (T+1, N, 3), ball_pos, ball_vel (T+1, N, B,
-  3), spawned, hit, seen (T+1, N, B) bool, and dt (s per env step)."""
+  3), root_up (T+1, N), spawned, hit, seen (T+1, N, B) bool, and dt (s per env step)."""
   obs = env.reset(seed)
-  frames = {k: [] for k in ("root_pos", "root_vel", "ball_pos", "ball_vel", "spawned", "hit", "seen")}
+  frames = {k: [] for k in ("root_pos", "root_vel", "root_up", "ball_pos", "ball_vel", "spawned", "hit", "seen")}
 
   def record(obs):
     balls = obs[:, env.state_size :].unflatten(1, (env.num_balls, BALL_OBS))
-    for key, value in (("root_pos", env.root_pos), ("root_vel", env.root_vel), ("ball_pos", env.ball_pos),
+    for key, value in (("root_pos", env.root_pos), ("root_vel", env.root_vel), ("root_up", env.root_up),
+                       ("ball_pos", env.ball_pos),
                        ("ball_vel", env.ball_vel), ("spawned", env.info["ball_spawned"]),
                        ("hit", env.info["ball_status"] == 1), ("seen", (balls != 0).any(dim=2))):  # fmt: skip
       frames[key].append(value.detach().to("cpu", copy=True))
@@ -282,7 +287,7 @@ def reaction_step(speed: np.ndarray, threshold: float, run: int, end: int) -> in
 
 def flights(frames: dict[str, np.ndarray], config: EvalConfig) -> list[list[dict]]:
   """The flights of each world (N lists): per flight ball, start, hit, closest, counted,
-  reaction_time and reaction_distance (NaN without a reaction)."""
+  flipped, reaction_time and reaction_distance (NaN without a reaction)."""
   spawned, dt = frames["spawned"], float(frames["dt"])
   steps, nworld, num_balls = spawned.shape
   out = []
@@ -305,6 +310,7 @@ def _flight(frames, w, b, start, stop, dt, config: EvalConfig) -> dict:
   record = {
     "ball": b, "start": int(start), "hit": bool(frames["hit"][start:stop, w, b].any()),
     "closest": float(distance.min()), "counted": bool(stop - start - 1 >= arrival + config.arrival_margin),
+    "flipped": bool(frames["root_up"][start, w] < 0.0),
     "reaction_time": float("nan"), "reaction_distance": float("nan"),
   }  # fmt: skip
   seen = np.flatnonzero(frames["seen"][start:stop, w, b])
@@ -360,15 +366,22 @@ def summarise(episodes: list[list[list[dict]]], resamples: int) -> dict:
     return [[np.array([f[key] for f in ep if f["counted"] or not counted_only], dtype=float) for ep in g]
             for g in episodes]  # fmt: skip
 
-  reacted = [[np.array([not np.isnan(f["reaction_time"]) for f in ep if f["counted"]], float) for ep in g]
-             for g in episodes]  # fmt: skip
+  def share(test):
+    return [[np.array([test(f) for f in ep if f["counted"]], float) for ep in g] for g in episodes]
+
+  def hit_if(flipped: bool):  # hits of the flights shot at an upright (flipped) robot; the others NaN, left out
+    return share(lambda f: float(f["hit"]) if f["flipped"] == flipped else np.nan)
+
   flights_total = sum(len([f for f in ep if f["counted"]]) for g in episodes for ep in g)
   return {
     "episodes": sum(len(g) for g in episodes),
     "flights": flights_total,
     "hit_rate": bootstrap(values("hit"), resamples),
     "closest": bootstrap(values("closest"), resamples),
-    "reacted": bootstrap(reacted, resamples),
+    "reacted": bootstrap(share(lambda f: not np.isnan(f["reaction_time"])), resamples),
+    "flipped": bootstrap(share(lambda f: f["flipped"]), resamples),
+    "hit_rate_upright": bootstrap(hit_if(False), resamples),
+    "hit_rate_flipped": bootstrap(hit_if(True), resamples),
     "reaction_time": bootstrap(values("reaction_time"), resamples),
     "reaction_distance": bootstrap(values("reaction_distance"), resamples),
   }
@@ -425,7 +438,8 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
     done, total = len(kept_flights[label]), checkpoints[label]
     so_far = f" (checkpoints so far: {done} of {total})" if total > 1 else ""
     log(f"{label:>16}{so_far}: hit rate {_fmt(stats['hit_rate'])} of {stats['flights']} flights, reaction "
-        f"{_fmt(stats['reaction_distance'])} m, {_fmt(stats['reaction_time'])} s")  # fmt: skip
+        f"{_fmt(stats['reaction_distance'])} m, {_fmt(stats['reaction_time'])} s; shot at a flipped robot "
+        f"{_fmt(stats['flipped'])}, hit rate upright {_fmt(stats['hit_rate_upright'])}")  # fmt: skip
   summary = {
     "task": config.task,
     "config": {

@@ -198,3 +198,11 @@ class DodgeBallEnv(BatchedEnv):
   def root_vel(self) -> torch.Tensor:
     """View (N, 3) of the robot root's world linear velocity."""
     return self.state["qvel"][:, self._layout.root_dofadr : self._layout.root_dofadr + 3]
+
+  @property
+  def root_up(self) -> torch.Tensor:
+    """(N,) z component of the root's up axis, as the health rule reads it: 1 upright, 0 on
+    its side, -1 upside down (a new tensor, not a view)."""
+    adr = self._layout.root_qposadr + 3  # the free joint's quaternion (w, x, y, z) follows its position
+    qx, qy = self.state["qpos"][:, adr + 1], self.state["qpos"][:, adr + 2]
+    return 1.0 - 2.0 * (qx * qx + qy * qy)
