@@ -550,12 +550,12 @@ def held_k(config: ExperimentConfig) -> int:
 def per_seed_reaction(flights_by_seed: list[list[list[dict]]]) -> dict:
   """Each training seed's mean over its counted flights, then the mean and t-interval over seeds."""
   out = {}
-  for key in ("hit", "reaction_time", "reaction_distance"):
+  for key in ("hit", "flipped", "reaction_time", "reaction_distance"):
     means = []
     for episodes in flights_by_seed:
       values = np.array([f[key] for ep in episodes for f in ep if f["counted"]], dtype=float)
       means.append(float(np.nanmean(values)) if np.isfinite(values).any() else math.nan)
-    out[key] = run_stats.mean_ci(means, (0.0, 1.0) if key == "hit" else (0.0, math.inf))
+    out[key] = run_stats.mean_ci(means, (0.0, 1.0) if key in ("hit", "flipped") else (0.0, math.inf))
   return out
 
 

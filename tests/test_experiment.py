@@ -352,6 +352,24 @@ def test_the_evaluation_holds_the_subgoal_for_the_runs_k(tmp_path):
     experiment.held_k(config)
 
 
+def test_per_seed_reaction_by_hand():
+  """Seed means over the counted flights, then the t-interval over the seeds."""
+  nan = math.nan
+
+  def flight(hit, flipped, time=nan, counted=True):
+    return {"hit": hit, "flipped": flipped, "reaction_time": time, "reaction_distance": nan, "counted": counted}
+
+  seed_a = [[flight(True, True), flight(False, False, 0.1)], [flight(True, False, counted=False)]]
+  seed_b = [[flight(False, False, 0.3), flight(False, False, 0.5), flight(True, True), flight(False, True)]]
+  out = experiment.per_seed_reaction([seed_a, seed_b])
+  assert out["hit"]["values"] == [0.5, 0.25] and out["flipped"]["values"] == [0.5, 0.5]
+  assert out["flipped"]["lo"] == out["flipped"]["hi"] == 0.5  # no spread over seeds
+  assert out["reaction_time"]["values"] == pytest.approx([0.1, 0.4])
+  assert math.isnan(out["reaction_distance"]["mean"]) and out["reaction_distance"]["n"] == 0
+  half = 12.706 * math.sqrt(((0.5 - 0.375) ** 2 + (0.25 - 0.375) ** 2) / 1) / math.sqrt(2)  # t(0.975, 1 dof)
+  assert out["hit"]["lo"] == 0.0 and out["hit"]["hi"] == pytest.approx(min(0.375 + half, 1.0), abs=1e-3)
+
+
 def test_frames_tile_in_rows_padded_white():
   frames = [np.full((2, 3, 3), i, dtype=np.uint8) for i in range(3)]
   grid = experiment.tile(frames, 2)
