@@ -11,13 +11,18 @@ import numpy as np  # noqa: E402
 
 
 def hit_rates(results: dict, path: pathlib.Path, task: str) -> None:
-  """Bar per controller label: the hit rate and its 95 % bootstrap interval."""
+  """Bar per controller label: the hit rate and its 95 % bootstrap interval, the part of it
+  shot at a flipped robot hatched."""
   labels = list(results)
   means = np.array([results[k]["hit_rate"]["mean"] for k in labels])
   lo = means - np.array([results[k]["hit_rate"]["lo"] for k in labels])
   hi = np.array([results[k]["hit_rate"]["hi"] for k in labels]) - means
-  fig, ax = plt.subplots(figsize=(1.2 + 1.1 * len(labels), 3.2))
-  ax.bar(labels, means, yerr=[lo, hi], capsize=4, color="tab:red", alpha=0.8)
+  # Hits on a flipped robot over all flights: the flipped share times their hit rate (NaN: none flipped).
+  flipped = np.nan_to_num([results[k]["flipped"]["mean"] * results[k]["hit_rate_flipped"]["mean"] for k in labels])
+  fig, ax = plt.subplots(figsize=(max(4.2, 1.2 + 1.1 * len(labels)), 3.2))  # wide enough for the title
+  ax.bar(labels, means, yerr=[lo, hi], capsize=4, color="tab:red", alpha=0.8, label="hit")
+  ax.bar(labels, flipped, color="none", edgecolor="black", hatch="//", label="hit while flipped")
+  ax.legend(fontsize=7, loc="upper right")
   ax.set_ylim(0.0, 1.0)
   ax.set_ylabel("balls that hit (fraction)")
   ax.set_title(f"{task}: hit rate, 95% bootstrap CI")
