@@ -223,6 +223,12 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     extra=()
     [ -n "${EXTRA:-}" ] && extra=(--extra="$EXTRA")
     [ "${EVALUATE:-1}" = 0 ] && extra+=(--no-evaluate)
+    # A low level of this lease ($LOW, e.g. runs/low/policy.pt of stage low): its card, and its
+    # pretraining seconds from the summary.json beside it, not the shipped H200 one's.
+    if [ -n "${LOW:-}" ]; then
+      extra+=(--low-card "$(card)")
+      [ -e "$(dirname "$LOW")/summary.json" ] && extra+=(--low-summary "$(dirname "$LOW")/summary.json")
+    fi
     python bench/experiment.py "${PRESET:-gpu}" --out "$exp" --agents "${agents[@]}" --seeds "${seeds[@]}" \
       --parallel "${PARALLEL:-6}" --max-minutes "$MINUTES" --low "$FROZEN_LOW" --device "${DEVICE:-cuda}" "${extra[@]}"
     cp "$exp"/summary.json "$exp"/launches.jsonl "$exp"/*.png "$exp"/*.log "$OUT/" 2>/dev/null
