@@ -130,9 +130,11 @@ def test_flights_shot_at_a_flipped_robot_are_counted_apart():
   assert stats["hit_rate"]["mean"] == pytest.approx(2 / 3)
 
 
-def test_root_up_against_mujoco_on_random_orientations():
+@pytest.mark.parametrize("robot", ["ant", "go1"])
+def test_root_up_against_mujoco_on_random_orientations(robot):
   """env.root_up is the z-z entry of the root's rotation matrix (mju_quat2Mat) for any unit quaternion."""
-  env = wdodge.make("DodgeBall-v0", 8)
+  env = wdodge.make("DodgeBall-v0", 8, robot=robot)
+  assert (env.root_up > 0.9).all()  # the reset pose stands
   quat = np.random.default_rng(3).normal(size=(8, 4))
   quat /= np.linalg.norm(quat, axis=1, keepdims=True)
   adr = env._layout.root_qposadr + 3
