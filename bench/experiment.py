@@ -618,6 +618,9 @@ def frame_strips(config: ExperimentConfig, steps: int = 110, every: int = 10) ->
 def report(summary: dict) -> str:
   lines = []
   for agent, stats in summary["agents"].items():
+    if not stats["seeds"]:
+      lines.append(f"{agent:>15}: no runs (of seeds {stats['missing_seeds']})")
+      continue
     ci = {name: f"{s['mean']:.2f} [{s['lo']:.2f}, {s['hi']:.2f}]" for name, s in ((m, stats[m]) for m in METRICS)}
     t95 = stats["time_to_dodge"]["0.95"]["train_s"]
     reached = f"{t95['n']} of {len(stats['seeds'])} seeds"

@@ -269,7 +269,11 @@ def test_evaluate_end_to_end(tmp_path):
   """A short React-v0 episode: the flights' hits are the env's hit counters, and the files are written."""
   config = ev.EvalConfig(task="DodgeBallReact-v0", controllers=("still",), observations=("full", "partial"),
                          num_worlds=3, seeds=(1,), episode_steps=70, bootstrap=50, out=tmp_path, paths=5)  # fmt: skip
-  summary = ev.evaluate(config, log=lambda line: None)
+  lines = []
+  summary = ev.evaluate(config, log=lines.append)
+  n = summary["results"]["still"]["flights"]
+  assert f"hit rate upright {ev._fmt(summary['results']['still']['hit_rate_upright'])} of " in lines[0]
+  assert lines[0].endswith(f" of {summary['results']['still']['hit_rate_flipped']['n']}") and n > 0
   env = wdodge.make("DodgeBallReact-v0", num_worlds=3, seed=1)
   env.reset()
   for _ in range(70):

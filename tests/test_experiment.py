@@ -405,7 +405,8 @@ def test_a_seed_without_a_run_is_named_missing_not_summarised(tmp_path, capsys):
   assert ran["epochs"] == [14] and not ran["finished"]  # seed 4 is still to run
   assert none["seeds"] == [] and none["missing_seeds"] == [3, 4] and none["dodged"]["n"] == 0
   assert none["time_to_dodge"]["0.9"]["train_s"]["n"] == 0
-  assert "seeds [3] (no run of seeds [4])" in experiment.report(summary)
+  report = experiment.report(summary)
+  assert "seeds [3] (no run of seeds [4])" in report and "feudal_partial: no runs (of seeds [3, 4])" in report
 
 
 def test_a_summary_past_the_runs_epochs_says_so(tmp_path, capsys):

@@ -439,7 +439,8 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
     so_far = f" (checkpoints so far: {done} of {total})" if total > 1 else ""
     log(f"{label:>16}{so_far}: hit rate {_fmt(stats['hit_rate'])} of {stats['flights']} flights, reaction "
         f"{_fmt(stats['reaction_distance'])} m, {_fmt(stats['reaction_time'])} s; shot at a flipped robot "
-        f"{_fmt(stats['flipped'])}, hit rate upright {_fmt(stats['hit_rate_upright'])}")  # fmt: skip
+        f"{_fmt(stats['flipped'])}, hit rate upright {_fmt(stats['hit_rate_upright'], count=True)}, "
+        f"flipped {_fmt(stats['hit_rate_flipped'], count=True)}")  # fmt: skip
   summary = {
     "task": config.task,
     "config": {
@@ -454,8 +455,9 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
   return summary
 
 
-def _fmt(stat: dict) -> str:
-  return f"{stat['mean']:.3f} [{stat['lo']:.3f}, {stat['hi']:.3f}]"
+def _fmt(stat: dict, count: bool = False) -> str:
+  """mean [lo, hi]; with count, the flights it rests on (a rate of a few flights has a narrow-looking interval)."""
+  return f"{stat['mean']:.3f} [{stat['lo']:.3f}, {stat['hi']:.3f}]" + (f" of {stat['n']}" if count else "")
 
 
 def write(summary: dict, flights_by_label: dict, frames_by_label: dict, config: EvalConfig) -> None:
@@ -465,9 +467,10 @@ def write(summary: dict, flights_by_label: dict, frames_by_label: dict, config: 
   out = config.out
   out.mkdir(parents=True, exist_ok=True)
   write_json(summary, out / "eval.json")
-  eval_plots.hit_rates(summary["results"], out / "hit_rate.png", summary["task"])
-  eval_plots.reactions(flights_by_label, out / "reaction.png", summary["task"])
-  eval_plots.paths(frames_by_label, out / "paths.png", min(config.paths, config.num_worlds), summary["task"])
+  title = f"{summary['task']}, {config.robot}"
+  eval_plots.hit_rates(summary["results"], out / "hit_rate.png", title)
+  eval_plots.reactions(flights_by_label, out / "reaction.png", title)
+  eval_plots.paths(frames_by_label, out / "paths.png", min(config.paths, config.num_worlds), title)
 
 
 def main(config: EvalConfig) -> None:

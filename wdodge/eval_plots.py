@@ -19,13 +19,18 @@ def hit_rates(results: dict, path: pathlib.Path, task: str) -> None:
   hi = np.array([results[k]["hit_rate"]["hi"] for k in labels]) - means
   # Hits on a flipped robot over all flights: the flipped share times their hit rate (NaN: none flipped).
   flipped = np.nan_to_num([results[k]["flipped"]["mean"] * results[k]["hit_rate_flipped"]["mean"] for k in labels])
-  fig, ax = plt.subplots(figsize=(max(4.2, 1.2 + 1.1 * len(labels)), 3.2))  # wide enough for the title
-  ax.bar(labels, means, yerr=[lo, hi], capsize=4, color="tab:red", alpha=0.8, label="hit")
-  ax.bar(labels, flipped, color="none", edgecolor="black", hatch="//", label="hit while flipped")
+  x, drawn = np.arange(len(labels)), ~np.isnan(means)  # positions, not names: a label without flights keeps its slot
+  fig, ax = plt.subplots(figsize=(max(4.8, 1.2 + 1.1 * len(labels)), 3.2))  # wide enough for the title
+  ax.bar(x[drawn], means[drawn], yerr=[lo[drawn], hi[drawn]], capsize=4, color="tab:red", alpha=0.8, label="hit")
+  ax.bar(x[drawn], flipped[drawn], color="none", edgecolor="black", hatch="//", label="hit while flipped")
+  for i in x[~drawn]:  # no counted flight: say so, not a bar of 0
+    ax.text(i, 0.02, "no flights", ha="center", fontsize=7)
+  ax.set_xticks(x, labels)
+  ax.set_xlim(-0.6, len(labels) - 0.4)
   ax.legend(fontsize=7, loc="upper right")
   ax.set_ylim(0.0, 1.0)
   ax.set_ylabel("balls that hit (fraction)")
-  ax.set_title(f"{task}: hit rate, 95% bootstrap CI")
+  ax.set_title(f"{task}: hit rate, 95% bootstrap CI", fontsize=9)
   ax.tick_params(axis="x", rotation=30)
   fig.tight_layout()
   fig.savefig(path, dpi=120)
