@@ -48,7 +48,8 @@ budget=(--run.max-minutes "$MINUTES" --run.no-progress --run.resume --run.checkp
 SHIPPED_LOW=bench/training-cpu
 # The ant's frozen low level (dodge picks its own, the Go1 stages theirs): $LOW, else the H200's.
 FROZEN_LOW=${LOW:-bench/training-h200/low_policy.pt}
-card() { nvidia-smi --query-gpu=name --format=csv,noheader | head -1; }
+# The card's name for tables and summaries; a CPU dry run (no nvidia-smi) says so rather than "".
+card() { nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 | grep . || echo "no GPU (CPU dry run)"; }
 
 # train NAME SCRIPT ARGS...: one run in runs/NAME, its log and results copied to $OUT; LAUNCH
 # ("torchrun --standalone --nproc-per-node N -m") runs it data-parallel, else "python -m".
