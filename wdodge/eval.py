@@ -44,6 +44,7 @@ import dataclasses
 import os
 import pathlib
 from collections.abc import Callable
+from operator import itemgetter
 
 import numpy as np
 import torch
@@ -243,13 +244,12 @@ def rollout(env, controller: Controller, steps: int, seed: int | None = None) ->
   (after the reset) .. steps: root_pos, root_vel (T+1, N, 3), ball_pos, ball_vel (T+1, N, B,
   3), root_up (T+1, N), spawned, hit, seen (T+1, N, B) bool, and dt (s per env step)."""
   obs = env.reset(seed)
-  frames = {k: [] for k in ("root_pos", "root_vel", "root_up", "ball_pos", "ball_vel", "spawned", "hit", "seen")}
+  frames = collections.defaultdict(list)  # the keys record() writes
 
   def record(obs):
     balls = obs[:, env.state_size :].unflatten(1, (env.num_balls, BALL_OBS))
     for key, value in (("root_pos", env.root_pos), ("root_vel", env.root_vel), ("root_up", env.root_up),
-                       ("ball_pos", env.ball_pos),
-                       ("ball_vel", env.ball_vel), ("spawned", env.info["ball_spawned"]),
+                       ("ball_pos", env.ball_pos), ("ball_vel", env.ball_vel), ("spawned", env.info["ball_spawned"]),
                        ("hit", env.info["ball_status"] == 1), ("seen", (balls != 0).any(dim=2))):  # fmt: skip
       frames[key].append(value.detach().to("cpu", copy=True))
 
@@ -362,28 +362,25 @@ def bootstrap(groups: list[list[np.ndarray]], resamples: int, seed: int = 0) -> 
 def summarise(episodes: list[list[list[dict]]], resamples: int) -> dict:
   """Statistics of one controller: ``episodes`` per training seed, per episode, its flights."""
 
-  def values(key, counted_only=True):
-    return [[np.array([f[key] for f in ep if f["counted"] or not counted_only], dtype=float) for ep in g]
-            for g in episodes]  # fmt: skip
-
-  def share(test):
-    return [[np.array([test(f) for f in ep if f["counted"]], float) for ep in g] for g in episodes]
+  def values(of: Callable[[dict], float]):
+    """Per training seed, per episode: ``of`` each counted flight (NaN: left out of the statistic)."""
+    return [[np.array([of(f) for f in ep if f["counted"]], dtype=float) for ep in g] for g in episodes]
 
   def hit_if(flipped: bool):  # hits of the flights shot at an upright (flipped) robot; the others NaN, left out
-    return share(lambda f: float(f["hit"]) if f["flipped"] == flipped else np.nan)
+    return values(lambda f: float(f["hit"]) if f["flipped"] == flipped else np.nan)
 
   flights_total = sum(len([f for f in ep if f["counted"]]) for g in episodes for ep in g)
   return {
     "episodes": sum(len(g) for g in episodes),
     "flights": flights_total,
-    "hit_rate": bootstrap(values("hit"), resamples),
-    "closest": bootstrap(values("closest"), resamples),
-    "reacted": bootstrap(share(lambda f: not np.isnan(f["reaction_time"])), resamples),
-    "flipped": bootstrap(share(lambda f: f["flipped"]), resamples),
+    "hit_rate": bootstrap(values(itemgetter("hit")), resamples),
+    "closest": bootstrap(values(itemgetter("closest")), resamples),
+    "reacted": bootstrap(values(lambda f: not np.isnan(f["reaction_time"])), resamples),
+    "flipped": bootstrap(values(itemgetter("flipped")), resamples),
     "hit_rate_upright": bootstrap(hit_if(False), resamples),
     "hit_rate_flipped": bootstrap(hit_if(True), resamples),
-    "reaction_time": bootstrap(values("reaction_time"), resamples),
-    "reaction_distance": bootstrap(values("reaction_distance"), resamples),
+    "reaction_time": bootstrap(values(itemgetter("reaction_time")), resamples),
+    "reaction_distance": bootstrap(values(itemgetter("reaction_distance")), resamples),
   }
 
 
