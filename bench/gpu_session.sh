@@ -155,14 +155,15 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     # Every variant names its worlds and precision, whatever the preset's: float32 is the gpu preset
     # before TF32 (4,096 worlds), tf32_w16k today's. The w8k and w16k variants collect the epoch's
     # 4,096,000 env samples over more worlds in fewer steps, at the same updates per sample (4 and 8
-    # updates per step). tf32_u1 makes half the updates (1 a step): at the paper's protocol half the
-    # updates per sample ended level (REPRODUCTION.md).
+    # updates per step). tf32_u1 and tf32_w16k_u4 make half the updates (1 and 4 a step): at the
+    # paper's protocol half the updates per sample ended level (REPRODUCTION.md).
     w4k="--num-worlds 4096 --run.samples-per-epoch 4096000"
     declare -A variants=(
       [float32]="--sac.precision float32 $w4k" [tf32]="--sac.precision tf32 $w4k" [bf16]="--sac.precision bf16 $w4k"
       [tf32_w8k]="--sac.precision tf32 --num-worlds 8192 --run.samples-per-epoch 4096000"
       [tf32_w16k]="--sac.precision tf32 --num-worlds 16384 --run.samples-per-epoch 4096000"
       [tf32_u1]="--sac.precision tf32 $w4k --sac.utd-ratio 0.000244140625"
+      [tf32_w16k_u4]="--sac.precision tf32 --num-worlds 16384 --run.samples-per-epoch 4096000 --sac.utd-ratio 0.000244140625"
     )
     card=$(card)
     low=(--feudal.low-checkpoint "$FROZEN_LOW")
@@ -175,7 +176,7 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     # The table and plots hold every variant that finished on this machine, so that a later
     # call's variant (the same card, a lease of calls) joins an earlier call's baseline.
     specs=() curves=()
-    for name in float32 tf32 bf16 tf32_w8k tf32_w16k tf32_u1; do
+    for name in float32 tf32 bf16 tf32_w8k tf32_w16k tf32_u1 tf32_w16k_u4; do
       [ -e "runs/arith_$name/summary.json" ] &&
         specs+=("$name:1:runs/arith_$name") curves+=("$name=runs/arith_$name/progress.csv")
     done
