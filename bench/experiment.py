@@ -93,7 +93,7 @@ class ExperimentConfig:
   """Seconds between the starts of the first runs (the first compiles the kernels)."""
   progress_s: float = 60.0
   """Seconds between the console's lines on the running runs (their epochs and env samples/s); 0: none."""
-  low: pathlib.Path = pathlib.Path("bench/training-h200/low_policy.pt")
+  low: pathlib.Path = pathlib.Path("bench/training-h200-healthy/low_policy.pt")
   """The frozen low level of the feudal agents (policy.pt of pretrain_low)."""
   low_summary: pathlib.Path | None = None
   """summary.json of the low level's pretraining (its wall_s); None: low_summary.json beside low."""

@@ -46,8 +46,9 @@ python -c "import tyro, gymnasium, mujoco, mujoco_warp, warp, matplotlib, wdodge
   { echo "missing packages: stage their wheels with the others (tyro, docstring_parser, typeguard)" >&2; exit 1; }
 budget=(--run.max-minutes "$MINUTES" --run.no-progress --run.resume --run.checkpoint-every 10)
 SHIPPED_LOW=bench/training-cpu
-# The ant's frozen low level (dodge picks its own, the Go1 stages theirs): $LOW, else the H200's.
-FROZEN_LOW=${LOW:-bench/training-h200/low_policy.pt}
+# The ant's frozen low level (dodge picks its own, the Go1 stages theirs): $LOW, else the H200's
+# of the gpu preset (healthy reward 1).
+FROZEN_LOW=${LOW:-bench/training-h200-healthy/low_policy.pt}
 # The card's name for tables and summaries; a CPU dry run (no nvidia-smi) says so rather than "".
 card() { nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 | grep . || echo "no GPU (CPU dry run)"; }
 
@@ -225,10 +226,10 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     extra=()
     [ -n "${EXTRA:-}" ] && extra=(--extra="$EXTRA")
     [ "${EVALUATE:-1}" = 0 ] && extra+=(--no-evaluate)
-    # A low level of this lease ($LOW, e.g. runs/low/policy.pt of stage low): its card, and its
-    # pretraining seconds from the summary.json beside it, not the shipped H200 one's.
+    # A low level of this lease ($LOW, e.g. runs/low/policy.pt of stage low): its card (LOW_CARD
+    # for one pretrained elsewhere), and its pretraining seconds from the summary.json beside it.
     if [ -n "${LOW:-}" ]; then
-      extra+=(--low-card "$(card)")
+      extra+=(--low-card "${LOW_CARD:-$(card)}")
       [ -e "$(dirname "$LOW")/summary.json" ] && extra+=(--low-summary "$(dirname "$LOW")/summary.json")
     fi
     python bench/experiment.py "${PRESET:-gpu}" --out "$exp" --agents "${agents[@]}" --seeds "${seeds[@]}" \

@@ -13,6 +13,9 @@ import time
 import numpy as np
 import pytest
 import stoppable
+import torch
+
+from wdodge.train import pretrain_low
 
 BENCH = pathlib.Path(__file__).resolve().parents[1] / "bench"
 sys.path.insert(0, str(BENCH))
@@ -442,3 +445,19 @@ def test_a_signal_is_passed_to_the_running_runs_and_no_new_run_starts(tmp_path):
   assert [(r["run"], r["rc"]) for r in experiment.read_jsonl(tmp_path / "launches.jsonl")] == [("e2e_full-seed0", 143)]
   assert not (tmp_path / "e2e_full-seed1.log").exists()
   assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
+def test_the_default_low_level_is_what_pretrain_low_gpu_makes_today():
+  """experiment.py's and gpu_session.sh's default --low: one file, with its pretraining time beside
+  it, trained with the env fields of today's `pretrain_low gpu` (a preset edited without
+  retraining the shipped walker fails here)."""
+  default = experiment.ExperimentConfig.low
+  low = BENCH.parent / default
+  assert f"FROZEN_LOW=${{LOW:-{default}}}" in (BENCH / "gpu_session.sh").read_text()
+  assert json.loads((low.parent / "low_summary.json").read_text())["wall_s"] > 0
+  trained = torch.load(low, map_location="cpu", weights_only=False)["config"]["env"]
+  preset = dataclasses.asdict(pretrain_low.PRESETS["gpu"][1].env)
+  reward = ("healthy_reward", "progress_weight", "ctrl_cost_weight")
+  episode = ("max_episode_steps", "goal_period", "terminate_when_unhealthy", "healthy_min_up")
+  for field in reward + episode:
+    assert trained[field] == preset[field], field
