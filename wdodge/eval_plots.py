@@ -10,7 +10,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def hit_rates(results: dict, path: pathlib.Path, task: str) -> None:
+def hit_rates(results: dict, path: pathlib.Path, title: str) -> None:
   """Bar per controller label: the hit rate and its 95 % bootstrap interval, the part of it
   shot at a flipped robot hatched."""
   labels = list(results)
@@ -30,14 +30,14 @@ def hit_rates(results: dict, path: pathlib.Path, task: str) -> None:
   ax.legend(fontsize=7, loc="upper right")
   ax.set_ylim(0.0, 1.0)
   ax.set_ylabel("balls that hit (fraction)")
-  ax.set_title(f"{task}: hit rate, 95% bootstrap CI", fontsize=9)
+  ax.set_title(f"{title}: hit rate, 95% bootstrap CI", fontsize=9)
   ax.tick_params(axis="x", rotation=30)
   fig.tight_layout()
   fig.savefig(path, dpi=120)
   plt.close(fig)
 
 
-def reactions(flights_by_label: dict, path: pathlib.Path, task: str) -> None:
+def reactions(flights_by_label: dict, path: pathlib.Path, title: str) -> None:
   """Histograms of reaction distance and time per label (full against partial where both ran)."""
   fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
   for label, groups in flights_by_label.items():
@@ -51,13 +51,13 @@ def reactions(flights_by_label: dict, path: pathlib.Path, task: str) -> None:
   axes[0].set_ylabel("density")
   if axes[1].get_legend_handles_labels()[0]:  # no label reacted: an empty figure, no legend
     axes[1].legend(fontsize=7)
-  fig.suptitle(f"{task}: reactions")
+  fig.suptitle(f"{title}: reactions")
   fig.tight_layout()
   fig.savefig(path, dpi=120)
   plt.close(fig)
 
 
-def paths(frames_by_label: dict, path: pathlib.Path, worlds: int, task: str) -> None:
+def paths(frames_by_label: dict, path: pathlib.Path, worlds: int, title: str) -> None:
   """Top-down torso (black) and ball (red) paths of the first ``worlds`` worlds of each
   label's first episode; a cross where a ball hit."""
   labels = list(frames_by_label)
@@ -82,7 +82,7 @@ def paths(frames_by_label: dict, path: pathlib.Path, worlds: int, task: str) -> 
       ax.tick_params(labelsize=6)
       if w == 0:
         ax.set_ylabel(label, fontsize=8)
-  fig.suptitle(f"{task}: torso (black) and ball (red) paths, x marks a hit", fontsize=9)
+  fig.suptitle(f"{title}: torso (black) and ball (red) paths, x marks a hit", fontsize=9)
   fig.tight_layout()
   fig.savefig(path, dpi=110)
   plt.close(fig)
