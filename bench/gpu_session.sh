@@ -158,13 +158,13 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     # 4,096,000 env samples over more worlds in fewer steps, at the same updates per sample (4 and 8
     # updates per step). tf32_u1 and tf32_w16k_u4 make half the updates (1 and 4 a step): at the
     # paper's protocol half the updates per sample ended level (REPRODUCTION.md).
-    w4k="--num-worlds 4096 --run.samples-per-epoch 4096000"
+    epoch="--run.samples-per-epoch 4096000"
+    w4k="--num-worlds 4096 $epoch" w8k="--num-worlds 8192 $epoch" w16k="--num-worlds 16384 $epoch"
+    half_updates="--sac.utd-ratio 0.000244140625"  # 1 / 4096: half the preset's 1 / 2048
     declare -A variants=(
       [float32]="--sac.precision float32 $w4k" [tf32]="--sac.precision tf32 $w4k" [bf16]="--sac.precision bf16 $w4k"
-      [tf32_w8k]="--sac.precision tf32 --num-worlds 8192 --run.samples-per-epoch 4096000"
-      [tf32_w16k]="--sac.precision tf32 --num-worlds 16384 --run.samples-per-epoch 4096000"
-      [tf32_u1]="--sac.precision tf32 $w4k --sac.utd-ratio 0.000244140625"
-      [tf32_w16k_u4]="--sac.precision tf32 --num-worlds 16384 --run.samples-per-epoch 4096000 --sac.utd-ratio 0.000244140625"
+      [tf32_w8k]="--sac.precision tf32 $w8k" [tf32_w16k]="--sac.precision tf32 $w16k"
+      [tf32_u1]="--sac.precision tf32 $w4k $half_updates" [tf32_w16k_u4]="--sac.precision tf32 $w16k $half_updates"
     )
     card=$(card)
     low=(--feudal.low-checkpoint "$FROZEN_LOW")
