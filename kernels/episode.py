@@ -54,6 +54,20 @@ class EpisodeRule:
   terminate_when_unhealthy: wp.array(dtype=wp.bool)
 
 
+@wp.func
+def is_healthy(rule: EpisodeRule, qpos: wp.array2d(dtype=float), root_z_adr: int, worldid: int) -> bool:
+  """The health rule: the root's height within healthy_z_range and the z of its up axis at
+  least healthy_min_up (False for a non-finite state)."""
+  z = qpos[worldid, root_z_adr]
+  z_range = rule.healthy_z_range[worldid]
+  # The free joint's quaternion (w, x, y, z) follows the root position; the z component of
+  # the root's up axis is 1 - 2 (x^2 + y^2): 1 upright, -1 upside down.
+  qx = qpos[worldid, root_z_adr + 2]
+  qy = qpos[worldid, root_z_adr + 3]
+  up = 1.0 - 2.0 * (qx * qx + qy * qy)
+  return z >= z_range[0] and z <= z_range[1] and up >= rule.healthy_min_up[worldid]
+
+
 @wp.struct
 class Episode:
   """Each world's episode (N,) and what this step did to it.
@@ -132,14 +146,7 @@ def _finish_step(
   episode.step_count[worldid] = step
   episode.episode_return[worldid] = ret
 
-  z = qpos_in[worldid, root_z_adr]
-  z_range = rule.healthy_z_range[worldid]
-  # The free joint's quaternion (w, x, y, z) follows the root position; the z component of
-  # the root's up axis is 1 - 2 (x^2 + y^2): 1 upright, -1 upside down.
-  qx = qpos_in[worldid, root_z_adr + 2]
-  qy = qpos_in[worldid, root_z_adr + 3]
-  up = 1.0 - 2.0 * (qx * qx + qy * qy)
-  unhealthy = not (z >= z_range[0] and z <= z_range[1] and up >= rule.healthy_min_up[worldid])
+  unhealthy = not is_healthy(rule, qpos_in, root_z_adr, worldid)
   terminated = not bad and rule.terminate_when_unhealthy[worldid] and unhealthy
   # A bad world ends as truncated: its end says nothing about the policy's value.
   truncated = not terminated and (bad or step >= rule.max_episode_steps[worldid])

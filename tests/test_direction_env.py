@@ -7,6 +7,12 @@ import torch
 import wdodge
 
 
+def _up(qpos: torch.Tensor) -> torch.Tensor:
+  """z of the torso's up axis: the rotation matrix of the quaternion qpos[:, 3:7] times (0, 0, 1)."""
+  w, x, y, z = qpos[:, 3:7].double().T
+  return (w * w - x * x - y * y + z * z) / (w * w + x * x + y * y + z * z)
+
+
 def test_reward_is_velocity_along_goal_and_goal_resamples():
   # Random actions flip an ant now and then: no termination, so every episode runs 300 steps.
   config = dict(healthy_reward=0.5, ctrl_cost_weight=0.1, terminate_when_unhealthy=False)
@@ -14,14 +20,18 @@ def test_reward_is_velocity_along_goal_and_goal_resamples():
   obs = env.reset()
   generator = torch.Generator().manual_seed(0)
   goals = [obs[:, 27:29].clone()]
+  unhealthy_steps = 0
   for step in range(1, 301):
     xy = env.state["qpos"][:, :2].clone()
     action = torch.rand(4, 8, generator=generator) * 2 - 1
     obs, reward, terminated, truncated, info = env.step(action)
     goal = goals[-1]
     if step < 300:
-      velocity = (env.state["qpos"][:, :2] - xy) / 0.05
-      expected = (velocity * goal).sum(dim=1) + 0.5 - 0.1 * (action**2).sum(dim=1)
+      qpos = env.state["qpos"]
+      velocity = (qpos[:, :2] - xy) / 0.05
+      healthy = (qpos[:, 2] >= 0.2) & (qpos[:, 2] <= 1.0) & (_up(qpos) >= 0.0)  # the ant's rule
+      unhealthy_steps += int((~healthy).sum())
+      expected = (velocity * goal).sum(dim=1) + 0.5 * healthy - 0.1 * (action**2).sum(dim=1)
       np.testing.assert_allclose(reward, expected, rtol=1e-4, atol=1e-4)
     np.testing.assert_allclose(torch.linalg.norm(obs[:, 27:29], dim=1), 1.0, rtol=1e-5)
     np.testing.assert_array_equal(obs[:, 27:29], info["goal"])
@@ -30,6 +40,7 @@ def test_reward_is_velocity_along_goal_and_goal_resamples():
     goals.append(obs[:, 27:29].clone())
     assert truncated.all() == (step == 300) and not terminated.any()
   assert (info["episode_length"] == 300).all()
+  assert unhealthy_steps > 0  # the healthy reward was withheld on some steps
   with pytest.raises(ValueError, match=r"set_params: name must be one of .*got 'dt'"):
     env.set_params(dt=0.1)  # the physics steps frame_skip x timestep: a set dt would rescale the reward alone
 

@@ -3,7 +3,7 @@
 import numpy as np
 import warp as wp
 
-from wdodge.kernels import rng
+from wdodge.kernels import episode, rng
 from wdodge.kernels.direction import goals, observe
 from wdodge.kernels.direction import reward as reward_kernels
 
@@ -76,10 +76,26 @@ def test_sample_goals_uniform_and_reproducible():
   assert (_sample(period, step, _seeded(10, nworld), goal0) != goal).any(axis=1).all()
 
 
+def _health_rule(z_range: np.ndarray, min_up: np.ndarray):
+  rule = episode.EpisodeRule()
+  nworld = len(min_up)
+  rule.max_episode_steps = _i(np.full(nworld, 1000, np.int32))
+  rule.healthy_z_range = _v(z_range)
+  rule.healthy_min_up = _f(min_up)
+  rule.terminate_when_unhealthy = wp.array(np.ones(nworld, bool), dtype=wp.bool, device=_DEVICE)
+  return rule
+
+
 def test_direction_reward_matches_reference(robot_layout):
-  nworld = 31
+  nworld = 64
   r = np.random.default_rng(1)
   qpos = r.uniform(-3.0, 3.0, (nworld, _NQ)).astype(np.float32)
+  # The torso: heights about Ant-v5's healthy range, unit quaternions of every tilt.
+  qpos[:, 2] = r.uniform(0.0, 1.2, nworld)
+  quat = r.normal(size=(nworld, 4))
+  qpos[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+  z_range = np.tile(np.float32([0.2, 1.0]), (nworld, 1))
+  min_up = r.choice([-1.0, 0.0, 0.5], nworld).astype(np.float32)
   ctrl = r.uniform(-1.0, 1.0, (nworld, _NU)).astype(np.float32)
   torso_xy = (qpos[:, 0:2] - r.normal(scale=0.05, size=(nworld, 2))).astype(np.float32)
   angle = r.uniform(0.0, 2.0 * np.pi, nworld)
@@ -92,12 +108,17 @@ def test_direction_reward_matches_reference(robot_layout):
   reward = wp.array(np.full(nworld, np.nan, dtype=np.float32), dtype=float, device=_DEVICE)
   reward_kernels.direction_reward(
     robot_layout(), _NU, _f(dt), _f(progress_weight), _f(healthy_reward), _f(ctrl_cost_weight),
-    _f(qpos), _f(ctrl), _v(torso_xy), _v(goal), reward,
+    _health_rule(z_range, min_up), _f(qpos), _f(ctrl), _v(torso_xy), _v(goal), reward,
   )  # fmt: skip
 
+  # The up axis's z from the rotation matrix of the torso's quaternion (w, x, y, z).
+  w, x, y, z = qpos[:, 3:7].astype(np.float64).T
+  up = w * w - x * x - y * y + z * z
+  healthy = (qpos[:, 2] >= z_range[:, 0]) & (qpos[:, 2] <= z_range[:, 1]) & (up >= min_up)
+  assert (healthy & (healthy_reward > 0)).sum() >= 5 and (~healthy & (healthy_reward > 0)).sum() >= 5
   moved = qpos[:, 0:2].astype(np.float64) - torso_xy
   ctrl_sq = (ctrl.astype(np.float64) ** 2).sum(axis=1)
-  expected = progress_weight * (moved * goal).sum(axis=1) / dt + healthy_reward - ctrl_cost_weight * ctrl_sq
+  expected = progress_weight * (moved * goal).sum(axis=1) / dt + healthy * healthy_reward - ctrl_cost_weight * ctrl_sq
   np.testing.assert_allclose(reward.numpy(), expected, rtol=1e-4, atol=1e-4, err_msg="mismatch: reward")
 
 

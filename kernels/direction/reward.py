@@ -2,6 +2,7 @@
 
 import warp as wp
 
+from wdodge.kernels.episode import EpisodeRule, is_healthy
 from wdodge.kernels.robot import RobotLayout, root_xy
 
 wp.set_module_options({"enable_backward": False})
@@ -28,6 +29,7 @@ def _direction_reward(
   progress_weight: wp.array(dtype=float),
   healthy_reward: wp.array(dtype=float),
   ctrl_cost_weight: wp.array(dtype=float),
+  rule: EpisodeRule,
   # Data in:
   qpos_in: wp.array2d(dtype=float),
   ctrl_in: wp.array2d(dtype=float),
@@ -43,9 +45,11 @@ def _direction_reward(
   for i in range(nu):
     ctrl_sq += ctrl_in[worldid, i] * ctrl_in[worldid, i]
   velocity_along_goal = wp.dot(moved, goal_in[worldid]) / dt[worldid]
-  reward_out[worldid] = (
-    progress_weight[worldid] * velocity_along_goal + healthy_reward[worldid] - ctrl_cost_weight[worldid] * ctrl_sq
-  )
+  # Ant-v5's rule: no healthy reward on an unhealthy step, the one that ends the episode included.
+  alive = float(0.0)
+  if is_healthy(rule, qpos_in, robot.root_qposadr + 2, worldid):
+    alive = healthy_reward[worldid]
+  reward_out[worldid] = progress_weight[worldid] * velocity_along_goal + alive - ctrl_cost_weight[worldid] * ctrl_sq
 
 
 def direction_reward(
@@ -55,17 +59,19 @@ def direction_reward(
   progress_weight: wp.array,
   healthy_reward: wp.array,
   ctrl_cost_weight: wp.array,
+  rule: EpisodeRule,
   qpos: wp.array,
   ctrl: wp.array,
   torso_xy: wp.array,
   goal: wp.array,
   reward: wp.array,
 ):
-  """reward = w * (torso displacement along g) / dt + healthy_reward - c * |ctrl|^2."""
+  """reward = w * (torso displacement along g) / dt + healthy_reward - c * |ctrl|^2, the
+  healthy reward only where the torso is healthy by rule (episode.is_healthy)."""
   wp.launch(
     _direction_reward,
     dim=qpos.shape[0],
-    inputs=[robot, nu, dt, progress_weight, healthy_reward, ctrl_cost_weight, qpos, ctrl, torso_xy, goal],
+    inputs=[robot, nu, dt, progress_weight, healthy_reward, ctrl_cost_weight, rule, qpos, ctrl, torso_xy, goal],
     outputs=[reward],
     device=qpos.device,
   )

@@ -246,8 +246,9 @@ class DirectionConfig(SimConfig):
   progress_weight: float = 1.0
   """Weight of the torso's velocity along the goal direction."""
   healthy_reward: float = 0.0
-  """Reward per step for being alive (Ant-v5 uses 1.0; the paper's walker, 0; pretrain_low's gpu
-  preset, 1.0)."""
+  """Reward per step while the torso is healthy by the rule above: none on an unhealthy step,
+  the one that ends the episode included, as in Ant-v5 (which uses 1.0; the paper's walker,
+  0; pretrain_low's gpu preset, 1.0)."""
   ctrl_cost_weight: float = 0.0
   """Weight of the squared control cost (Ant-v5 uses 0.5)."""
 

@@ -67,7 +67,7 @@ class DirectionEnv(BatchedEnv):
     p, d = self._params, self.data
     reward.direction_reward(
       self._layout, self.mjm.nu, self._dt, p["progress_weight"], p["healthy_reward"], p["ctrl_cost_weight"],
-      d.qpos, d.ctrl, self._torso_xy, self._goal, self._reward,
+      self._rule, d.qpos, d.ctrl, self._torso_xy, self._goal, self._reward,
     )  # fmt: skip
 
   def _begin_segments(self):
