@@ -20,10 +20,10 @@ import mujoco_warp as mjw
 import torch
 import tyro
 import warp as wp
-from machine import card_name
 
 import wdodge
 from wdodge import models, robots
+from wdodge.machine import card_name
 
 
 @dataclasses.dataclass(frozen=True)

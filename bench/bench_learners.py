@@ -19,10 +19,10 @@ import time
 import torch
 import tyro
 import warp as wp
-from machine import card_name
 
 import wdodge
 from wdodge.gym import SingleWorldEnv, VectorEnv
+from wdodge.machine import card_name
 
 
 @dataclasses.dataclass(frozen=True)

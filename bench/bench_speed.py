@@ -35,11 +35,11 @@ import warp as wp
 from bench_env import _capture, _timed
 from bench_update import measure as measure_update
 from dodge_baselines import SO_SIZE, episode_hits, random_goals
-from machine import card_name
 
 import wdodge
 from wdodge.envs.physics import PhysicsConfig
 from wdodge.feudal import GOAL_SIZE, FrozenLowLevel
+from wdodge.machine import card_name
 from wdodge.sac import ReplayBuffer
 
 FEET = ("torso_geom", "left_ankle_geom", "right_ankle_geom", "third_ankle_geom", "fourth_ankle_geom")

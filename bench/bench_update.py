@@ -21,8 +21,8 @@ import time
 
 import torch
 import tyro
-from machine import card_name
 
+from wdodge.machine import card_name
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateStep
 
 MODES = {"eager": {}, "compile": {"compile": True}, "graph": {"cuda_graph": True}, "fused": {"fused_critic": True},

@@ -41,10 +41,10 @@ import numpy as np
 import plot_runs
 import run_stats
 import tyro
-from machine import card_name
 
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts
 from wdodge.jsonfile import write_json
+from wdodge.machine import card_name
 from wdodge.train import logs, rundir, signals
 
 # agent: (training script, its flags)

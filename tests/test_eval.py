@@ -12,6 +12,7 @@ import torch
 
 import wdodge
 from wdodge import eval as ev
+from wdodge import machine
 
 DT = 0.05
 
@@ -283,6 +284,7 @@ def test_evaluate_end_to_end(tmp_path):
   assert [len(world) for world in flights] == env.info["balls_spawned"].tolist() == [3, 3, 3]
   saved = json.loads((tmp_path / "eval.json").read_text())
   assert set(saved["results"]) == {"still"}  # a built-in runs once: it never reads the balls
+  assert saved["machine"] == machine.card_name("cpu") != ""  # CPU rollouts part between CPU models
   counted = [f for world in flights for f in world if f["counted"]]
   assert saved["results"]["still"]["hit_rate"]["mean"] == pytest.approx(np.mean([f["hit"] for f in counted]))
   assert saved["results"]["still"]["flights"] == len(counted) > 0

@@ -15,6 +15,7 @@ import pytest
 import stoppable
 import torch
 
+from wdodge import machine
 from wdodge.train import pretrain_low
 
 BENCH = pathlib.Path(__file__).resolve().parents[1] / "bench"
@@ -22,7 +23,6 @@ sys.path.insert(0, str(BENCH))
 
 import bench_ddp  # noqa: E402
 import experiment  # noqa: E402
-import machine  # noqa: E402
 import run_stats  # noqa: E402
 
 FIELDS = ("epoch", "env_samples", "updates", "episodes", "return", "hits", "dodged", "balls", "wall_s")

@@ -56,6 +56,7 @@ from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, is_fin
 from wdodge.envs.dodgeball import BALL_OBS
 from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, check_subgoal_action_size, subgoal
 from wdodge.jsonfile import write_json
+from wdodge.machine import card_name
 from wdodge.sac.checkpoint import CheckpointError
 from wdodge.sac.policy import FrozenPolicy
 
@@ -440,6 +441,7 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
         f"flipped {_fmt(stats['hit_rate_flipped'], count=True)}")  # fmt: skip
   summary = {
     "task": config.task,
+    "machine": card_name(config.device),  # CPU rollouts part between CPU models after ~999 steps
     "config": {
       k: (str(v) if isinstance(v, pathlib.Path) else [str(x) for x in v] if k in _PATHS else v)
       for k, v in dataclasses.asdict(config).items()
