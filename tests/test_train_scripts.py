@@ -374,8 +374,13 @@ def test_a_later_second_signal_stops_the_run_at_once(tmp_path, monkeypatch, caps
 
 
 def test_a_signal_before_the_epochs_stops_the_run_at_once(capsys):
-  with pytest.raises(SystemExit) as stopped:
-    common.cli(lambda: os.kill(os.getpid(), signal.SIGHUP))
+  # Under nohup SIGHUP is ignored, and an ignored signal stays so (the next test): not this one.
+  previous = signal.signal(signal.SIGHUP, signal.SIG_DFL)
+  try:
+    with pytest.raises(SystemExit) as stopped:
+      common.cli(lambda: os.kill(os.getpid(), signal.SIGHUP))
+  finally:
+    signal.signal(signal.SIGHUP, previous)
   assert stopped.value.code == 128 + signal.SIGHUP
   assert "interrupted (SIGHUP)" in capsys.readouterr().err
 
