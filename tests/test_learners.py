@@ -230,7 +230,8 @@ def test_gymnasium_record_episode_statistics_through_array_conversion():
     if t % EPISODE == 0:
       assert info["_episode"].all() and (info["episode"]["l"] == EPISODE).all()
       np.testing.assert_allclose(info["episode"]["r"], returns, rtol=1e-5)
-      np.testing.assert_allclose(info["episode_return"], returns, rtol=1e-5)  # the env's own count
+      # The env's own count, summed in float32: a return near 0 needs an absolute tolerance.
+      np.testing.assert_allclose(info["episode_return"], returns, rtol=1e-5, atol=1e-4)
       returns[:] = 0.0
   assert len(env.return_queue) == 2 * NUM_ENVS
 
