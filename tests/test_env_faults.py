@@ -185,9 +185,11 @@ def test_set_params_writes_selected_worlds(dodge):
   dodge.set_params(ball_speed=2.0, respawn_period=100)
 
 
-@pytest.mark.parametrize("worlds", [torch.tensor([0, 3]), [-1], torch.tensor([True, False]), [0.5], torch.zeros(2, 2)])
+@pytest.mark.parametrize(
+  "worlds", [torch.tensor([0, 3]), [-1], torch.tensor([True, False]), [0.5], torch.zeros(2, 2), torch.tensor([0, 0])]
+)
 def test_set_params_names_the_worlds_it_accepts(dodge, worlds):
-  accepted = r"worlds must be world indices in \[0, 3\), a bool mask of shape \(3,\) or a slice"
+  accepted = r"worlds must be distinct world indices in \[0, 3\), a bool mask of shape \(3,\) or a slice"
   with pytest.raises(ValueError, match=accepted):
     dodge.set_params(worlds, ball_speed=3.0)
   assert dodge.params["ball_speed"].tolist() == [2.0] * 3

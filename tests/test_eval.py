@@ -4,6 +4,7 @@ import dataclasses
 import json
 import math
 import pathlib
+import warnings
 
 import mujoco
 import numpy as np
@@ -12,7 +13,7 @@ import torch
 
 import wdodge
 from wdodge import eval as ev
-from wdodge import machine
+from wdodge import machine, render
 
 DT = 0.05
 
@@ -291,7 +292,10 @@ def test_evaluate_end_to_end(tmp_path):
   for name in ("hit_rate.png", "reaction.png", "paths.png"):
     assert (tmp_path / name).stat().st_size > 1000
   # Three steps: no flight lasts long enough to count, so no statistic has a value: null, not NaN.
-  ev.evaluate(dataclasses.replace(config, episode_steps=3, out=tmp_path / "short"), log=lambda line: None)
+  lines = []
+  ev.evaluate(dataclasses.replace(config, episode_steps=3, out=tmp_path / "short"), log=lines.append)
+  assert lines == ["           still: no flight counted in 3 steps: one counts from its shot to its straight arrival "
+                   "plus arrival_margin (5) steps; give a longer episode_steps"]  # fmt: skip
   short = json.loads((tmp_path / "short" / "eval.json").read_text(), parse_constant=pytest.fail)
   assert short["results"]["still"]["hit_rate"] == {"mean": None, "lo": None, "hi": None, "n": 0}
 
@@ -336,3 +340,34 @@ def test_a_reseeded_env_rolls_out_as_a_fresh_one():
   assert reused.keys() == fresh.keys() and reused["spawned"].any()
   for key in reused:
     np.testing.assert_array_equal(reused[key], fresh[key], err_msg=key)
+
+
+def test_a_high_level_used_otherwise_than_it_was_trained_is_warned_of(tmp_path):
+  """Its run's k, low level and observation, where the file records them: another one
+  evaluates a policy that never acted so."""
+  from wdodge.sac import SAC, SACConfig  # noqa: PLC0415
+  from wdodge.sac import checkpoint as ckpt  # noqa: PLC0415
+  from wdodge.sac.policy import low_sha256  # noqa: PLC0415
+
+  env = wdodge.make("DodgeBall-v0", num_worlds=1, seed=0)
+  paths = {name: tmp_path / f"{name}.pt" for name in ("low", "other_low", "high")}
+  for name, obs_size, action_size in (("low", env.state_size + 2, 8), ("other_low", env.state_size + 2, 8)):
+    agent = SAC(obs_size, action_size, SACConfig(hidden_sizes=(8,)), "cpu")
+    ckpt.save_atomic({"agent": agent.policy_state_dict()}, paths[name])
+  trained = {"feudal": {"k": 5}, "env": {"partial": True}, "low_sha256": low_sha256(paths["low"])}
+  high = SAC(env.obs_size, 2, SACConfig(hidden_sizes=(8,)), "cpu")
+  ckpt.save_atomic({"agent": high.policy_state_dict(), "config": trained}, paths["high"])
+  base = dict(controllers=("feudal",), low=paths["low"], high=(paths["high"],), observations=("partial",))
+  with warnings.catch_warnings():
+    warnings.simplefilter("error")
+    ev.check_policies(ev.EvalConfig(**base), env)  # as trained: nothing to say
+  for fields, message in (
+    (dict(k=10), r"trained with feudal.k=5 \(here 10\)"),
+    (dict(low=paths["other_low"]), "trained with another low level"),
+    (dict(observations=("full",)), r"trained with env.partial=True \(here False\)"),
+  ):
+    with pytest.warns(UserWarning, match=message):
+      ev.check_policies(ev.EvalConfig(**{**base, **fields}), env)
+  feudal = render.RenderConfig(high_checkpoint=paths["high"], low_checkpoint=paths["low"], partial=True, k=3)
+  with pytest.warns(UserWarning, match=r"trained with feudal.k=5 \(here 3\)"):
+    render.make_policy(feudal, env)

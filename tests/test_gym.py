@@ -75,6 +75,12 @@ def test_single_world_refuses_an_action_of_another_shape():
       env.step(bad)
 
 
+def test_a_single_world_env_refuses_num_worlds_and_names_make_vec():
+  match = r"num_worlds: a gymnasium.make env is one world; .*make_vec\(\.\.\., num_envs=N\)"
+  with pytest.raises(ValueError, match=match):
+    gymnasium.make("wdodge/DodgeBall-v0", num_worlds=4)
+
+
 def test_vector_env_spaces_and_same_step_autoreset():
   envs = gymnasium.make_vec(
     "wdodge/DodgeBall-v0", num_envs=3, vectorization_mode="vector_entry_point", max_episode_steps=3

@@ -2,6 +2,7 @@
 Playground tests its registry)."""
 
 import dataclasses
+import typing
 
 import gymnasium
 import pytest
@@ -9,6 +10,8 @@ import torch
 
 import wdodge
 from wdodge.envs import TASKS
+from wdodge.render import RenderConfig
+from wdodge.rollout import RolloutConfig
 
 
 @pytest.mark.parametrize("robot", sorted(wdodge.ROBOTS))
@@ -31,3 +34,9 @@ def test_config_object_and_fields_compose():
   assert env.config.partial and env.config.ball_speed == 4.0 and env.params["ball_speed"].tolist() == [4.0]
   with pytest.raises(TypeError, match="config must be a DodgeBallConfig, got DirectionConfig"):
     wdodge.make("DodgeBall-v0", config=wdodge.DirectionConfig())
+
+
+@pytest.mark.parametrize("cli", [RolloutConfig, RenderConfig])
+def test_the_task_clis_offer_every_registered_task(cli):
+  # Their --task is a Literal (its choices in --help): a task added to TASKS must be added there.
+  assert set(typing.get_args(typing.get_type_hints(cli)["task"])) == set(TASKS)

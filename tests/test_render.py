@@ -57,8 +57,17 @@ def test_policy_checkpoints_are_checked_against_the_task(tmp_path):
   feudal = render.RenderConfig(high_checkpoint=tmp_path / "go1_high.pt", low_checkpoint=tmp_path / "e2e.pt")
   with pytest.raises(ValueError, match=r"high_checkpoint takes obs of size 41; DodgeBall-v0 \(ant\) has 33"):
     render.make_policy(feudal, env)
+  with pytest.raises(ValueError, match=rf"checkpoint: .*{tmp_path / 'nope.pt'}"):
+    render.make_policy(render.RenderConfig(checkpoint=tmp_path / "nope.pt"), env)
   with pytest.raises(ValueError, match="steps must be an int >= 1, got 0"):
     render.RenderConfig(steps=0)
+
+
+def test_a_wrong_argument_ends_the_command_with_its_message(tmp_path, monkeypatch):
+  monkeypatch.setattr(render, "check_gl", lambda mjm: None)  # the error comes before any frame
+  monkeypatch.setattr("sys.argv", ["render", "--checkpoint", str(tmp_path / "nope.pt")])
+  with pytest.raises(SystemExit, match=r"wdodge.render: error: checkpoint: .*nope.pt"):
+    render.main()
 
 
 def test_no_opengl_is_named_before_the_rollout(monkeypatch):

@@ -18,7 +18,6 @@ epoch every rank has on disk.
 
 import contextlib
 import dataclasses
-import hashlib
 import json
 import math
 import os
@@ -39,6 +38,7 @@ from wdodge.jsonfile import write_atomic, write_json
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule, UpdateStep, distributed
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.collect import BatchedEnv, Collector, FlatCollector
+from wdodge.sac.policy import low_sha256
 from wdodge.train import logs, rundir, signals
 
 CHECKPOINT = "checkpoint.pt"
@@ -545,7 +545,7 @@ def saved_config(config) -> dict:
   saved = {**dataclasses.asdict(config), "robot_sha256": robots.get(config.env.robot).fingerprint()}
   feudal = getattr(config, "feudal", None)
   if feudal is not None:
-    saved["low_sha256"] = hashlib.sha256(Path(feudal.low_checkpoint).read_bytes()).hexdigest()
+    saved["low_sha256"] = low_sha256(feudal.low_checkpoint)
   return saved
 
 

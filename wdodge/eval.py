@@ -39,7 +39,6 @@ episode is one), and first the training seeds where a controller has several che
 """
 
 import collections
-import contextlib
 import dataclasses
 import os
 import pathlib
@@ -57,8 +56,8 @@ from wdodge.envs.dodgeball import BALL_OBS
 from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, check_subgoal_action_size, subgoal
 from wdodge.jsonfile import write_json
 from wdodge.machine import card_name
-from wdodge.sac.checkpoint import CheckpointError
-from wdodge.sac.policy import FrozenPolicy
+from wdodge.sac.checkpoint import blame
+from wdodge.sac.policy import FrozenPolicy, low_sha256
 
 BUILT_INS = ("still", "steady", "random")
 POLICIES = ("feudal", "flat")
@@ -206,16 +205,24 @@ def check_policies(config: EvalConfig, env) -> None:
   """Loads every checkpoint the runs use and checks it fits ``env`` before any rollout, so
   that a wrong file fails at once and names its argument, not after the runs before it."""
   if set(config.controllers) & {"steady", "random", "feudal"}:
-    with _blame("low"):
+    with blame("low", CheckpointMismatch):
       FrozenLowLevel.from_checkpoint(config.low, env.device, state_size=env.state_size, robot=env.robot)
+  partial_runs = collections.defaultdict(set)  # checkpoint: under which observations it runs
+  for _, _, observation, path in runs(config):
+    partial_runs[path].add(observation == "partial")
   for name in _PATHS:
     kind = "feudal" if name.startswith("high") else "flat"
     if kind not in config.controllers:
       continue
+    # As the run that wrote it trained it: a k, low level or observation of another run
+    # would evaluate a policy that never acted so, and say nothing.
+    used = {"feudal.k": config.k, "low_sha256": low_sha256(config.low)} if kind == "feudal" else {}
     for path in getattr(config, name):
-      with _blame(f"{name} '{path}'"):
+      with blame(f"{name} '{path}'", CheckpointMismatch):
         policy = FrozenPolicy.from_checkpoint(path, env.device)
         policy.warn_if_trained_on_another(env.robot, path)
+        for partial in sorted(partial_runs[path]):
+          policy.warn_if_used_otherwise(path, {**used, "env.partial": partial})
         if kind == "feudal":
           check_subgoal_action_size(policy.action_size)
         elif policy.action_size != env.action_size:
@@ -226,15 +233,6 @@ def check_policies(config: EvalConfig, env) -> None:
 
 class CheckpointMismatch(ValueError):
   """A checkpoint argument names a file that is no policy, or one for another task, robot or level."""
-
-
-@contextlib.contextmanager
-def _blame(name: str):
-  """Names the argument in a checkpoint's error."""
-  try:
-    yield
-  except (CheckpointError, ValueError) as error:
-    raise CheckpointMismatch(f"{name}: {error}") from error
 
 
 # ---- rollouts ------------------------------------------------------------------------------
@@ -435,6 +433,10 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
     results[label] = stats
     done, total = len(kept_flights[label]), checkpoints[label]
     so_far = f" (checkpoints so far: {done} of {total})" if total > 1 else ""
+    if not stats["flights"]:  # every statistic is empty: say why rather than print NaN
+      log(f"{label:>16}{so_far}: no flight counted in {steps} steps: one counts from its shot to its straight "
+          f"arrival plus arrival_margin ({config.arrival_margin}) steps; give a longer episode_steps")  # fmt: skip
+      continue
     log(f"{label:>16}{so_far}: hit rate {_fmt(stats['hit_rate'])} of {stats['flights']} flights, reaction "
         f"{_fmt(stats['reaction_distance'])} m, {_fmt(stats['reaction_time'])} s; shot at a flipped robot "
         f"{_fmt(stats['flipped'])}, hit rate upright {_fmt(stats['hit_rate_upright'], count=True)}, "

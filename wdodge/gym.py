@@ -272,6 +272,8 @@ class SingleWorldEnv(gymnasium.Env):
     self, task: str = "DodgeBall-v0", device: str = "cpu", seed: int = 0, render_mode: str | None = None, **config
   ):
     check(render_mode in (None, "rgb_array"), "render_mode", "None or 'rgb_array'", render_mode)
+    if "num_worlds" in config:
+      raise ValueError("num_worlds: a gymnasium.make env is one world; gymnasium.make_vec(..., num_envs=N) steps N")
     self._spec = None
     self.env = make(task, num_worlds=1, device=device, seed=seed, **config)
     self.render_mode = render_mode

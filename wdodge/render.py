@@ -18,6 +18,7 @@ import tyro
 
 from wdodge.checks import check, check_counts
 from wdodge.envs import BatchedEnv, make
+from wdodge.sac.checkpoint import blame
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
 
@@ -104,7 +105,7 @@ def save_video(frames: list[np.ndarray], path: pathlib.Path, fps: int = 20) -> p
 
 @dataclasses.dataclass(frozen=True)
 class RenderConfig:
-  task: Literal["DodgeBall-v0", "Direction-v0"] = "DodgeBall-v0"
+  task: Literal["DodgeBall-v0", "DodgeBallReact-v0", "Direction-v0"] = "DodgeBall-v0"
   """Task to film."""
   robot: str = "ant"
   """The robot (wdodge.robots), filmed by its camera named track, else one following its root."""
@@ -119,7 +120,7 @@ class RenderConfig:
   k: int = 5
   """Env steps each subgoal of the feudal agent is held: as in its training (train_high's default is 5)."""
   partial: bool = False
-  """DodgeBall-v0 with the partially observed ball (as the policy was trained)."""
+  """The dodge-ball tasks with the partially observed ball (as the policy was trained)."""
   steps: int = 300
   """Env steps to film (20 frames per simulated second)."""
   out: pathlib.Path = pathlib.Path("runs/rollout.mp4")
@@ -136,17 +137,25 @@ class RenderConfig:
 
 def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
   from wdodge.feudal import FeudalPolicy, FrozenLowLevel  # noqa: PLC0415
+  from wdodge.sac.policy import low_sha256  # noqa: PLC0415
 
   if (config.high_checkpoint is None) != (config.low_checkpoint is None):
     raise ValueError("high_checkpoint and low_checkpoint go together (the feudal agent)")
   if config.high_checkpoint is not None:
-    if config.task != "DodgeBall-v0":
-      raise ValueError(f"the feudal agent plays DodgeBall-v0, got task {config.task!r}")
+    if not config.task.startswith("DodgeBall"):
+      raise ValueError(f"the feudal agent plays the dodge-ball tasks, got task {config.task!r}")
     high = _policy_for(env, config, "high_checkpoint")
-    low = FrozenLowLevel.from_checkpoint(config.low_checkpoint, env.device, state_size=env.state_size, robot=env.robot)
+    with blame("low_checkpoint"):
+      size = env.state_size
+      low = FrozenLowLevel.from_checkpoint(config.low_checkpoint, env.device, state_size=size, robot=env.robot)
+    used = {"feudal.k": config.k, "low_sha256": low_sha256(config.low_checkpoint), "env.partial": config.partial}
+    high.warn_if_used_otherwise(config.high_checkpoint, used)
     return FeudalPolicy(high, low, config.k)
   if config.checkpoint is not None:
-    return _policy_for(env, config, "checkpoint")
+    flat = _policy_for(env, config, "checkpoint")
+    if config.task.startswith("DodgeBall"):
+      flat.warn_if_used_otherwise(config.checkpoint, {"env.partial": config.partial})
+    return flat
   if config.policy == "random":
     return lambda obs: torch.rand(1, env.action_size, device=env.device) * 2 - 1
   return lambda obs: torch.zeros(1, env.action_size, device=env.device)
@@ -155,7 +164,8 @@ def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
 def _policy_for(env: BatchedEnv, config: RenderConfig, name: str):
   from wdodge.sac.policy import FrozenPolicy  # noqa: PLC0415
 
-  policy = FrozenPolicy.from_checkpoint(getattr(config, name), env.device)
+  with blame(name):
+    policy = FrozenPolicy.from_checkpoint(getattr(config, name), env.device)
   if policy.obs_size != env.obs_size:
     has = f"{config.task} ({config.robot}) has {env.obs_size}"
     raise ValueError(f"{name} takes obs of size {policy.obs_size}; {has}: was it trained on another task or robot?")
@@ -173,10 +183,14 @@ def check_gl(mjm: mujoco.MjModel) -> None:
 
 def main():
   config = tyro.cli(RenderConfig)
-  task_config = {"partial": config.partial} if config.task == "DodgeBall-v0" else {}
+  task_config = {"partial": config.partial} if config.task.startswith("DodgeBall") else {}
   env = make(config.task, num_worlds=1, device=config.device, seed=config.seed, robot=config.robot, **task_config)
   check_gl(env.mjm)
-  qpos = record_qpos(env, make_policy(config, env), config.steps)
+  try:
+    policy = make_policy(config, env)
+  except ValueError as error:  # a wrong argument, not a bug: its message, no traceback
+    raise SystemExit(f"wdodge.render: error: {error}") from None
+  qpos = record_qpos(env, policy, config.steps)
   path = save_video(render(env.mjm, qpos), config.out)
   print(f"wrote {path} ({len(qpos)} frames)")
 

@@ -19,7 +19,7 @@ from wdodge.envs import make
 
 @dataclasses.dataclass(frozen=True)
 class RolloutConfig:
-  task: Literal["DodgeBall-v0", "Direction-v0"] = "DodgeBall-v0"
+  task: Literal["DodgeBall-v0", "DodgeBallReact-v0", "Direction-v0"] = "DodgeBall-v0"
   """Which task to roll out."""
   num_worlds: int = 64
   """Worlds stepped together."""
@@ -42,7 +42,7 @@ class RolloutConfig:
 
 def rollout(config: RolloutConfig) -> dict[str, float]:
   """Runs the rollout and returns totals over the episodes that ended."""
-  task_config = {"partial": config.partial} if config.task == "DodgeBall-v0" else {}
+  task_config = {"partial": config.partial} if config.task.startswith("DodgeBall") else {}
   env = make(config.task, num_worlds=config.num_worlds, device=config.device, seed=config.seed, **task_config)
   generator = torch.Generator(device=env.device).manual_seed(config.seed)
   env.reset()

@@ -573,7 +573,7 @@ class BatchedEnv:
   def _check_worlds(self, worlds):
     """``worlds`` as an index of the env's worlds, or a ValueError that says what indexes them."""
     n = self.num_worlds
-    accepted = f"world indices in [0, {n}), a bool mask of shape ({n},) or a slice"
+    accepted = f"distinct world indices in [0, {n}), a bool mask of shape ({n},) or a slice"
     if isinstance(worlds, slice):
       return worlds
     index = torch.as_tensor(worlds if isinstance(worlds, torch.Tensor) else np.asarray(worlds))
@@ -581,7 +581,9 @@ class BatchedEnv:
       check(index.shape == (n,), "worlds", accepted, worlds)
     else:
       ok = not index.dtype.is_floating_point and not index.dtype.is_complex and index.ndim <= 1
-      check(ok and bool(((index >= 0) & (index < n)).all()), "worlds", accepted, worlds)
+      # A repeated index would take one of its values and drop the others without a word.
+      ok = ok and bool(((index >= 0) & (index < n)).all()) and len(index.unique()) == index.numel()
+      check(ok, "worlds", accepted, worlds)
     return index.to(self.device)
 
   def faults(self) -> dict[str, int]:

@@ -1,6 +1,7 @@
 """Atomic checkpoint files, the previous one kept beside the latest, and the RNG state that
 goes in them."""
 
+import contextlib
 import os
 import pickle
 from pathlib import Path
@@ -12,6 +13,16 @@ from wdodge.sac import distributed
 
 class CheckpointError(RuntimeError):
   """A checkpoint file that cannot be read (missing, empty, truncated or corrupt)."""
+
+
+@contextlib.contextmanager
+def blame(argument: str, error: type[ValueError] = ValueError):
+  """Names the argument that gave a checkpoint in the error of reading or fitting it: the
+  user learns which of several files is wrong."""
+  try:
+    yield
+  except (CheckpointError, FileNotFoundError, ValueError) as cause:
+    raise error(f"{argument}: {cause}") from cause
 
 
 def previous(path: str | os.PathLike) -> Path:

@@ -1,6 +1,8 @@
 """A trained SAC actor (and its obs normaliser) loaded for acting only."""
 
+import hashlib
 import os
+import pathlib
 import warnings
 
 import torch
@@ -60,6 +62,22 @@ class FrozenPolicy(nn.Module):
       warnings.warn(f"{path} was trained on another version of robot {robot.name!r} (its asset or fields differ "
                     "from this one's): it may not control this one", stacklevel=3)  # fmt: skip
 
+  def warn_if_used_otherwise(self, path: str | os.PathLike, used: dict[str, object]) -> None:
+    """Warns where the run that wrote this policy trained it otherwise than ``used`` says:
+    its keys are the run's config fields, dotted (``feudal.k``, ``env.partial``), or
+    ``low_sha256`` (low_sha256(file) of the low level it acts through). A field the file
+    does not record (older runs) passes."""
+    differ = []
+    for name, value in used.items():
+      trained = self.trained_config
+      for part in name.split("."):
+        trained = trained.get(part) if isinstance(trained, dict) else None
+      if trained is not None and trained != value:
+        differ.append("another low level" if name == "low_sha256" else f"{name}={trained!r} (here {value!r})")
+    if differ:
+      warnings.warn(f"{path} was trained with {', '.join(differ)}: it acts here as it was not trained to",
+                    stacklevel=3)  # fmt: skip
+
   @property
   def obs_size(self) -> int:
     return self.actor.trunk[0].in_features
@@ -75,3 +93,8 @@ class FrozenPolicy(nn.Module):
   def forward(self, obs: torch.Tensor) -> torch.Tensor:
     x = obs if self.obs_norm is None else self.obs_norm(obs)
     return self.actor.mode(x) if self.deterministic else self.actor.sample(x)[0]
+
+
+def low_sha256(path: str | os.PathLike) -> str:
+  """The fingerprint of a low level's file that a train_high run records (its low_sha256)."""
+  return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
