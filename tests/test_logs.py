@@ -27,3 +27,10 @@ def test_progress_csv_columns_are_the_envs_metrics():
   fields = logs.csv_fields(("return", "length", "hits"))
   assert fields[:7] == ("epoch", "env_samples", "updates", "episodes", "return", "length", "hits")
   assert "balls" not in logs.csv_fields(("return", "length"))
+
+
+def test_a_progress_line_says_when_no_episode_ended():
+  line = {"epoch": 4, "env_samples": 400, "updates": 40, "env_sps": 9.0, "ups": 1.0, "bad_resets": 0.0,
+          "nan_physics": 0.0, "overflows": 0.0, "bad_actions": 0.0}  # fmt: skip
+  assert "return -2.500  " in logs.progress_line({**line, "return": -2.5}, 9)
+  assert "return - (no episode ended)  " in logs.progress_line({**line, "return": math.nan}, 9)

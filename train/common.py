@@ -487,7 +487,7 @@ def run_epochs(
         log.add(row)
       bar.update(1)
       bar.set_postfix(
-        sps=f"{row['env_sps']:.0f}", ups=f"{row['ups']:.1f}", ret=f"{row['return']:.2f}", bad=f"{row['bad_resets']:.0f}"
+        sps=f"{row['env_sps']:.0f}", ups=f"{row['ups']:.1f}", ret=logs.returned(row, 2), bad=f"{row['bad_resets']:.0f}"
       )
       out_of_time = run.max_minutes is not None and time.perf_counter() - start > 60.0 * run.max_minutes
       stop.check_launcher()

@@ -151,10 +151,15 @@ def summary_line(summary: dict[str, float], metrics: tuple[str, ...]) -> str:
   return line + f"\n{summary['epochs']} epochs in {rates}\nfaults over the run: {fault_line(summary)}"
 
 
+def returned(row: dict, digits: int) -> str:
+  """An epoch's mean episode return, or "-" where no episode ended in it (NaN in progress.csv)."""
+  return f"{row['return']:.{digits}f}" if math.isfinite(row["return"]) else "- (no episode ended)"
+
+
 def progress_line(row: dict, epochs: int) -> str:
   """One line per checkpoint when the progress bar is off (e.g. in a batch job's log)."""
   return (
     f"epoch {row['epoch'] + 1}/{epochs}  env samples {row['env_samples']:,}  updates {row['updates']:,}  "
-    f"return {row['return']:.3f}  env samples/s {row['env_sps']:.0f}  updates/s {row['ups']:.1f}  "
+    f"return {returned(row, 3)}  env samples/s {row['env_sps']:.0f}  updates/s {row['ups']:.1f}  "
     f"faults: {fault_line(row)}"
   )
