@@ -288,6 +288,17 @@ def test_readme_final_obs_example_runs():
 
 
 @pytest.mark.skipif(not os.environ.get("MUJOCO_GL"), reason="needs an OpenGL backend: set MUJOCO_GL (egl, osmesa)")
+def test_an_env_left_open_exits_without_gl_errors():
+  """Its renderer is freed at exit, while the GL library is still there (osmesa printed
+  "Exception ignored" tracebacks from interpreter teardown)."""
+  script = "import gymnasium, wdodge; env = gymnasium.make('wdodge/Direction-v0', render_mode='rgb_array'); "
+  script += "env.reset(); assert env.render().shape == (360, 480, 3)"
+  done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+  assert done.returncode == 0, done.stderr
+  assert "Exception ignored" not in done.stderr and "Traceback" not in done.stderr, done.stderr
+
+
+@pytest.mark.skipif(not os.environ.get("MUJOCO_GL"), reason="needs an OpenGL backend: set MUJOCO_GL (egl, osmesa)")
 def test_vector_env_renders_one_frame_per_world():
   vec = wdodge.gym.VectorEnv("DodgeBall-v0", num_envs=2, render_mode="rgb_array")
   vec.reset(seed=0)

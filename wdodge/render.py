@@ -8,6 +8,7 @@ CPU one (Debian's libosmesa6). Videos are .mp4 when imageio-ffmpeg is installed,
 
 import dataclasses
 import pathlib
+import weakref
 from collections.abc import Callable
 from typing import Literal
 
@@ -55,6 +56,9 @@ class FrameRenderer:
     self.camera = view(mjm) if camera is None else camera
     self._data = mujoco.MjData(mjm)
     self._renderer = mujoco.Renderer(mjm, height, width)
+    # An owner that never calls close() (an env left open) would free the GL context during
+    # interpreter teardown, after the GL library is gone (osmesa prints tracebacks): free it at exit.
+    self._close = weakref.finalize(self, self._renderer.close)
 
   def __call__(self, qpos: np.ndarray) -> list[np.ndarray]:
     """One RGB frame (height, width, 3) per row of ``qpos``."""
@@ -67,7 +71,7 @@ class FrameRenderer:
     return frames
 
   def close(self) -> None:
-    self._renderer.close()
+    self._close()  # once: a later call does nothing
 
   def __enter__(self):
     return self
