@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 import pytest
 import torch
+import warp as wp
 
 import wdodge
 
@@ -73,6 +74,14 @@ def test_good_action_after_bad_ones_still_steps(env):
 def test_bad_config(kwargs, match):
   with pytest.raises(ValueError, match=match):
     wdodge.make("DodgeBall-v0", **kwargs)
+
+
+@pytest.mark.skipif(any(d.is_cuda for d in wp.get_devices()), reason="a machine without CUDA")
+def test_cuda_without_a_driver_is_refused_without_warps_cuda_errors(capfd):
+  capfd.readouterr()
+  with pytest.raises(ValueError, match=r"device must be one of \['cpu'\], got 'cuda'"):
+    wdodge.make("DodgeBall-v0", device="cuda")
+  assert "CUDA error" not in capfd.readouterr().err  # the refusal is the one message
 
 
 def test_visibility_radius_without_partial_warns():

@@ -37,12 +37,13 @@ _NO_IDENTITY = object()
 
 def resolve_device(device: str | torch.device) -> wp.Device:
   """The Warp device for ``device`` ("cpu", "cuda", "cuda:N" or a torch.device)."""
-  name = str(device)
-  try:
-    return wp.get_device("cpu" if name == "cpu:0" else name)  # torch's name of the one CPU device
-  except (ValueError, RuntimeError, TypeError):
-    names = [d.alias for d in wp.get_devices()]
-    raise ValueError(f"device must be one of {names}, got {device!r}") from None
+  name = "cpu" if str(device) == "cpu:0" else str(device)  # torch's name of the one CPU device
+  names = [d.alias for d in wp.get_devices()]
+  # Checked against Warp's list first: asking Warp for a CUDA device on a machine without a
+  # driver prints CUDA errors before it refuses.
+  if name in names or (name == "cuda" and any(n.startswith("cuda") for n in names)):
+    return wp.get_device(name)
+  raise ValueError(f"device must be one of {names}, got {device!r}")
 
 
 @contextlib.contextmanager
