@@ -3,14 +3,9 @@
 import numpy as np
 import pytest
 import torch
+from references import up_z
 
 import wdodge
-
-
-def _up(qpos: torch.Tensor) -> torch.Tensor:
-  """z of the torso's up axis: the rotation matrix of the quaternion qpos[:, 3:7] times (0, 0, 1)."""
-  w, x, y, z = qpos[:, 3:7].double().T
-  return (w * w - x * x - y * y + z * z) / (w * w + x * x + y * y + z * z)
 
 
 def test_reward_is_velocity_along_goal_and_goal_resamples():
@@ -29,7 +24,7 @@ def test_reward_is_velocity_along_goal_and_goal_resamples():
     if step < 300:
       qpos = env.state["qpos"]
       velocity = (qpos[:, :2] - xy) / 0.05
-      healthy = (qpos[:, 2] >= 0.2) & (qpos[:, 2] <= 1.0) & (_up(qpos) >= 0.0)  # the ant's rule
+      healthy = (qpos[:, 2] >= 0.2) & (qpos[:, 2] <= 1.0) & (up_z(qpos[:, 3:7].double()) >= 0.0)  # the ant's rule
       unhealthy_steps += int((~healthy).sum())
       expected = (velocity * goal).sum(dim=1) + 0.5 * healthy - 0.1 * (action**2).sum(dim=1)
       np.testing.assert_allclose(reward, expected, rtol=1e-4, atol=1e-4)

@@ -2,6 +2,7 @@
 
 import numpy as np
 import warp as wp
+from references import up_z
 
 from wdodge.kernels import episode, rng
 from wdodge.kernels.direction import goals, observe
@@ -111,9 +112,7 @@ def test_direction_reward_matches_reference(robot_layout):
     _health_rule(z_range, min_up), _f(qpos), _f(ctrl), _v(torso_xy), _v(goal), reward,
   )  # fmt: skip
 
-  # The up axis's z from the rotation matrix of the torso's quaternion (w, x, y, z).
-  w, x, y, z = qpos[:, 3:7].astype(np.float64).T
-  up = w * w - x * x - y * y + z * z
+  up = up_z(qpos[:, 3:7].astype(np.float64))
   healthy = (qpos[:, 2] >= z_range[:, 0]) & (qpos[:, 2] <= z_range[:, 1]) & (up >= min_up)
   assert (healthy & (healthy_reward > 0)).sum() >= 5 and (~healthy & (healthy_reward > 0)).sum() >= 5
   moved = qpos[:, 0:2].astype(np.float64) - torso_xy

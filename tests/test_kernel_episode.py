@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import warp as wp
+from references import up_z
 
 from wdodge.envs.base import struct as _struct
 from wdodge.kernels import episode, rng
@@ -133,16 +134,11 @@ def _finish(inputs: dict, bool_fill: bool) -> dict:
   return {name: array.numpy() for name, array in arrays.items()}
 
 
-def _up(qpos: np.ndarray) -> np.ndarray:
-  """z of the torso's up axis: the rotation matrix of quaternion qpos[3:7] times (0, 0, 1)."""
-  w, x, y, z = (qpos[:, _TORSO_Z_ADR + 1 + i].astype(np.float64) for i in range(4))
-  return (w * w - x * x - y * y + z * z) / (w * w + x * x + y * y + z * z)
-
-
 def _healthy(inputs: dict) -> np.ndarray:
   z, z_range = inputs["qpos"][:, _TORSO_Z_ADR], inputs["healthy_z_range"]
+  quat = inputs["qpos"][:, _TORSO_Z_ADR + 1 : _TORSO_Z_ADR + 5].astype(np.float64)
   with np.errstate(invalid="ignore"):
-    return (z >= z_range[:, 0]) & (z <= z_range[:, 1]) & (_up(inputs["qpos"]) >= inputs["healthy_min_up"])
+    return (z >= z_range[:, 0]) & (z <= z_range[:, 1]) & (up_z(quat) >= inputs["healthy_min_up"])
 
 
 def _unit_quaternions(qpos: np.ndarray) -> None:
