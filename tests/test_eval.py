@@ -345,9 +345,9 @@ def test_a_reseeded_env_rolls_out_as_a_fresh_one():
 def test_a_high_level_used_otherwise_than_it_was_trained_is_warned_of(tmp_path):
   """Its run's k, low level and observation, where the file records them: another one
   evaluates a policy that never acted so."""
+  from wdodge.feudal import low_sha256  # noqa: PLC0415
   from wdodge.sac import SAC, SACConfig  # noqa: PLC0415
   from wdodge.sac import checkpoint as ckpt  # noqa: PLC0415
-  from wdodge.sac.policy import low_sha256  # noqa: PLC0415
 
   env = wdodge.make("DodgeBall-v0", num_worlds=1, seed=0)
   paths = {name: tmp_path / f"{name}.pt" for name in ("low", "other_low", "high")}

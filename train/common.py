@@ -34,11 +34,11 @@ import torch
 import wdodge
 from wdodge import robots
 from wdodge.checks import check, check_bools, check_counts, is_finite, is_int
+from wdodge.feudal import low_sha256
 from wdodge.jsonfile import write_atomic, write_json
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule, UpdateStep, distributed
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.collect import BatchedEnv, Collector, FlatCollector
-from wdodge.sac.policy import low_sha256
 from wdodge.train import logs, rundir, signals
 
 CHECKPOINT = "checkpoint.pt"

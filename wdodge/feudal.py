@@ -15,7 +15,9 @@ world reset as bad (info["bad_reset"]) are dropped. With sac.n_step > 1, n close
 of a world make one transition (wdodge.sac.nstep).
 """
 
+import hashlib
 import os
+import pathlib
 from typing import TYPE_CHECKING
 
 import torch
@@ -64,6 +66,11 @@ def subgoal(action: torch.Tensor) -> torch.Tensor:
   default = torch.zeros_like(action)
   default[..., 0] = 1.0  # built on the device: no host-to-device copy per step
   return torch.where(norm > MIN_ACTION_NORM, action / norm.clamp(min=MIN_ACTION_NORM), default)
+
+
+def low_sha256(path: str | os.PathLike) -> str:
+  """The fingerprint of a low level's file that a train_high run records (its low_sha256)."""
+  return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
 
 
 class FrozenLowLevel(FrozenPolicy):

@@ -140,8 +140,7 @@ class RenderConfig:
 
 
 def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
-  from wdodge.feudal import FeudalPolicy, FrozenLowLevel  # noqa: PLC0415
-  from wdodge.sac.policy import low_sha256  # noqa: PLC0415
+  from wdodge.feudal import FeudalPolicy, FrozenLowLevel, low_sha256  # noqa: PLC0415
 
   if (config.high_checkpoint is None) != (config.low_checkpoint is None):
     raise ValueError("high_checkpoint and low_checkpoint go together (the feudal agent)")
@@ -150,8 +149,9 @@ def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
       raise ValueError(f"the feudal agent plays the dodge-ball tasks, got task {config.task!r}")
     high = _policy_for(env, config, "high_checkpoint")
     with blame("low_checkpoint"):
-      size = env.state_size
-      low = FrozenLowLevel.from_checkpoint(config.low_checkpoint, env.device, state_size=size, robot=env.robot)
+      low = FrozenLowLevel.from_checkpoint(
+        config.low_checkpoint, env.device, state_size=env.state_size, robot=env.robot
+      )
     used = {"feudal.k": config.k, "low_sha256": low_sha256(config.low_checkpoint), "env.partial": config.partial}
     high.warn_if_used_otherwise(config.high_checkpoint, used)
     return FeudalPolicy(high, low, config.k)

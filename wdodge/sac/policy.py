@@ -1,8 +1,6 @@
 """A trained SAC actor (and its obs normaliser) loaded for acting only."""
 
-import hashlib
 import os
-import pathlib
 import warnings
 
 import torch
@@ -65,7 +63,7 @@ class FrozenPolicy(nn.Module):
   def warn_if_used_otherwise(self, path: str | os.PathLike, used: dict[str, object]) -> None:
     """Warns where the run that wrote this policy trained it otherwise than ``used`` says:
     its keys are the run's config fields, dotted (``feudal.k``, ``env.partial``), or
-    ``low_sha256`` (low_sha256(file) of the low level it acts through). A field the file
+    ``low_sha256`` (wdodge.feudal.low_sha256 of the low level's file it acts through). A field the file
     does not record (older runs) passes."""
     differ = []
     for name, value in used.items():
@@ -93,8 +91,3 @@ class FrozenPolicy(nn.Module):
   def forward(self, obs: torch.Tensor) -> torch.Tensor:
     x = obs if self.obs_norm is None else self.obs_norm(obs)
     return self.actor.mode(x) if self.deterministic else self.actor.sample(x)[0]
-
-
-def low_sha256(path: str | os.PathLike) -> str:
-  """The fingerprint of a low level's file that a train_high run records (its low_sha256)."""
-  return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
