@@ -53,7 +53,7 @@ import wdodge
 from wdodge import robots
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, is_finite, is_int
 from wdodge.envs.dodgeball import BALL_OBS
-from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, check_subgoal_action_size, low_sha256, subgoal
+from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, check_subgoal_action_size, feudal_use, subgoal
 from wdodge.jsonfile import write_json
 from wdodge.machine import card_name
 from wdodge.sac.checkpoint import blame
@@ -212,12 +212,12 @@ def check_policies(config: EvalConfig, env) -> None:
     partial_runs[path].add(observation == "partial")
   # As the run that wrote it trained it: a k, low level or observation of another run would
   # evaluate a policy that never acted so, and say nothing.
-  feudal_use = {"feudal.k": config.k, "low_sha256": low_sha256(config.low)} if "feudal" in config.controllers else {}
+  high_use = feudal_use(config.k, config.low) if "feudal" in config.controllers else {}
   for name in _PATHS:
     kind = "feudal" if name.startswith("high") else "flat"
     if kind not in config.controllers:
       continue
-    used = feudal_use if kind == "feudal" else {}
+    used = high_use if kind == "feudal" else {}
     for path in getattr(config, name):
       with blame(f"{name} '{path}'", CheckpointMismatch):
         policy = FrozenPolicy.from_checkpoint(path, env.device)

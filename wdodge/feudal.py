@@ -73,6 +73,12 @@ def low_sha256(path: str | os.PathLike) -> str:
   return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
 
 
+def feudal_use(k: int, low_checkpoint: str | os.PathLike) -> dict[str, object]:
+  """How a high level acts here, as the dotted fields its training run recorded: what
+  FrozenPolicy.warn_if_used_otherwise compares (the caller adds env.partial)."""
+  return {"feudal.k": k, "low_sha256": low_sha256(low_checkpoint)}
+
+
 class FrozenLowLevel(FrozenPolicy):
   """A pretrained low-level policy that never trains: eval mode, no gradients.
 

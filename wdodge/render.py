@@ -140,7 +140,7 @@ class RenderConfig:
 
 
 def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
-  from wdodge.feudal import FeudalPolicy, FrozenLowLevel, low_sha256  # noqa: PLC0415
+  from wdodge.feudal import FeudalPolicy, FrozenLowLevel, feudal_use  # noqa: PLC0415
 
   if (config.high_checkpoint is None) != (config.low_checkpoint is None):
     raise ValueError("high_checkpoint and low_checkpoint go together (the feudal agent)")
@@ -152,7 +152,7 @@ def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
       low = FrozenLowLevel.from_checkpoint(
         config.low_checkpoint, env.device, state_size=env.state_size, robot=env.robot
       )
-    used = {"feudal.k": config.k, "low_sha256": low_sha256(config.low_checkpoint), "env.partial": config.partial}
+    used = {**feudal_use(config.k, config.low_checkpoint), "env.partial": config.partial}
     high.warn_if_used_otherwise(config.high_checkpoint, used)
     return FeudalPolicy(high, low, config.k)
   if config.checkpoint is not None:
