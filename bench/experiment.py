@@ -568,12 +568,12 @@ def reaction(config: ExperimentConfig) -> dict | None:
   if not observations:
     return None
   eval_config = wdodge_eval.EvalConfig(
-    task=config.task, controllers=("feudal",), low=config.low, high=tuple(p for _, p in full or partial),
+    task=config.task, controllers=("feudal",), low=config.low, high=tuple(p for _, p in full),
     high_partial=tuple(p for _, p in partial), observations=observations, k=held_k(config),
     num_worlds=config.eval_worlds, seeds=config.eval_seeds, device=config.device or "cpu", out=config.out / "eval",
   )  # fmt: skip
   result = wdodge_eval.evaluate(eval_config)
-  seeds = {"feudal": [s for s, _ in full or partial], "feudal/partial": [s for s, _ in partial]}
+  seeds = {"feudal": [s for s, _ in full], "feudal/partial": [s for s, _ in partial]}
   return {
     label: {"training_seeds": seeds[label], "pooled_bootstrap": stats,
             "over_seeds": per_seed_reaction(result["_flights"][label])}

@@ -230,6 +230,24 @@ def test_bad_config_is_refused(tmp_path):
     ev.EvalConfig(controllers=("steady",), low=tmp_path)
 
 
+def test_each_observation_runs_its_own_policies():
+  here, low = pathlib.Path(__file__), dict(low=pathlib.Path(__file__))
+  partial_only = ev.EvalConfig(controllers=("feudal", "flat"), observations=("partial",), high_partial=(here,),
+                               flat_partial=(here,), **low)  # fmt: skip
+  expected = [("feudal/partial", "feudal", "partial", here), ("flat/partial", "flat", "partial", here)]
+  assert ev.runs(partial_only) == expected
+  both = ev.EvalConfig(controllers=("feudal",), observations=("full", "partial"), high=(here,), **low)
+  assert ev.runs(both) == [("feudal", "feudal", "full", here), ("feudal/partial", "feudal", "partial", here)]
+  with pytest.raises(ValueError, match=r"high must name at least one high-level policy.pt for feudal under the full"):
+    ev.EvalConfig(controllers=("feudal",), observations=("full", "partial"), high_partial=(here,), **low)
+  with pytest.raises(ValueError, match=r"flat_partial or flat must name at least one end-to-end policy.pt for flat "
+                                       r"under the partial observation"):  # fmt: skip
+    ev.EvalConfig(controllers=("flat",), observations=("partial",))
+  with pytest.raises(ValueError, match=r"high_partial runs under the partial observation only: add partial to "
+                                       r"observations \(got \('full',\)\)"):  # fmt: skip
+    ev.EvalConfig(controllers=("feudal",), high=(here,), high_partial=(here,), **low)
+
+
 def test_wrong_checkpoints_are_refused_before_any_run(tmp_path):
   """A file for another robot, level or obs fails at once, naming its argument: no controller
   before it has run (and its minutes been lost)."""

@@ -72,7 +72,7 @@ class EvalConfig:
   robot: str = "ant"
   """The robot (wdodge.robots) the policies were trained on."""
   controllers: tuple[str, ...] = ("still", "steady", "random", "feudal")
-  """Built-ins (still, steady, random) and policies (feudal: needs --high and --low; flat: --flat)."""
+  """Built-ins (still, steady, random) and policies (feudal: --low, --high or --high-partial; flat: --flat...)."""
   low: pathlib.Path | None = None
   """The pretrain_low policy.pt walked by steady, random and feudal."""
   high: tuple[pathlib.Path, ...] = ()
@@ -121,10 +121,17 @@ class EvalConfig:
     needs_low = set(self.controllers) & {"steady", "random", "feudal"}
     if needs_low and self.low is None:
       raise ValueError(f"low must name a low-level policy.pt for {sorted(needs_low)}")
-    if "feudal" in self.controllers and not self.high:
-      raise ValueError("high must name at least one high-level policy.pt for feudal")
-    if "flat" in self.controllers and not self.flat:
-      raise ValueError("flat must name at least one end-to-end policy.pt for flat")
+    for kind, name, what in (("feudal", "high", "high-level"), ("flat", "flat", "end-to-end")):
+      if getattr(self, f"{name}_partial") and "partial" not in self.observations:
+        raise ValueError(f"{name}_partial runs under the partial observation only: add partial to observations "
+                         f"(got {tuple(self.observations)})")  # fmt: skip
+      if kind not in self.controllers:
+        continue
+      for observation in self.observations:
+        if not self.checkpoints(kind, observation):
+          names = f"{name}_partial or {name}" if observation == "partial" else name
+          raise ValueError(f"{names} must name at least one {what} policy.pt for {kind} under the {observation} "
+                           "observation")  # fmt: skip
     check_counts(self, "k", "num_worlds", "reaction_steps", "bootstrap", "paths")
     check(is_int(self.arrival_margin) and self.arrival_margin >= 0, "arrival_margin", "an int >= 0 (env steps)",
           self.arrival_margin)  # fmt: skip
@@ -139,6 +146,12 @@ class EvalConfig:
     speed = self.reaction_speed
     check(is_finite(speed) and speed > 0.0, "reaction_speed", "a finite number > 0 (m/s)", speed)
     check(are_seeds(self.seeds), "seeds", f"env seeds, {SEEDS_ACCEPTED}", list(self.seeds))
+
+  def checkpoints(self, kind: str, observation: str) -> tuple[pathlib.Path, ...]:
+    """The policy files a policy controller (feudal, flat) runs under an observation: the
+    partial variant's own where given, else the full one's."""
+    full, partial = (self.high, self.high_partial) if kind == "feudal" else (self.flat, self.flat_partial)
+    return (observation == "partial" and partial) or full
 
 
 # ---- controllers ---------------------------------------------------------------------------
@@ -395,13 +408,7 @@ def runs(config: EvalConfig) -> list[tuple[str, str, str | None, pathlib.Path | 
     for name in config.controllers:
       if name in BUILT_INS and observation != config.observations[0]:
         continue
-      partial = observation == "partial"
-      if name == "feudal":
-        checkpoints = (partial and config.high_partial) or config.high
-      elif name == "flat":
-        checkpoints = (partial and config.flat_partial) or config.flat
-      else:
-        checkpoints = (None,)
+      checkpoints = (None,) if name in BUILT_INS else config.checkpoints(name, observation)
       label = name if observation == "full" or name in BUILT_INS else f"{name}/partial"
       out += [(label, name, observation, ckpt) for ckpt in checkpoints]
   return out
