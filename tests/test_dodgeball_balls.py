@@ -194,7 +194,8 @@ def test_presets_are_registered():
     ({"spawn_height": (0.3, 1e30)}, r"spawn_height must be at most 10000 in magnitude"),
     ({"hit_reward": -3e38}, r"hit_reward must be at most 1e\+06 in magnitude"),  # an inf return after 2 hits
     ({"reset_noise_scale": 1e12}, r"reset_noise_scale must be in \[0, 10.0\]"),
-    ({"ball_gravity": -9.81}, r"ball_gravity must be a finite number >= 0"),
+    ({"ball_gravity": -9.81}, r"ball_gravity must be a finite number in \[0, 10000\] \(m/s\^2\)"),
+    ({"ball_gravity": 1e30}, r"ball_gravity must be a finite number in \[0, 10000\] \(m/s\^2\)"),
     ({"lead_aim": 1}, r"lead_aim must be True or False"),
   ],
 )
@@ -221,6 +222,7 @@ def react():
     ("respawn_phase", -3, r"params\['respawn_phase'\] must be an int >= 0"),
     ("respawn_period", torch.ones(3, 2, dtype=torch.int64), r"broadcast to shape \(3, 3\), got \(3, 2\)"),
     ("ball_gravity", float("inf"), r"params\['ball_gravity'\] must be a finite number >= 0"),
+    ("ball_gravity", 1e30, r"params\['ball_gravity'\] must be a finite number >= 0, at most 10000 in magnitude"),
     ("lead_aim", 1.0, r"params\['lead_aim'\] must be True or False"),
     ("ball_speed", "fast", r"params\['ball_speed'\] must be a finite number > 0, at most 10000.*tensor .*got 'fast'"),
   ],

@@ -237,6 +237,17 @@ def test_set_state_replays_the_steps_that_followed_get_state(task):
     other.set_state({k: v for k, v in saved.items() if k != "qpos"})
 
 
+def test_info_is_a_new_dict_each_step_of_the_same_tensors():
+  env = wdodge.make("DodgeBall-v0", 2)
+  env.reset(seed=0)
+  *_, first = env.step(torch.zeros(2, 8))
+  first.pop("final_obs"), first.pop("done")
+  first["mine"] = 1
+  *_, second = env.step(torch.zeros(2, 8))
+  assert first is not second and "mine" not in second and {"final_obs", "done"} <= set(second)
+  assert all(second[k] is v for k, v in env.info.items())
+
+
 def test_final_obs_is_every_worlds_successor_obs():
   # Shots at the end of step 10: worlds that go on show them in obs and in final_obs alike;
   # worlds that ended at 10 show their last episode's ball in final_obs.

@@ -181,8 +181,21 @@ def test_vector_env_seeds_int_numpy_int_and_list(vec):
   draw = vec.np_random.random()
   vec.reset(seed=7)
   assert vec.np_random.random() == draw and vec.np_random_seed == 7
-  with pytest.raises(ValueError, match=r"seed must be None, an int or a list of 4 ints or None, got \[1, 2\]"):
-    vec.reset(seed=[1, 2])
+  accepted = r"seed must be None, an int in \[0, 2\*\*32\) or a list of 4 such ints or None"
+  # 2**32 aliased seed 0; -1 was refused only after every world had reset
+  for seeds in ([1, 2], [2**32] * 4, [-1, 0, 0, 0]):
+    vec.reset(seed=0)
+    vec.step(torch.zeros(4, 8))
+    with pytest.raises(ValueError, match=rf"{accepted}, got \[{', '.join(map(str, seeds))}\]"):
+      vec.reset(seed=seeds)
+    assert vec.step_count.tolist() == [1] * 4  # refused before any world was touched
+
+
+def test_vector_env_first_reset_leaves_a_none_world_its_plain_start():
+  plain, _ = wdodge.gym.VectorEnv("DodgeBall-v0", num_envs=np.int64(2), seed=3).reset()  # a NumPy count too
+  mixed, _ = wdodge.gym.VectorEnv("DodgeBall-v0", num_envs=2, seed=3).reset(seed=[None, 9])
+  by_9, _ = wdodge.gym.VectorEnv("DodgeBall-v0", num_envs=2, seed=9).reset()
+  assert torch.equal(mixed[0], plain[0]) and torch.equal(mixed[1], by_9[1])
 
 
 def test_vector_env_reset_mask_restarts_only_masked_worlds(vec):
@@ -265,6 +278,9 @@ def test_vector_env_takes_numpy_float64_actions_as_float32(vec):
   vec.reset(seed=3)
   obs32 = vec.step(torch.from_numpy(action.astype(np.float32)))[0]
   torch.testing.assert_close(obs64, obs32, rtol=0, atol=0)
+  vec.reset(seed=3)
+  reversed_view = vec.step(action[::-1].copy()[::-1])[0]  # negative strides, the same values
+  torch.testing.assert_close(reversed_view, obs32, rtol=0, atol=0)
 
 
 def test_vector_env_episode_length_follows_set_attr(vec):

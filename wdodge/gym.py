@@ -18,7 +18,7 @@ import warp as wp
 from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
-from wdodge.checks import INT32_MAX, check, check_count
+from wdodge.checks import INT32_MAX, check, check_count, is_seed, plain
 from wdodge.envs import BatchedEnv, make
 from wdodge.kernels import rng
 
@@ -52,7 +52,8 @@ def as_action(actions, device: torch.device) -> torch.Tensor:
     if not np.issubdtype(actions.dtype, np.floating):
       raise TypeError(f"actions must be a float NumPy array (float32, float64) or a float32 torch.Tensor, "
                        f"got a NumPy array of dtype {actions.dtype}")  # fmt: skip
-    return torch.from_numpy(actions.astype(np.float32, copy=False)).to(device)
+    # contiguous: torch.from_numpy refuses negative strides (a reversed view, arr[::-1])
+    return torch.from_numpy(np.ascontiguousarray(actions, dtype=np.float32)).to(device)
   if not isinstance(actions, torch.Tensor):
     raise TypeError(f"actions must be a torch.Tensor or a NumPy array, got {type(actions).__name__}")
   return actions
@@ -87,6 +88,7 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     render_mode: str | None = None, **config,
   ):  # fmt: skip
     check(render_mode in (None, "rgb_array"), "render_mode", "None or 'rgb_array'", render_mode)
+    num_envs = plain(num_envs)  # a NumPy int, as make takes it
     check_count("num_envs", num_envs)  # before make, whose error would name num_worlds
     self.env = make(task, num_worlds=num_envs, device=device, seed=seed, **config)
     self.num_envs = num_envs
@@ -175,7 +177,8 @@ class VectorEnv(gymnasium.vector.VectorEnv):
       return None if seed is None else int(seed)
     ok = isinstance(seed, (list, tuple, np.ndarray)) and len(seed) == self.num_envs
     ok = ok and all(s is None or isinstance(s, (int, np.integer)) and not isinstance(s, bool) for s in seed)
-    check(ok, "seed", f"None, an int or a list of {self.num_envs} ints or None", seed)
+    ok = ok and all(s is None or is_seed(int(s)) for s in seed)  # checked before any world is touched
+    check(ok, "seed", f"None, an int in [0, 2**32) or a list of {self.num_envs} such ints or None", seed)
     return [None if s is None else int(s) for s in seed]
 
   def _check_reset_mask(self, options: dict | None) -> torch.Tensor | None:
@@ -193,6 +196,9 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     """Puts world i's random stream where ``make(seed=seeds[i])`` starts it."""
     if not self._was_reset:
       self.env.reset()
+      # That reset drew from the streams: a world left None starts as a plain first reset
+      # would, from the construction seed's stream.
+      seeds = [self.env.seed if s is None else s for s in seeds]
     state = self.env.get_state()
     streams = wp.zeros(self.num_envs, dtype=wp.uint32, device=str(self.device))
     for seed in sorted({s for s in seeds if s is not None}):

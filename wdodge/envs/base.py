@@ -435,7 +435,8 @@ class BatchedEnv:
     ``nan_physics``, ``overflow`` and ``bad_action`` are (N,) bools. A world is terminated
     or truncated, never both: a world unhealthy on the last step is terminated. The tensors
     alias env buffers, read-only (some of ``info`` is the task's state): ``obs`` stays valid
-    until the step after next, the rest until the next step.
+    until the step after next, the rest until the next step. ``info`` is a new dict each
+    step (the caller may add or pop keys), of the same tensors as ``env.info``.
     """
     if self._needs_reset:
       raise RuntimeError("call reset() before the first step()")
@@ -448,7 +449,7 @@ class BatchedEnv:
         self._step_body(self._parity)
     else:
       wp.capture_launch(self._graphs[self._parity], stream=self._stream())
-    return self._obs_t[self._parity], self._reward_t, self._terminated_t, self._truncated_t, self.info
+    return self._obs_t[self._parity], self._reward_t, self._terminated_t, self._truncated_t, dict(self.info)
 
   def _check_action(self, action):
     shape = (self.num_worlds, self.action_size)

@@ -19,11 +19,12 @@ MAX_BALLS = 64  # balls a world: each is a body of the model, compiled in second
 # Contacts and constraint rows a world: far above any model's bound here (the ant's 39 and 164), and
 # small enough that the memory check's one-world allocation stays under a GiB.
 MAX_BUFFER_ROWS = 2**20
-# Lengths (m) and speeds (m/s) of a shot, and reward weights: bounds far past any task's, inside
-# which positions, their squares and an episode's return stay finite in float32 (a shot from 1e30 m
-# gives inf obs).
+# Lengths (m), speeds (m/s) and the ball's gravity (m/s^2) of a shot, and reward weights: bounds far
+# past any task's, inside which positions, their squares and an episode's return stay finite in
+# float32 (a shot from 1e30 m gives inf obs).
 MAX_LENGTH = 1e4
 MAX_SPEED = 1e4
+MAX_ACCELERATION = 1e4
 MAX_REWARD = 1e6
 MAX_RESET_NOISE = 10.0  # the start noise's scale (rad, m; qvel per s): 1e12 made every world NaN at once
 
@@ -163,7 +164,8 @@ class DodgeBallConfig(SimConfig):
     check_at_most(self, MAX_REWARD, "hit_reward")
     check(0.0 <= self.aim_noise <= MAX_LENGTH, "aim_noise", f"a finite number in [0, {MAX_LENGTH:g}] (m)",
           self.aim_noise)  # fmt: skip
-    check(self.ball_gravity >= 0.0, "ball_gravity", "a finite number >= 0 (m/s^2)", self.ball_gravity)
+    check(0.0 <= self.ball_gravity <= MAX_ACCELERATION, "ball_gravity",
+          f"a finite number in [0, {MAX_ACCELERATION:g}] (m/s^2)", self.ball_gravity)  # fmt: skip
     check_range("spawn_height", self.spawn_height)
     check_at_most(self, MAX_LENGTH, "spawn_height")
     check(self.spawn_height[0] >= self.ball_radius, "spawn_height",

@@ -10,7 +10,7 @@ import warp as wp
 from wdodge import models, robots
 from wdodge.envs import params as rules
 from wdodge.envs.base import BatchedEnv, per_world
-from wdodge.envs.config import MAX_LENGTH, MAX_REWARD, MAX_SPEED, DodgeBallConfig, span
+from wdodge.envs.config import MAX_ACCELERATION, MAX_LENGTH, MAX_REWARD, MAX_SPEED, DodgeBallConfig, span
 from wdodge.kernels.dodgeball import hits, observe, respawn
 
 BALL_OBS = 6  # per ball: position relative to the root (3), velocity (3)
@@ -102,7 +102,7 @@ class DodgeBallEnv(BatchedEnv):
       "ball_speed_spread": rules.at_most(rules.NON_NEGATIVE, MAX_SPEED),
       "lead_aim": rules.FLAG,
       "aim_noise": rules.at_most(rules.NON_NEGATIVE, MAX_LENGTH),
-      "ball_gravity": rules.NON_NEGATIVE,
+      "ball_gravity": rules.at_most(rules.NON_NEGATIVE, MAX_ACCELERATION),
       "hit_reward": rules.at_most(rules.FINITE, MAX_REWARD),
       "visibility_radius": rules.radius_or_inf(),
     }
