@@ -87,8 +87,12 @@ def test_cuda_without_a_driver_is_refused_without_warps_cuda_errors(capfd):
 def test_visibility_radius_without_partial_warns():
   """A radius the full observation ignores is said, not silently dropped; the default and a
   partial config are quiet."""
-  with pytest.warns(UserWarning, match=r"visibility_radius=2.0 has no effect without partial=True"):
-    wdodge.DodgeBallConfig(visibility_radius=2.0)
+  for build in (lambda: wdodge.DodgeBallConfig(visibility_radius=2.0),
+                lambda: dataclasses.replace(wdodge.DodgeBallConfig(), visibility_radius=2.0),
+                lambda: wdodge.make("DodgeBall-v0", visibility_radius=2.0)):  # fmt: skip
+    with pytest.warns(UserWarning, match=r"visibility_radius=2.0 has no effect without partial=True") as said:
+      build()
+    assert [w.filename for w in said] == [__file__]  # the caller's line, not wdodge's or dataclasses'
   with warnings.catch_warnings():
     warnings.simplefilter("error")
     wdodge.DodgeBallConfig(partial=True, visibility_radius=2.0)
@@ -102,6 +106,8 @@ def test_numpy_scalars_are_taken_as_python_numbers():
   assert config.ball_speed == 2.5 and type(config.ball_speed) is float
   assert type(config.respawn_period) is int and type(config.spawn_height[0]) is float
   json.dumps(dataclasses.asdict(config))  # a run's config.json holds it
+  listed = wdodge.DodgeBallConfig(ball_speed=[2.0, 3.0], spawn_height=[0.3, 0.9])
+  assert listed == wdodge.DodgeBallConfig(ball_speed=(2.0, 3.0), spawn_height=(0.3, 0.9)) and hash(listed)
 
 
 def test_cpu_device_by_torch_name():

@@ -73,6 +73,8 @@ def test_single_world_refuses_an_action_of_another_shape():
   for bad in (np.zeros((2, 4), np.float32), np.zeros((1, 8), np.float32), np.zeros(7, np.float32)):
     with pytest.raises(ValueError, match=r"action must have shape \(8,\), got \("):
       env.step(bad)
+  with pytest.raises(ValueError, match=r"options must be None or a dict of the keys \[\], got \{'reset_mask'"):
+    env.reset(options={"reset_mask": np.ones(1, bool)})  # a VectorEnv's option, meaningless here
 
 
 def test_a_single_world_env_refuses_num_worlds_and_names_make_vec():
@@ -209,6 +211,8 @@ def test_vector_env_reset_mask_restarts_only_masked_worlds(vec):
   assert not torch.equal(after[0], obs[0])
   with pytest.raises(ValueError, match=r'options\["reset_mask"\] must be a bool array of shape \(4,\)'):
     vec.reset(options={"reset_mask": np.ones(3, dtype=bool)})
+  with pytest.raises(ValueError, match=r"options must be None or a dict of the keys \['reset_mask'\], got \{'mask'"):
+    vec.reset(options={"mask": mask})  # a misspelt key would otherwise restart every world
 
 
 def test_vector_env_call_get_attr_set_attr(vec):

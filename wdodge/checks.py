@@ -3,6 +3,9 @@ value given: the one error style of envs, learner and training configs."""
 
 import dataclasses
 import math
+import pathlib
+import sys
+import warnings
 
 import numpy as np
 
@@ -11,6 +14,22 @@ def check(ok: bool, name: str, accepted: str, value) -> None:
   """Raises ValueError naming the argument, the accepted range and the value given."""
   if not ok:
     raise ValueError(f"{name} must be {accepted}, got {value!r}")
+
+
+def warn_user(message: str) -> None:
+  """A UserWarning attributed to the first frame outside wdodge and dataclasses' generated
+  code: the user's line, however deep the call came (make, a config's replace, __post_init__)."""
+  depth, frame = 1, sys._getframe(1)
+  while frame is not None and _is_internal(frame.f_code.co_filename):
+    depth, frame = depth + 1, frame.f_back
+  warnings.warn(message, stacklevel=depth + 1 if frame is not None else 2)
+
+
+_PACKAGE = str(pathlib.Path(__file__).resolve().parent)
+
+
+def _is_internal(filename: str) -> bool:
+  return filename.startswith(_PACKAGE) or filename in (dataclasses.__file__, "<string>")
 
 
 INT32_MAX = 2**31 - 1  # what a per-world int parameter can hold on the device
@@ -29,9 +48,11 @@ def plain(value):
 
 
 def plain_fields(config) -> None:
-  """Every field of a frozen dataclass made ``plain`` in place (from its __post_init__)."""
+  """Every field of a frozen dataclass made ``plain`` in place (from its __post_init__), a
+  list a tuple: the config stays hashable and equal to the one built from tuples."""
   for field in dataclasses.fields(config):
-    object.__setattr__(config, field.name, plain(getattr(config, field.name)))
+    value = plain(getattr(config, field.name))
+    object.__setattr__(config, field.name, tuple(value) if isinstance(value, list) else value)
 
 
 def is_finite(value) -> bool:

@@ -45,6 +45,12 @@ def _metadata(render_fps: int = 20) -> dict:
   return {"autoreset_mode": autoreset, "render_modes": ["rgb_array"], "render_fps": render_fps}
 
 
+def check_options(options, known: tuple[str, ...]) -> None:
+  """reset's options: a key it does not know is refused, not ignored (a typo would reset all)."""
+  ok = options is None or isinstance(options, dict) and set(options) <= set(known)
+  check(ok, "options", f"None or a dict of the keys {list(known)}", options)
+
+
 def as_action(actions, device: torch.device) -> torch.Tensor:
   """NumPy actions as a float32 tensor on ``device`` (a NumPy float64 is NumPy's default, as
   the single-world env takes it); a tensor as it is, for the native checks to judge."""
@@ -182,6 +188,7 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     return [None if s is None else int(s) for s in seed]
 
   def _check_reset_mask(self, options: dict | None) -> torch.Tensor | None:
+    check_options(options, ("reset_mask",))
     mask = (options or {}).get("reset_mask")
     if mask is None:
       return None
@@ -301,6 +308,7 @@ class SingleWorldEnv(gymnasium.Env):
       self.env.set_params(max_episode_steps=INT32_MAX)
 
   def reset(self, *, seed: int | None = None, options: dict | None = None):
+    check_options(options, ())
     super().reset(seed=seed)
     return self.env.reset(seed=None if seed is None else int(seed))[0].cpu().numpy().copy(), {}
 

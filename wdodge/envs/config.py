@@ -7,10 +7,19 @@ The robot is apart from the task: ``robot`` names it, and fields left None take 
 
 import dataclasses
 import math
-import warnings
 from typing import Literal
 
-from wdodge.checks import INT32_MAX, check, check_bools, check_counts, check_finite, check_range, is_int, plain_fields
+from wdodge.checks import (
+  INT32_MAX,
+  check,
+  check_bools,
+  check_counts,
+  check_finite,
+  check_range,
+  is_int,
+  plain_fields,
+  warn_user,
+)
 from wdodge.envs.physics import PhysicsConfig, as_physics
 
 MIN_BALL_RADIUS = 1e-3  # below ~1e-5 m the ball's mass and inertia fall under mjMINVAL and MuJoCo refuses the model
@@ -155,8 +164,8 @@ class DodgeBallConfig(SimConfig):
     check_finite(self, "ball_radius", "visibility_radius", positive=True)
     if not self.partial and self.visibility_radius != DodgeBallConfig.visibility_radius:
       # A warning, not an error: one config toggled between partial and full is a common use.
-      warnings.warn(f"visibility_radius={self.visibility_radius} has no effect without partial=True: the full "
-                    "observation sees every ball", stacklevel=3)  # fmt: skip
+      warn_user(f"visibility_radius={self.visibility_radius} has no effect without partial=True: the full "
+                "observation sees every ball")  # fmt: skip
     check(self.ball_radius >= MIN_BALL_RADIUS, "ball_radius",
           f"a radius >= {MIN_BALL_RADIUS} m: MuJoCo refuses a smaller ball's mass and inertia",
           self.ball_radius)  # fmt: skip

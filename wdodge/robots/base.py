@@ -7,12 +7,11 @@ import json
 import math
 import os
 import re
-import warnings
 
 import mujoco
 import numpy as np
 
-from wdodge.checks import check, check_count, check_range, is_finite
+from wdodge.checks import check, check_count, check_range, is_finite, warn_user
 from wdodge.kernels.robot import RobotLayout, make_layout
 
 ENV_STEP_S = 0.05
@@ -82,8 +81,8 @@ class Robot:
     _check_meets_the_floor(self.name, mjm, self.geoms(mjm))
     step = self.frame_skip * mjm.opt.timestep
     if not math.isclose(step, ENV_STEP_S, rel_tol=1e-6):
-      warnings.warn(f"{self.name}: an env step of {step:g} s (frame_skip x timestep), not the tasks' {ENV_STEP_S} s: "
-                    "the shot period and episode length are counted in env steps", stacklevel=3)  # fmt: skip
+      warn_user(f"{self.name}: an env step of {step:g} s (frame_skip x timestep), not the tasks' {ENV_STEP_S} s: "
+                "the shot period and episode length are counted in env steps")  # fmt: skip
     return mjm
 
   def fingerprint(self) -> str:
