@@ -1,7 +1,9 @@
 """Bad input gets a clear error naming the argument and what is accepted."""
 
+import copy
 import dataclasses
 import json
+import pickle
 import warnings
 
 import numpy as np
@@ -135,3 +137,13 @@ def test_step_before_reset():
   env = wdodge.make("Direction-v0", num_worlds=1)
   with pytest.raises(RuntimeError, match=r"call reset\(\) before the first step\(\)"):
     env.step(torch.zeros(1, 8))
+
+
+def test_an_env_refuses_pickle_and_copy_and_says_what_to_do():
+  env = wdodge.make("DodgeBall-v0", 2)
+  for duplicate in (pickle.dumps, copy.deepcopy, copy.copy):
+    with pytest.raises(TypeError, match=r"a DodgeBallEnv .* cannot be pickled or copied: build another with "
+                                        r"wdodge.make\(task, num_worlds, config=env.config\)"):  # fmt: skip
+      duplicate(env)
+  with pytest.raises(ValueError, match=r"verbose must be True or False, got 'x'"):
+    wdodge.make("DodgeBall-v0", verbose="x")

@@ -172,6 +172,7 @@ class BatchedEnv:
     num_worlds, seed = plain(num_worlds), plain(seed)
     check_count("num_worlds", num_worlds)
     check_seed(seed)
+    check(isinstance(verbose, (bool, np.bool_)), "verbose", "True or False", verbose)
     config = task_config(self.config_type, config, fields)
     mjm = self._model(config)
     self.config = config
@@ -481,6 +482,12 @@ class BatchedEnv:
     fields = dataclasses.asdict(self.config)
     kept = {k: v for k, v in fields.items() if k not in self._params and k not in _RUNTIME_FIELDS}
     return {"task": self.task_id, "num_worlds": self.num_worlds, "config": kept}
+
+  def __reduce_ex__(self, protocol):
+    # pickle and copy.deepcopy would otherwise fail deep inside Warp's ctypes handles.
+    raise TypeError(f"a {type(self).__name__} holds device buffers and captured graphs and cannot be pickled or "
+                    "copied: build another with wdodge.make(task, num_worlds, config=env.config) and move the "
+                    "state across with env.get_state() / set_state()")  # fmt: skip
 
   def get_state(self) -> dict:
     """A copy of the env's state (physics, per-world counters and random streams, task
