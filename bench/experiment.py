@@ -96,9 +96,10 @@ class ExperimentConfig:
   low: pathlib.Path = pathlib.Path("bench/training-h200-healthy/low_policy.pt")
   """The frozen low level of the feudal agents (policy.pt of pretrain_low)."""
   low_summary: pathlib.Path | None = None
-  """summary.json of the low level's pretraining (its wall_s); None: low_summary.json beside low."""
-  low_card: str = "NVIDIA H200"
-  """Where the low level was pretrained (named beside its pretraining time)."""
+  """summary.json of the low level's pretraining (its wall_s); None: low_summary.json beside low, or
+  summary.json beside a pretrain_low run's policy.pt."""
+  low_card: str | None = None
+  """Where the low level was pretrained (named beside its pretraining time); None: card.txt beside low."""
   k: int = 5
   """Env steps a feudal subgoal is held."""
   extra: str = ""
@@ -324,10 +325,13 @@ def script_config(name: str, cmd: list[str]):
 
 def changed_fields(directory: pathlib.Path, run_config, allowed: Sequence[str] = ()) -> list[str]:
   """The fields of run_config that differ from the run's config.json (none without one), less
-  the budget and bookkeeping (rundir.FREE) and the allowed ones: 'name: old -> new'."""
+  the budget and bookkeeping (rundir.FREE) and the allowed ones: 'name: old -> new' (or why
+  the directory holds another script's run)."""
   saved = read_json(directory / "config.json")
   if saved is None:
     return []
+  if (why := rundir.other_script(saved, dataclasses.asdict(run_config))) is not None:
+    return [why]
   old, new = rundir.flatten(saved), rundir.flatten(dataclasses.asdict(run_config))
   skip = rundir.FREE | {name.replace("-", "_") for name in allowed}
   names = sorted(name for name in old.keys() & new.keys() if name not in skip and old[name] != new[name])
@@ -375,11 +379,9 @@ def preflight(config: ExperimentConfig) -> None:
     wdodge_eval.EvalConfig(task=config.task, controllers=("still",), k=config.k, num_worlds=config.eval_worlds,
                            seeds=config.eval_seeds)  # fmt: skip
   if config.frames:
-    import mujoco  # noqa: PLC0415
-
     from wdodge import render  # noqa: PLC0415
 
-    render.check_gl(mujoco.MjModel.from_xml_string("<mujoco/>"))
+    render.check_gl()
   if not config.train:
     found = [run_name(a, s) for a in config.agents for s in config.seeds if (config.out / run_name(a, s)).is_dir()]
     check(bool(found), "out", f"a folder that holds runs of {list(config.agents)}, seeds {list(config.seeds)} "
@@ -405,8 +407,21 @@ def launches(out: pathlib.Path) -> dict[str, list[dict]]:
 
 
 def pretrain_seconds(config: ExperimentConfig) -> float | None:
-  summary = read_json(config.low_summary or config.low.with_name("low_summary.json"))
-  return None if summary is None else float(summary["wall_s"])
+  """The low level's pretraining wall time: committed ones keep it in low_summary.json, a
+  pretrain_low run directory in the summary.json beside its policy.pt."""
+  beside = "summary.json" if config.low.name == "policy.pt" else "low_summary.json"
+  summary = read_json(config.low_summary or config.low.with_name(beside)) or {}
+  return float(summary["wall_s"]) if "wall_s" in summary else None
+
+
+def low_card(config: ExperimentConfig) -> str:
+  """--low-card, else the card named in the card.txt beside the low level (nvidia-smi's CSV,
+  with or without its header), else that it is not recorded."""
+  if config.low_card is not None:
+    return config.low_card
+  card = config.low.with_name("card.txt")
+  lines = card.read_text().splitlines() if card.is_file() else []
+  return lines[-1].split(",")[0].strip() if lines else "not recorded"
 
 
 def run_summary(config: ExperimentConfig, agent: str, seed: int, pretrain_s: float | None, runs_launched) -> dict:
@@ -499,7 +514,7 @@ def summarize(config: ExperimentConfig) -> dict:
     "target_epochs": target_epochs(config),
     "summarised_epochs": summarised_epochs(config),
     "cards": cards,
-    "low_level": {"path": str(config.low), "pretrain_s": pretrain_s, "card": config.low_card},
+    "low_level": {"path": str(config.low), "pretrain_s": pretrain_s, "card": low_card(config)},
     "statistics": "return, dodged, hits: each seed's episode-weighted mean over its last 10 epochs; mean over "
     "seeds and its 95 % Student-t interval (n - 1 dof), cut to what the metric can be (hits and dodged in "
     "[0, balls], return in [balls x hit penalty, 0]). time_to_dodge: the epochs' summed wall_s at the end of "
@@ -661,9 +676,11 @@ def main(args: Sequence[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
+  from wdodge.render import NoOpenGL
+
   try:
     summary = main()
-  except ValueError as error:  # a refused argument: its message, not a traceback
+  except (ValueError, NoOpenGL) as error:  # a refused argument, no OpenGL: its message, not a traceback
     raise SystemExit(f"error: {error}") from None
   except KeyboardInterrupt as stop:
     print("interrupted: the same command continues the runs from their last checkpoints", file=sys.stderr)

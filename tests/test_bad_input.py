@@ -86,6 +86,19 @@ def test_cuda_without_a_driver_is_refused_without_warps_cuda_errors(capfd):
   assert "CUDA error" not in capfd.readouterr().err  # the refusal is the one message
 
 
+def test_the_commands_end_a_refused_device_or_seed_with_its_message(monkeypatch):
+  from wdodge import eval as wdodge_eval  # noqa: PLC0415
+  from wdodge import rollout  # noqa: PLC0415
+
+  with pytest.raises(SystemExit, match=r"^wdodge.eval: error: device must be one of \['cpu'\], got 'gpu'$"):
+    wdodge_eval.main(wdodge_eval.EvalConfig(controllers=("still",), device="gpu"))
+  for argv, message in ((["--device", "gpu"], r"device must be one of \['cpu'\], got 'gpu'"),
+                        (["--seed", "-1"], r"seed must be an int in \[0, 2\*\*32\), got -1")):  # fmt: skip
+    monkeypatch.setattr("sys.argv", ["rollout", "--num-worlds", "1", "--steps", "1", *argv])
+    with pytest.raises(SystemExit, match=rf"^wdodge.rollout: error: {message}$"):
+      rollout.main()
+
+
 def test_visibility_radius_without_partial_warns():
   """A radius the full observation ignores is said, not silently dropped; the default and a
   partial config are quiet."""

@@ -219,6 +219,8 @@ def test_bad_config_is_refused(tmp_path):
     ev.EvalConfig(controllers=("still",), arrival_margin=-1)
   with pytest.raises(ValueError, match=r"paths must be an int >= 1, got 0"):
     ev.EvalConfig(controllers=("still",), paths=0)
+  with pytest.raises(ValueError, match=r"num_worlds must be an int >= 1, got 0"):
+    ev.EvalConfig(num_worlds=0)  # the bad value is named before the default controllers' missing --low
   for seeds in ((), (11, 11), (-1,)):  # a repeated seed would count its episodes twice
     accepted = r"env seeds, distinct ints in \[0, 2\*\*32\), at least one"
     with pytest.raises(ValueError, match=rf"seeds must be {accepted}, got \[{', '.join(map(str, seeds))}\]"):

@@ -304,6 +304,10 @@ def test_runs_of_another_config_are_refused_before_any_launch(tmp_path):
   assert [name for name, _ in launcher.jobs] == ["e2e_full-seed1"]
   with pytest.raises(SystemExit, match="train_e2e refuses the run's flags"):
     experiment.train(dataclasses.replace(config, extra="--sac.no-such-flag 1"), RecordingLauncher())
+  (finished / "config.json").write_text(json.dumps({**saved, "feudal": {"k": 5}}))  # train_high's run
+  sections = r"the sections \['env', 'feudal', 'run', 'sac'\], this script's \['env', 'run', 'sac'\]"
+  with pytest.raises(ValueError, match=rf"e2e_full-seed0 \(finished\): the run's config has {sections}"):
+    experiment.train(config, RecordingLauncher())
 
 
 def test_a_device_the_runs_cannot_use_is_refused_before_any_launch(tmp_path):
@@ -353,6 +357,21 @@ def test_the_evaluation_holds_the_subgoal_for_the_runs_k(tmp_path):
   (tmp_path / "feudal_partial-seed0" / "config.json").write_text(json.dumps({"feudal": {"k": 10}}))
   with pytest.raises(ValueError, match=r"extra must be one --feudal.k for every feudal run .*, got \[3, 10\]"):
     experiment.held_k(config)
+
+
+def test_the_low_levels_pretraining_time_and_card_are_found_beside_it(tmp_path):
+  run = tmp_path / "low"  # a pretrain_low run directory
+  run.mkdir()
+  (run / "summary.json").write_text(json.dumps({"wall_s": 12.5}))
+  config = experiment.ExperimentConfig(out=tmp_path, low=run / "policy.pt")
+  assert experiment.pretrain_seconds(config) == 12.5 and experiment.low_card(config) == "not recorded"
+  committed = tmp_path / "committed"  # bench/training-*/: low_summary.json, card.txt from nvidia-smi
+  committed.mkdir()
+  (committed / "low_summary.json").write_text(json.dumps({"wall_s": 348.1}))
+  (committed / "card.txt").write_text("name, driver_version, memory.total [MiB]\nNVIDIA H100 80GB HBM3, 580, 81559\n")
+  config = experiment.ExperimentConfig(out=tmp_path, low=committed / "low_policy.pt")
+  assert experiment.pretrain_seconds(config) == 348.1 and experiment.low_card(config) == "NVIDIA H100 80GB HBM3"
+  assert experiment.low_card(dataclasses.replace(config, low_card="AMD EPYC")) == "AMD EPYC"
 
 
 def test_per_seed_reaction_by_hand():

@@ -1,6 +1,7 @@
 """Videos: the recorded trajectory is the env's, and frames survive the round trip to disk."""
 
 import os
+import pathlib
 
 import imageio.v3 as iio
 import mujoco
@@ -59,12 +60,22 @@ def test_policy_checkpoints_are_checked_against_the_task(tmp_path):
     render.make_policy(feudal, env)
   with pytest.raises(ValueError, match=rf"checkpoint: .*{tmp_path / 'nope.pt'}"):
     render.make_policy(render.RenderConfig(checkpoint=tmp_path / "nope.pt"), env)
+  high = SAC(env.obs_size, 2, SACConfig(hidden_sizes=(8,)), "cpu")  # a train_high policy as --checkpoint
+  ckpt.save_atomic({"agent": high.policy_state_dict()}, tmp_path / "high.pt")
+  with pytest.raises(ValueError, match=r"checkpoint outputs 2 actions; the ant takes 8 \(a train_high policy plays "
+                                       r"through --high-checkpoint and --low-checkpoint\)"):  # fmt: skip
+    render.make_policy(render.RenderConfig(checkpoint=tmp_path / "high.pt"), env)
   with pytest.raises(ValueError, match="steps must be an int >= 1, got 0"):
     render.RenderConfig(steps=0)
+  for out in ("clip", "clip.png"):  # refused before the rollout, not after it
+    with pytest.raises(ValueError, match=rf"out must be a path ending in .mp4 or .gif, got '{out}'"):
+      render.RenderConfig(out=pathlib.Path(out))
+  with pytest.raises(ValueError, match=r"seed must be an int in \[0, 2\*\*32\), got -1"):
+    render.RenderConfig(seed=-1)
 
 
 def test_a_wrong_argument_ends_the_command_with_its_message(tmp_path, monkeypatch):
-  monkeypatch.setattr(render, "check_gl", lambda mjm: None)  # the error comes before any frame
+  monkeypatch.setattr(render, "check_gl", lambda mjm=None: None)  # the error comes before any frame
   monkeypatch.setattr("sys.argv", ["render", "--checkpoint", str(tmp_path / "nope.pt")])
   with pytest.raises(SystemExit, match=r"wdodge.render: error: checkpoint: .*nope.pt"):
     render.main()
@@ -75,8 +86,12 @@ def test_no_opengl_is_named_before_the_rollout(monkeypatch):
     raise mujoco.FatalError("an OpenGL platform library has not been loaded")
 
   monkeypatch.setattr(mujoco, "Renderer", no_context)
-  with pytest.raises(RuntimeError, match="rendering needs an OpenGL context: set MUJOCO_GL=egl .GPU. or osmesa"):
+  with pytest.raises(render.NoOpenGL, match="rendering needs an OpenGL context: set MUJOCO_GL=egl .GPU. or osmesa"):
     render.check_gl(wdodge.make("DodgeBall-v0", num_worlds=1, seed=0).mjm)
+  monkeypatch.setattr("sys.argv", ["render"])  # the command: the message before any env is built, no traceback
+  monkeypatch.setattr(render, "make", lambda *args, **kwargs: pytest.fail("built an env before checking OpenGL"))
+  with pytest.raises(SystemExit, match=r"wdodge.render: error: rendering needs an OpenGL context"):
+    render.main()
 
 
 @pytest.mark.skipif(not os.environ.get("MUJOCO_GL"), reason="needs an OpenGL backend: set MUJOCO_GL (egl, osmesa)")

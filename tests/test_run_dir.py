@@ -228,3 +228,7 @@ def test_fields_the_checkpoint_lacks_are_no_change():
   assert rundir.config_changes(saved, new, (), set()) == {}
   with pytest.raises(rundir.RunDirError, match=r"sac.actor_lr: 0.0003 -> 0.001"):
     rundir.config_changes(saved, {**new, "sac": {"actor_lr": 1e-3}}, (), set())
+  # A whole section is another script's (train_high's feudal), not a field added since.
+  with pytest.raises(rundir.RunDirError, match=r"sections \['env', 'feudal', 'sac'\], this script's \['env', 'sac'\]"
+                     r": the directory holds another training script's run"):  # fmt: skip
+    rundir.config_changes({**saved, "feudal": {"k": 5}}, new, (), set())

@@ -178,10 +178,22 @@ def flatten(config: dict, prefix: str = "") -> dict[str, object]:
   return out
 
 
+def other_script(saved: dict, new: dict) -> str | None:
+  """Why saved is another training script's config, or None: each script has its own
+  sections (train_high's feudal), which a field-by-field diff of the common ones would miss."""
+  old, here = ({key for key, value in c.items() if isinstance(value, dict)} for c in (saved, new))
+  if old == here:
+    return None
+  return (f"the run's config has the sections {sorted(old)}, this script's {sorted(here)}: the directory holds "
+          "another training script's run")  # fmt: skip
+
+
 def config_changes(saved: dict, new: dict, allowed: tuple[str, ...], env_params: set[str]) -> dict[str, list]:
   """The fields new changes from saved, {dotted name: [old, new]}, if a resume may take them:
   FREE ones always, the others when named in allowed (and changeable). Raises RunDirError
   with a field-by-field diff otherwise. env_params: names of the env's live parameters."""
+  if (why := other_script(saved, new)) is not None:
+    raise RunDirError(f"--run.resume: {why}; use another --run.dir")
   old_flat, new_flat = flatten(saved), flatten(new)
   allowed = {name.replace("-", "_") for name in allowed}
   unknown = sorted(allowed - set(new_flat))

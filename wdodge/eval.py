@@ -118,20 +118,6 @@ class EvalConfig:
     robots.get(self.robot)
     if set(self.observations) - {"full", "partial"} or not self.observations:
       raise ValueError(f"observations must be among ('full', 'partial'), got {self.observations}")
-    needs_low = set(self.controllers) & {"steady", "random", "feudal"}
-    if needs_low and self.low is None:
-      raise ValueError(f"low must name a low-level policy.pt for {sorted(needs_low)}")
-    for kind, name, what in (("feudal", "high", "high-level"), ("flat", "flat", "end-to-end")):
-      if getattr(self, f"{name}_partial") and "partial" not in self.observations:
-        raise ValueError(f"{name}_partial runs under the partial observation only: add partial to observations "
-                         f"(got {tuple(self.observations)})")  # fmt: skip
-      if kind not in self.controllers:
-        continue
-      for observation in self.observations:
-        if not self.checkpoints(kind, observation):
-          names = f"{name}_partial or {name}" if observation == "partial" else name
-          raise ValueError(f"{names} must name at least one {what} policy.pt for {kind} under the {observation} "
-                           "observation")  # fmt: skip
     check_counts(self, "k", "num_worlds", "reaction_steps", "bootstrap", "paths")
     check(is_int(self.arrival_margin) and self.arrival_margin >= 0, "arrival_margin", "an int >= 0 (env steps)",
           self.arrival_margin)  # fmt: skip
@@ -146,6 +132,24 @@ class EvalConfig:
     speed = self.reaction_speed
     check(is_finite(speed) and speed > 0.0, "reaction_speed", "a finite number > 0 (m/s)", speed)
     check(are_seeds(self.seeds), "seeds", f"env seeds, {SEEDS_ACCEPTED}", list(self.seeds))
+    self._check_policies()  # last: a bare command with a bad value names that value first
+
+  def _check_policies(self):
+    """Each controller has the policy files it needs, for each observation it runs under."""
+    needs_low = set(self.controllers) & {"steady", "random", "feudal"}
+    if needs_low and self.low is None:
+      raise ValueError(f"low must name a low-level policy.pt for {sorted(needs_low)}")
+    for kind, name, what in (("feudal", "high", "high-level"), ("flat", "flat", "end-to-end")):
+      if getattr(self, f"{name}_partial") and "partial" not in self.observations:
+        raise ValueError(f"{name}_partial runs under the partial observation only: add partial to observations "
+                         f"(got {tuple(self.observations)})")  # fmt: skip
+      if kind not in self.controllers:
+        continue
+      for observation in self.observations:
+        if not self.checkpoints(kind, observation):
+          names = f"{name}_partial or {name}" if observation == "partial" else name
+          raise ValueError(f"{names} must name at least one {what} policy.pt for {kind} under the {observation} "
+                           "observation")  # fmt: skip
 
   def checkpoints(self, kind: str, observation: str) -> tuple[pathlib.Path, ...]:
     """The policy files a policy controller (feudal, flat) runs under an observation: the
@@ -485,7 +489,7 @@ def write(summary: dict, flights_by_label: dict, frames_by_label: dict, config: 
 def main(config: EvalConfig) -> None:
   try:
     evaluate(config)
-  except CheckpointMismatch as error:  # a wrong argument, not a bug: its message, no traceback
+  except ValueError as error:  # a wrong argument (a checkpoint, the device), not a bug: its message, no traceback
     raise SystemExit(f"wdodge.eval: error: {error}") from None
 
 

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 import tyro
 
-from wdodge.checks import check, check_counts
+from wdodge.checks import check, check_counts, is_seed
 from wdodge.envs import BatchedEnv, make
 from wdodge.sac.checkpoint import blame
 
@@ -137,6 +137,9 @@ class RenderConfig:
   def __post_init__(self):
     check_counts(self, "k", "steps")
     check(self.policy in ("random", "still"), "policy", "'random' or 'still'", self.policy)
+    # before the rollout, whose frames an unknown suffix would lose at the end
+    check(pathlib.Path(self.out).suffix in (".mp4", ".gif"), "out", "a path ending in .mp4 or .gif", str(self.out))
+    check(is_seed(self.seed), "seed", "an int in [0, 2**32)", self.seed)
 
 
 def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
@@ -166,6 +169,7 @@ def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
 
 
 def _policy_for(env: BatchedEnv, config: RenderConfig, name: str):
+  from wdodge.feudal import check_subgoal_action_size  # noqa: PLC0415
   from wdodge.sac.policy import FrozenPolicy  # noqa: PLC0415
 
   with blame(name):
@@ -173,26 +177,37 @@ def _policy_for(env: BatchedEnv, config: RenderConfig, name: str):
   if policy.obs_size != env.obs_size:
     has = f"{config.task} ({config.robot}) has {env.obs_size}"
     raise ValueError(f"{name} takes obs of size {policy.obs_size}; {has}: was it trained on another task or robot?")
+  if name == "high_checkpoint":
+    with blame(name):
+      check_subgoal_action_size(policy.action_size)
+  elif policy.action_size != env.action_size:
+    raise ValueError(f"{name} outputs {policy.action_size} actions; the {config.robot} takes {env.action_size} "
+                     "(a train_high policy plays through --high-checkpoint and --low-checkpoint)")  # fmt: skip
   return policy
 
 
-def check_gl(mjm: mujoco.MjModel) -> None:
-  """Opens a renderer before the rollout, so that a machine without OpenGL learns it at once."""
+class NoOpenGL(RuntimeError):
+  """This machine cannot render: no OpenGL context (MUJOCO_GL unset or its library missing)."""
+
+
+def check_gl(mjm: mujoco.MjModel | None = None) -> None:
+  """Opens a renderer (of an empty model by default) before anything is built or rolled out,
+  so that a machine without OpenGL learns it at once."""
   try:
-    mujoco.Renderer(mjm, 8, 8).close()
+    mujoco.Renderer(mjm or mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8).close()
   except Exception as error:  # mujoco raises FatalError or RuntimeError, by backend
     hint = "set MUJOCO_GL=egl (GPU) or osmesa (CPU, libosmesa6)"
-    raise RuntimeError(f"rendering needs an OpenGL context: {hint} ({error})") from error
+    raise NoOpenGL(f"rendering needs an OpenGL context: {hint} ({error})") from error
 
 
 def main():
   config = tyro.cli(RenderConfig)
   task_config = {"partial": config.partial} if config.task.startswith("DodgeBall") else {}
-  env = make(config.task, num_worlds=1, device=config.device, seed=config.seed, robot=config.robot, **task_config)
-  check_gl(env.mjm)
-  try:
+  try:  # a wrong argument or a machine without OpenGL, not a bug: its message, no traceback
+    check_gl()
+    env = make(config.task, num_worlds=1, device=config.device, seed=config.seed, robot=config.robot, **task_config)
     policy = make_policy(config, env)
-  except ValueError as error:  # a wrong argument, not a bug: its message, no traceback
+  except (ValueError, NoOpenGL) as error:
     raise SystemExit(f"wdodge.render: error: {error}") from None
   qpos = record_qpos(env, policy, config.steps)
   path = save_video(render(env.mjm, qpos), config.out)

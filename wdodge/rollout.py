@@ -85,7 +85,10 @@ def rollout(config: RolloutConfig) -> dict[str, float]:
 def main():
   wp.config.log_level = wp.LOG_WARNING
   config = tyro.cli(RolloutConfig)
-  result = rollout(config)
+  try:
+    result = rollout(config)
+  except ValueError as error:  # a wrong argument (the device, the seed), not a bug: its message, no traceback
+    raise SystemExit(f"wdodge.rollout: error: {error}") from None
   print(f"{config.task}, {config.num_worlds} worlds x {config.steps} steps, {config.policy} policy:")
   for key, value in result.items():
     print(f"  {key:>16}: {value:,.1f}")
