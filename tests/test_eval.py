@@ -189,7 +189,7 @@ def test_fit_pads_missing_balls_and_refuses_other_sizes():
 
   obs = torch.arange(10.0)[None]
   np.testing.assert_array_equal(ev._fit(obs, 22, Env), torch.cat([obs, torch.zeros(1, 12)], dim=1))
-  with pytest.raises(ValueError, match=r"the policy takes obs of size 13; the env gives 10 \(1 balls\)"):
+  with pytest.raises(ValueError, match=r"the policy takes obs of size 13; the env gives 10 \(1 ball\)"):
     ev._fit(obs, 13, Env)
 
 
@@ -273,7 +273,7 @@ def test_wrong_checkpoints_are_refused_before_any_run(tmp_path):
      rf"high '{paths['flat']}': the high level's action size \(the subgoal's\) must be 2 \(a vector\) or 1"),
     (dict(controllers=("still", "feudal"), high=(paths["high"],), high_partial=(paths["high_go1"],),
           observations=("full", "partial")),
-     rf"high_partial '{paths['high_go1']}': the policy takes obs of size 41; the env gives 33 \(1 balls\)"),
+     rf"high_partial '{paths['high_go1']}': the policy takes obs of size 41; the env gives 33 \(1 ball\)"),
     (dict(controllers=("steady",), low=pathlib.Path(__file__)), r"low: checkpoint .*test_eval.py"),
     (dict(controllers=("steady",), robot="go1"), r"low: a low level for this robot takes obs of size 37"),
   ]  # fmt: skip

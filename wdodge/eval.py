@@ -88,6 +88,7 @@ class EvalConfig:
   observations: tuple[str, ...] = ("full",)
   """Observation variants to run each controller under: full, partial."""
   num_worlds: int = 64
+  """Worlds stepped together: one episode of each per env seed."""
   seeds: tuple[int, ...] = (11, 12, 13)
   """Env seeds: one episode of every world each."""
   episode_steps: int | None = None
@@ -105,6 +106,7 @@ class EvalConfig:
   out: pathlib.Path | None = None
   """Folder for eval.json and the figures; None: print only."""
   device: str = "cpu"
+  """Warp/torch device the env and the policies run on: cpu, cuda or cuda:N."""
 
   def __post_init__(self):
     for name in ("controllers", "observations", "seeds", *_PATHS):  # before they are iterated
@@ -214,7 +216,7 @@ def _fit(obs: torch.Tensor, policy_obs_size: int, env) -> torch.Tensor:
   extra = policy_obs_size - obs.shape[1]
   if extra > 0 and extra % BALL_OBS == 0:  # a policy of more balls: the missing ones are unseen (zeros)
     return torch.cat([obs, obs.new_zeros(len(obs), extra)], dim=1)
-  given = f"{obs.shape[1]} ({env.num_balls} balls)"
+  given = f"{obs.shape[1]} ({env.num_balls} ball{'s' if env.num_balls > 1 else ''})"
   raise ValueError(f"the policy takes obs of size {policy_obs_size}; the env gives {given}")
 
 

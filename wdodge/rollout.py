@@ -66,7 +66,7 @@ def rollout(config: RolloutConfig) -> dict[str, float]:
     ]).float()  # fmt: skip
     if step % 50 == 49:
       rate = (step + 1) * env.num_worlds / (time.perf_counter() - start)
-      bar.set_postfix(world_steps_per_s=f"{rate:,.0f}", refresh=False)
+      bar.set_postfix(env_steps_per_s=f"{rate:,.0f}", refresh=False)
   if env.device.type == "cuda":
     torch.cuda.synchronize(env.device)
   elapsed = time.perf_counter() - start
