@@ -344,7 +344,7 @@ def train(config: ExperimentConfig, launcher: Launcher | None = None) -> dict[st
   one would be summarised as if it had run with these flags, a resumed one would stop on them."""
   config.out.mkdir(parents=True, exist_ok=True)
   epochs = target_epochs(config)
-  jobs, differ = [], []
+  jobs, differ, states = [], [], set()
   for seed in config.seeds:  # seed-major: the first wave holds every agent of the first seeds
     for agent in config.agents:
       name = run_name(agent, seed)
@@ -353,15 +353,27 @@ def train(config: ExperimentConfig, launcher: Launcher | None = None) -> dict[st
       run_config = script_config(name, cmd)
       if state != "restart":  # a restart (--run.overwrite) deletes what the directory held
         allowed = run_config.run.allow_change if state == "resume" else ()
-        differ += [f"  {name} ({state}): {change}" for change in changed_fields(config.out / name, run_config, allowed)]
+        changes = changed_fields(config.out / name, run_config, allowed)
+        differ += [f"  {name} ({state}): {change}" for change in changes]
+        states |= {state} if changes else set()
       print(f"{name}: {state}", flush=True)
       if state != "finished":
         jobs.append((name, cmd))
   if differ:
-    raise ValueError(f"runs under {config.out} ran with other flags (old -> new):\n" + "\n".join(differ)
-                     + "\nuse another --out, or these runs' flags (--extra=\"--run.allow-change NAME\" for a field "
-                     "that a resume may change)")  # fmt: skip
+    raise other_flags(config.out, differ, states)
   return (launcher or Launcher(config)).run_all(jobs)
+
+
+def other_flags(out: pathlib.Path, differ: list[str], states: set[str]) -> ValueError:
+  """The refusal of runs that ran with other flags, with what each kind of run can do about it."""
+  hints = ["use another --out, or these runs' flags"]
+  if "resume" in states:
+    hints.append('a resumed run takes a change a resume may make with --extra="--run.allow-change NAME"')
+  if "finished" in states:
+    hints.append("a finished run is summarised as it ran: only another --out runs it with these flags")
+  return ValueError(
+    f"runs under {out} ran with other flags (old -> new):\n" + "\n".join(differ) + "\n" + "; ".join(hints)
+  )
 
 
 def preflight(config: ExperimentConfig) -> None:

@@ -298,6 +298,8 @@ def test_runs_of_another_config_are_refused_before_any_launch(tmp_path):
   with pytest.raises(ValueError, match=r"e2e_full-seed0 \(finished\): sac.batch_size: 128 -> 256") as refused:
     experiment.train(config, launcher)
   assert "run.epochs" not in str(refused.value) and launcher.jobs == []
+  assert str(refused.value).endswith("a finished run is summarised as it ran: only another --out runs it with these "
+                                     "flags") and "allow-change" not in str(refused.value)  # fmt: skip
   saved["sac"]["batch_size"] = 256  # the same config: skipped, and the other seed launched
   (finished / "config.json").write_text(json.dumps(saved))
   experiment.train(config, launcher)

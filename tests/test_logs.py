@@ -34,3 +34,12 @@ def test_a_progress_line_says_when_no_episode_ended():
           "nan_physics": 0.0, "overflows": 0.0, "bad_actions": 0.0}  # fmt: skip
   assert "return -2.500  " in logs.progress_line({**line, "return": -2.5}, 9)
   assert "return - (no episode ended)  " in logs.progress_line({**line, "return": math.nan}, 9)
+
+
+def test_a_resume_cuts_the_epochs_past_the_checkpoint_and_says_so(tmp_path, capsys):
+  fields = logs.csv_fields(("return",))
+  lines = [",".join(fields)] + [",".join(str(epoch) if f == "epoch" else "0" for f in fields) for epoch in range(5)]
+  (tmp_path / logs.CSV_NAME).write_text("\n".join(lines) + "\n")
+  logs.EpochLog(tmp_path, resume_epoch=3, resume_step=300, metrics=("return",)).close()
+  assert [row["epoch"] for row in logs.read_csv(tmp_path / logs.CSV_NAME)] == ["0", "1", "2"]
+  assert "2 row(s) past the checkpoint's epoch 3 are trained again" in capsys.readouterr().err

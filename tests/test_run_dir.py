@@ -119,11 +119,14 @@ def test_resume_refuses_a_changed_config_with_a_field_by_field_diff(tmp_path):
   assert run_files(tmp_path) == before
 
 
-def test_allowed_changes_are_applied_after_the_checkpoint_is_loaded(tmp_path):
+def test_allowed_changes_are_applied_after_the_checkpoint_is_loaded(tmp_path, capsys):
   pendulum_run(tmp_path)
   changed = dataclasses.replace(SAC, actor_lr=1e-3)
   resumed = dataclasses.replace(RUN, epochs=3, resume=True, allow_change=("sac.actor_lr",))
+  capsys.readouterr()
   learner = pendulum_run(tmp_path, resumed, changed)
+  said = f"--run.resume: {tmp_path} goes on from epoch 2 (checkpoint.pt); run.epochs: 2 -> 3; sac.actor_lr: 0.0003 -> "
+  assert f"{said}0.001\n" in capsys.readouterr().err  # the console hears where the run goes on from
   assert [g["lr"] for g in learner.agent.actor_opt.param_groups] == [1e-3]  # not the restored 3e-4
   assert [g["lr"] for g in learner.agent.critic_opt.param_groups] == [3e-4]
   saved = ckpt.load(tmp_path / common.CHECKPOINT)

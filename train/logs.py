@@ -4,6 +4,7 @@ the final summary."""
 import csv
 import io
 import math
+import sys
 import warnings
 from pathlib import Path
 
@@ -48,7 +49,11 @@ class EpochLog:
     whole = [row for row in rows if None not in row.values() and None not in row and row["epoch"].isdigit()]
     if len(whole) < len(rows):
       warnings.warn(f"{self.path}: dropped {len(rows) - len(whole)} incomplete row(s) on resume", stacklevel=3)
-    return [row for row in whole if int(row["epoch"]) < resume_epoch]
+    kept = [row for row in whole if int(row["epoch"]) < resume_epoch]
+    if len(kept) < len(whole):  # epochs after the last checkpoint: they run again
+      print(f"{self.path}: {len(whole) - len(kept)} row(s) past the checkpoint's epoch {resume_epoch} are trained "
+            "again", file=sys.stderr, flush=True)  # fmt: skip
+    return kept
 
   def _write_rows(self, rows: list[dict]) -> None:
     text = io.StringIO(newline="")

@@ -231,10 +231,18 @@ def fixed_reason(name: str, env_params: set[str]) -> str | None:
   return "a live run cannot take a new value of it"
 
 
+_HOW_IT_RESUMES = {"run.resume", "run.allow_change", "run.overwrite"}  # differ on every resume: not news
+
+
 def record_resume(directory: Path, epoch: int, checkpoint: Path, changes: dict[str, list]) -> None:
-  """Appends one line per resume to resumes.jsonl: when, from which checkpoint and epoch,
-  and the config changes it applied (config.json holds the config as it runs now)."""
+  """Appends one line per resume to resumes.jsonl, and says it on the console: when, from
+  which checkpoint and epoch, and the config changes it applied (config.json holds the
+  config as it runs now)."""
   resumed = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
   line = {"resumed": resumed, "epoch": epoch, "checkpoint": checkpoint.name, "changes": changes}
   with open(directory / "resumes.jsonl", "a") as f:
     f.write(json.dumps(line) + "\n")
+  said = {name: pair for name, pair in changes.items() if name not in _HOW_IT_RESUMES}
+  changed = "".join(f"; {name}: {old!r} -> {new!r}" for name, (old, new) in said.items())
+  print(f"--run.resume: {directory} goes on from epoch {epoch} ({checkpoint.name}){changed}", file=sys.stderr,
+        flush=True)  # fmt: skip
