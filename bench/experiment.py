@@ -642,13 +642,22 @@ def frame_strips(config: ExperimentConfig, steps: int = 110, every: int = 10) ->
   return paths
 
 
+def interval(stat: dict) -> str:
+  """mean [lo, hi], or what stands in for a missing one: no episode ended, or one seed (no interval)."""
+  if stat["mean"] is None or not math.isfinite(stat["mean"]):
+    return "- (no episode ended)"
+  if stat["lo"] is None or not math.isfinite(stat["lo"]):
+    return f"{stat['mean']:.2f} (one seed: no interval)"
+  return f"{stat['mean']:.2f} [{stat['lo']:.2f}, {stat['hi']:.2f}]"
+
+
 def report(summary: dict) -> str:
   lines = []
   for agent, stats in summary["agents"].items():
     if not stats["seeds"]:
       lines.append(f"{agent:>15}: no runs (of seeds {stats['missing_seeds']})")
       continue
-    ci = {name: f"{s['mean']:.2f} [{s['lo']:.2f}, {s['hi']:.2f}]" for name, s in ((m, stats[m]) for m in METRICS)}
+    ci = {name: interval(stats[name]) for name in METRICS}
     t95 = stats["time_to_dodge"]["0.95"]["train_s"]
     reached = f"{t95['n']} of {len(stats['seeds'])} seeds"
     t95_line = f"{t95['median']:.0f} s (median of the {reached})" if t95["median"] is not None else "not reached"

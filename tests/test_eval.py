@@ -391,3 +391,9 @@ def test_a_high_level_used_otherwise_than_it_was_trained_is_warned_of(tmp_path):
   feudal = render.RenderConfig(high_checkpoint=paths["high"], low_checkpoint=paths["low"], partial=True, k=3)
   with pytest.warns(UserWarning, match=r"trained with feudal.k=5 \(here 3\)"):
     render.make_policy(feudal, env)
+
+
+def test_a_statistic_without_values_prints_as_a_dash():
+  nan = float("nan")
+  assert ev._fmt({"mean": nan, "lo": nan, "hi": nan, "n": 4}, count=True) == "- of 4"  # no flight reacted
+  assert ev._fmt({"mean": 0.25, "lo": 0.0, "hi": 0.5, "n": 4}, count=True) == "0.250 [0.000, 0.500] of 4"

@@ -431,6 +431,8 @@ def test_a_seed_without_a_run_is_named_missing_not_summarised(tmp_path, capsys):
   assert none["time_to_dodge"]["0.9"]["train_s"]["n"] == 0
   report = experiment.report(summary)
   assert "seeds [3] (no run of seeds [4])" in report and "feudal_partial: no runs (of seeds [3, 4])" in report
+  assert "dodged" in report and "(one seed: no interval)" in report and "nan" not in report
+  assert experiment.interval({"mean": math.nan, "lo": math.nan, "hi": math.nan}) == "- (no episode ended)"
 
 
 def test_a_summary_past_the_runs_epochs_says_so(tmp_path, capsys):

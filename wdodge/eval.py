@@ -472,6 +472,8 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
 
 def _fmt(stat: dict, count: bool = False) -> str:
   """mean [lo, hi]; with count, the flights it rests on (a rate of a few flights has a narrow-looking interval)."""
+  if stat["mean"] is None or not np.isfinite(stat["mean"]):  # no counted flight has a value (none reacted, say)
+    return "-" + (f" of {stat['n']}" if count else "")
   return f"{stat['mean']:.3f} [{stat['lo']:.3f}, {stat['hi']:.3f}]" + (f" of {stat['n']}" if count else "")
 
 
