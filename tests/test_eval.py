@@ -248,6 +248,9 @@ def test_each_observation_runs_its_own_policies():
   with pytest.raises(ValueError, match=r"high_partial runs under the partial observation only: add partial to "
                                        r"observations \(got \('full',\)\)"):  # fmt: skip
     ev.EvalConfig(controllers=("feudal",), high=(here,), high_partial=(here,), **low)
+  with pytest.raises(ValueError, match=r"high name policies that only feudal runs: add feudal to controllers "
+                                       r"\(got \('still',\)\)"):  # fmt: skip
+    ev.EvalConfig(controllers=("still",), high=(here,))
 
 
 def test_wrong_checkpoints_are_refused_before_any_run(tmp_path):

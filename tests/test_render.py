@@ -72,6 +72,8 @@ def test_policy_checkpoints_are_checked_against_the_task(tmp_path):
       render.RenderConfig(out=pathlib.Path(out))
   with pytest.raises(ValueError, match=r"seed must be an int in \[0, 2\*\*32\), got -1"):
     render.RenderConfig(seed=-1)
+  with pytest.raises(ValueError, match=r"partial must be False on Direction-v0 \(no ball to hide\), got True"):
+    render.RenderConfig(task="Direction-v0", partial=True)
 
 
 def test_a_wrong_argument_ends_the_command_with_its_message(tmp_path, monkeypatch):

@@ -24,3 +24,8 @@ def test_ended_episodes_are_counted_once_each():
 def test_counts_below_one_are_refused_by_name(field):
   with pytest.raises(ValueError, match=f"{field} must be an int >= 1, got 0"):
     RolloutConfig(**{field: 0})
+
+
+def test_partial_is_refused_where_there_is_no_ball():
+  with pytest.raises(ValueError, match=r"partial must be False on Direction-v0 \(no ball to hide\), got True"):
+    RolloutConfig(task="Direction-v0", partial=True)

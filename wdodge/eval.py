@@ -142,6 +142,10 @@ class EvalConfig:
     if needs_low and self.low is None:
       raise ValueError(f"low must name a low-level policy.pt for {sorted(needs_low)}")
     for kind, name, what in (("feudal", "high", "high-level"), ("flat", "flat", "end-to-end")):
+      given = [n for n in (name, f"{name}_partial") if getattr(self, n)]
+      if given and kind not in self.controllers:  # else a policy the user named would silently not run
+        raise ValueError(f"{' and '.join(given)} name policies that only {kind} runs: add {kind} to controllers "
+                         f"(got {tuple(self.controllers)})")  # fmt: skip
       if getattr(self, f"{name}_partial") and "partial" not in self.observations:
         raise ValueError(f"{name}_partial runs under the partial observation only: add partial to observations "
                          f"(got {tuple(self.observations)})")  # fmt: skip

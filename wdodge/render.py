@@ -137,6 +137,8 @@ class RenderConfig:
   def __post_init__(self):
     check_counts(self, "k", "steps")
     check(self.policy in ("random", "still"), "policy", "'random' or 'still'", self.policy)
+    check(not self.partial or self.task.startswith("DodgeBall"), "partial", f"False on {self.task} (no ball to hide)",
+          self.partial)  # fmt: skip
     # before the rollout, whose frames an unknown suffix would lose at the end
     check(pathlib.Path(self.out).suffix in (".mp4", ".gif"), "out", "a path ending in .mp4 or .gif", str(self.out))
     check(is_seed(self.seed), "seed", "an int in [0, 2**32)", self.seed)

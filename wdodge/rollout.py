@@ -38,6 +38,8 @@ class RolloutConfig:
   def __post_init__(self):
     check_counts(self, "num_worlds", "steps")
     check(self.policy in ("random", "still"), "policy", "'random' or 'still'", self.policy)
+    check(not self.partial or self.task.startswith("DodgeBall"), "partial", f"False on {self.task} (no ball to hide)",
+          self.partial)  # fmt: skip
 
 
 def rollout(config: RolloutConfig) -> dict[str, float]:
