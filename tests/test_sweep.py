@@ -40,6 +40,7 @@ def test_sweep_runs_every_seed_names_the_failed_one_and_summarises_the_rest(tmp_
     return [sys.executable, "-c", FAKE_RUN, str(seed), device, str(directory / f"seed{seed}")]
 
   monkeypatch.setattr(sweep, "seed_command", fake)
+  monkeypatch.setattr(sweep.torch.cuda, "device_count", lambda: 8)  # cuda:7 exists, as far as the sweep knows
   args = ["pretrain_low", "paper", "--seeds", "0", "1", "2", "--devices", "cpu", "cuda:7", "--dir", str(tmp_path)]
   with pytest.raises(SystemExit, match=r"1 of 3 seeds failed: seed 2 \(exit 3"):
     sweep.main(args)
@@ -61,7 +62,7 @@ def test_a_seed_on_gpu_i_sees_gpu_i_alone():
   assert sweep.isolate("cpu") == ("cpu", dict(os.environ))
 
 
-def test_sweep_refuses_bad_arguments(tmp_path, capsys):
+def test_sweep_refuses_bad_arguments(tmp_path, capsys, monkeypatch):
   (tmp_path / "afile").write_text("")
   refused = {
     ("--seeds", "0", "0"): "--seeds must be distinct ints in [0, 2**32), at least one, got [0, 0]",
@@ -77,6 +78,16 @@ def test_sweep_refuses_bad_arguments(tmp_path, capsys):
   with pytest.raises(SystemExit):
     sweep.parse(["train_high", "papr", "--seeds", "0"])
   assert "invalid choice: 'papr'" in capsys.readouterr().err
+  monkeypatch.setattr(sweep.torch.cuda, "device_count", lambda: 1)
+  with pytest.raises(SystemExit):
+    sweep.parse(["train_high", "gpu", "--seeds", "0", "--devices", "cuda:0", "cuda:1"])
+  assert "--devices must be on this machine (cpu and 1 CUDA devices), got ['cuda:1']" in capsys.readouterr().err
+  with pytest.raises(SystemExit, match=r"error: pretrain_low refuses the flags after -- \(above\): --bogus 1"):
+    sweep.main(["pretrain_low", "paper", "--seeds", "0", "--dir", str(tmp_path / "sweep"), "--", "--bogus", "1"])
+  assert not (tmp_path / "sweep").exists()  # refused before any seed, or its folder, started
+  with pytest.raises(SystemExit, match=r"error: pretrain_low refuses the flags after -- \(above\)"):
+    sweep.main(["pretrain_low", "paper", "--seeds", "0", "--", "--sac.batch-size", "0"])
+  assert "batch_size must be an int >= 1, got 0" in capsys.readouterr().err  # tyro's report of the config's check
 
 
 def test_a_signal_is_passed_to_the_running_seeds_and_no_new_seed_starts(tmp_path, monkeypatch, capsys):

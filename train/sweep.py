@@ -15,10 +15,12 @@ the sweep exits with 128 + the signal (wdodge.train.signals).
 """
 
 import argparse
+import importlib
 import json
 import math
 import os
 import re
+import shlex
 import subprocess
 import sys
 import time
@@ -26,6 +28,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import torch
+import tyro
 
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds
 from wdodge.jsonfile import write_json
@@ -58,9 +61,23 @@ def parse(args: Sequence[str] | None) -> tuple[argparse.Namespace, list[str]]:
   bad = [d for d in options.devices or () if not re.fullmatch(r"cpu|cuda(:\d+)?", d)]
   if bad:
     parser.error(f"--devices must be cpu, cuda or cuda:<index>, got {bad}")
+  count = torch.cuda.device_count()  # a device this machine lacks would fail in every seed's log
+  absent = [d for d in options.devices or () if d != "cpu" and int(d.partition(":")[2] or 0) >= count]
+  if absent:
+    parser.error(f"--devices must be on this machine (cpu and {count} CUDA devices), got {absent}")
   if options.dir is not None and Path(options.dir).is_file():
     parser.error(f"--dir must be a folder (or a path to make one), got the file {options.dir}")
   return options, args[split + 1 :]
+
+
+def check_script_args(options: argparse.Namespace, extra: list[str]) -> None:
+  """The script's own parse of the flags after --, once here rather than failing in every seed's log."""
+  module = importlib.import_module(f"wdodge.train.{options.script}")
+  prog = f"python -m wdodge.train.{options.script}"
+  try:
+    tyro.extras.overridable_config_cli(module.PRESETS, prog=prog, args=[options.preset, "--device", "cpu", *extra])
+  except SystemExit:  # tyro has printed why
+    raise SystemExit(f"error: {options.script} refuses the flags after -- (above): {shlex.join(extra)}") from None
 
 
 def default_devices() -> list[str]:
@@ -129,6 +146,7 @@ def summarize(summaries: dict[int, dict[str, float]]) -> dict:
 def main(args: Sequence[str] | None = None) -> dict:
   """Runs the sweep; returns what sweep_summary.json holds."""
   options, extra = parse(args)
+  check_script_args(options, extra)
   directory = Path(options.dir or f"runs/sweep-{options.script}")
   directory.mkdir(parents=True, exist_ok=True)
   forward = signals.Forwarder()
