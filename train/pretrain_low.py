@@ -47,7 +47,7 @@ def run(config: Config) -> dict[str, float]:
   directory = common.run_dir(config.run, "pretrain_low", config.seed)
   # Before the env is built.
   distributed.on_rank0(lambda: rundir.precheck(directory, config.run.resume, config.run.overwrite))
-  env = wdodge.make("Direction-v0", config.num_worlds, where.device, where.seed, **dataclasses.asdict(config.env))
+  env = wdodge.make("Direction-v0", config.num_worlds, where.device, where.seed, config=config.env)
   learner = common.flat_learner(env, config.sac)
   title = "Direction-v0 (low level)"
   return common.train(learner, config.run, directory, config.seed, common.saved_config(config), title)

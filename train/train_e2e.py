@@ -26,7 +26,7 @@ PRESETS = common.dodge_presets(Config)
 
 
 def e2e_learner(config: Config, where: common.Placement) -> common.Learner:
-  env = wdodge.make("DodgeBall-v0", config.num_worlds, where.device, where.seed, **dataclasses.asdict(config.env))
+  env = wdodge.make("DodgeBall-v0", config.num_worlds, where.device, where.seed, config=config.env)
   return common.flat_learner(env, config.sac)
 
 

@@ -59,7 +59,7 @@ def feudal_learner(config: Config, where: common.Placement) -> common.Learner:
   low_path = config.feudal.low_checkpoint
   accepted = "an existing file, a pretrain_low run's policy.pt (python -m wdodge.train.pretrain_low paper)"
   check(os.path.isfile(low_path), "feudal.low_checkpoint", accepted, low_path)  # before the env's build
-  env = wdodge.make("DodgeBall-v0", config.num_worlds, where.device, where.seed, **dataclasses.asdict(config.env))
+  env = wdodge.make("DodgeBall-v0", config.num_worlds, where.device, where.seed, config=config.env)
   low = FrozenLowLevel.from_checkpoint(
     low_path, env.device, config.feudal.low_deterministic, state_size=env.state_size, robot=env.robot
   )

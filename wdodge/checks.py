@@ -3,7 +3,6 @@ value given: the one error style of envs, learner and training configs."""
 
 import dataclasses
 import math
-import pathlib
 import sys
 import warnings
 
@@ -20,16 +19,17 @@ def warn_user(message: str) -> None:
   """A UserWarning attributed to the first frame outside wdodge and dataclasses' generated
   code: the user's line, however deep the call came (make, a config's replace, __post_init__)."""
   depth, frame = 1, sys._getframe(1)
-  while frame is not None and _is_internal(frame.f_code.co_filename):
+  while frame is not None and _is_internal(frame):
     depth, frame = depth + 1, frame.f_back
   warnings.warn(message, stacklevel=depth + 1 if frame is not None else 2)
 
 
-_PACKAGE = str(pathlib.Path(__file__).resolve().parent)
-
-
-def _is_internal(filename: str) -> bool:
-  return filename.startswith(_PACKAGE) or filename in (dataclasses.__file__, "<string>")
+def _is_internal(frame) -> bool:
+  # By module name, not path: a source checkout keeps wdodge.train and wdodge.kernels beside
+  # wdodge/, and a script run with -m is __main__ but keeps its name in __spec__.
+  spec = frame.f_globals.get("__spec__")
+  name = spec.name if spec is not None else frame.f_globals.get("__name__", "")
+  return name.split(".")[0] == "wdodge" or frame.f_code.co_filename in (dataclasses.__file__, "<string>")
 
 
 INT32_MAX = 2**31 - 1  # what a per-world int parameter can hold on the device

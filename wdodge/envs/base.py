@@ -92,7 +92,7 @@ def task_config(config_type: type, config, fields: dict):
     return config_type(**fields)
   if not isinstance(config, config_type):
     raise TypeError(f"config must be a {config_type.__name__}, got {type(config).__name__}")
-  return dataclasses.replace(config, **fields)
+  return dataclasses.replace(config, **fields) if fields else config  # checked (and warned of) once, when built
 
 
 def check_seed(seed) -> None:
