@@ -330,9 +330,10 @@ def changed_fields(directory: pathlib.Path, run_config, allowed: Sequence[str] =
   saved = read_json(directory / "config.json")
   if saved is None:
     return []
-  if (why := rundir.other_script(saved, dataclasses.asdict(run_config))) is not None:
+  here = dataclasses.asdict(run_config)
+  if (why := rundir.other_script(saved, here)) is not None:
     return [why]
-  old, new = rundir.flatten(saved), rundir.flatten(dataclasses.asdict(run_config))
+  old, new = rundir.flatten(saved), rundir.flatten(here)
   skip = rundir.FREE | {name.replace("-", "_") for name in allowed}
   names = sorted(name for name in old.keys() & new.keys() if name not in skip and old[name] != new[name])
   return [f"{name}: {old[name]!r} -> {new[name]!r}" for name in names]
@@ -355,7 +356,8 @@ def train(config: ExperimentConfig, launcher: Launcher | None = None) -> dict[st
         allowed = run_config.run.allow_change if state == "resume" else ()
         changes = changed_fields(config.out / name, run_config, allowed)
         differ += [f"  {name} ({state}): {change}" for change in changes]
-        states |= {state} if changes else set()
+        if changes:
+          states.add(state)
       print(f"{name}: {state}", flush=True)
       if state != "finished":
         jobs.append((name, cmd))

@@ -77,7 +77,7 @@ def test_policy_checkpoints_are_checked_against_the_task(tmp_path):
 
 
 def test_a_wrong_argument_ends_the_command_with_its_message(tmp_path, monkeypatch):
-  monkeypatch.setattr(render, "check_gl", lambda mjm=None: None)  # the error comes before any frame
+  monkeypatch.setattr(render, "check_gl", lambda: None)  # the error comes before any frame
   monkeypatch.setattr("sys.argv", ["render", "--checkpoint", str(tmp_path / "nope.pt")])
   with pytest.raises(SystemExit, match=r"wdodge.render: error: checkpoint: .*nope.pt"):
     render.main()
@@ -89,7 +89,7 @@ def test_no_opengl_is_named_before_the_rollout(monkeypatch):
 
   monkeypatch.setattr(mujoco, "Renderer", no_context)
   with pytest.raises(render.NoOpenGL, match="rendering needs an OpenGL context: set MUJOCO_GL=egl .GPU. or osmesa"):
-    render.check_gl(wdodge.make("DodgeBall-v0", num_worlds=1, seed=0).mjm)
+    render.check_gl()
   monkeypatch.setattr("sys.argv", ["render"])  # the command: the message before any env is built, no traceback
   monkeypatch.setattr(render, "make", lambda *args, **kwargs: pytest.fail("built an env before checking OpenGL"))
   with pytest.raises(SystemExit, match=r"wdodge.render: error: rendering needs an OpenGL context"):

@@ -146,7 +146,7 @@ class EvalConfig:
       if given and kind not in self.controllers:  # else a policy the user named would silently not run
         raise ValueError(f"{' and '.join(given)} name policies that only {kind} runs: add {kind} to controllers "
                          f"(got {tuple(self.controllers)})")  # fmt: skip
-      if getattr(self, f"{name}_partial") and "partial" not in self.observations:
+      if f"{name}_partial" in given and "partial" not in self.observations:
         raise ValueError(f"{name}_partial runs under the partial observation only: add partial to observations "
                          f"(got {tuple(self.observations)})")  # fmt: skip
       if kind not in self.controllers:

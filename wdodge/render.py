@@ -192,11 +192,11 @@ class NoOpenGL(RuntimeError):
   """This machine cannot render: no OpenGL context (MUJOCO_GL unset or its library missing)."""
 
 
-def check_gl(mjm: mujoco.MjModel | None = None) -> None:
-  """Opens a renderer (of an empty model by default) before anything is built or rolled out,
-  so that a machine without OpenGL learns it at once."""
+def check_gl() -> None:
+  """Opens a renderer of an empty model before anything is built or rolled out, so that a
+  machine without OpenGL learns it at once."""
   try:
-    mujoco.Renderer(mjm or mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8).close()
+    mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8).close()
   except Exception as error:  # mujoco raises FatalError or RuntimeError, by backend
     hint = "set MUJOCO_GL=egl (GPU) or osmesa (CPU, libosmesa6)"
     raise NoOpenGL(f"rendering needs an OpenGL context: {hint} ({error})") from error
