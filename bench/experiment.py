@@ -438,6 +438,15 @@ def low_card(config: ExperimentConfig) -> str:
   return lines[-1].split(",")[0].strip() if lines else "not recorded"
 
 
+def same_epoch_hint(runs: list[dict]) -> str:
+  """Where seeds ended at different epochs, their last-10-epoch windows hold different episodes:
+  name the cut that compares them alike."""
+  epochs = {r["epochs"] for r in runs if r["epochs"] > 0}
+  if len(epochs) < 2:
+    return ""
+  return f"; the seeds ended at different epochs: --at-epoch {min(epochs)} compares them at one"
+
+
 def run_summary(config: ExperimentConfig, agent: str, seed: int, pretrain_s: float | None, runs_launched) -> dict:
   """One run: its final numbers (logs.summarize, the last 10 epochs, as its summary.json), how it ran
   and its time to dodge; over its first at_epoch epochs where that is set."""
@@ -518,8 +527,9 @@ def summarize(config: ExperimentConfig) -> dict:
     agents[agent] = agent_summary(runs)
     short = [f"seed {r['seed']} ({r['epochs']})" for r in runs if 0 < r["epochs"] < summarised_epochs(config)]
     if short:
+      hint = same_epoch_hint(runs)
       print(f"{agent}: fewer epochs than the {summarised_epochs(config)} summarised in {', '.join(short)}; "
-            "their numbers are over the epochs they have", file=sys.stderr, flush=True)  # fmt: skip
+            f"their numbers are over the epochs they have{hint}", file=sys.stderr, flush=True)  # fmt: skip
   cards = sorted({card for a in agents.values() for r in a["runs"] for card in r["cards"]})
   return {
     "preset": config.preset,

@@ -444,6 +444,20 @@ def test_a_summary_past_the_runs_epochs_says_so(tmp_path, capsys):
   assert "feudal_full: fewer epochs than the 100 summarised in seed 3 (14)" in capsys.readouterr().err
 
 
+def test_seeds_ending_at_different_epochs_are_pointed_to_one_cut(tmp_path, capsys):
+  write_progress(tmp_path / "feudal_full-seed3" / "progress.csv", synthetic_rows())
+  write_progress(tmp_path / "feudal_full-seed4" / "progress.csv", synthetic_rows()[:11])
+  config = experiment.ExperimentConfig(out=tmp_path, agents=("feudal_full",), seeds=(3, 4), epochs=100,
+                                       evaluate=False)  # fmt: skip
+  runs = experiment.summarize(config)["agents"]["feudal_full"]["runs"]
+  # The last 10 epochs: seed 3's 4-13 (episodes of 9, 9, 10, 10, 10 dodged), seed 4's 1-10 (8, 9, 9, 10, 10).
+  assert [r["dodged"] for r in runs] == [pytest.approx(9.6), pytest.approx(9.2)]
+  assert "the seeds ended at different epochs: --at-epoch 11 compares them at one" in capsys.readouterr().err
+  cut = dataclasses.replace(config, at_epoch=11)
+  assert [r["dodged"] for r in experiment.summarize(cut)["agents"]["feudal_full"]["runs"]] == [pytest.approx(9.2)] * 2
+  assert "different epochs" not in capsys.readouterr().err
+
+
 def test_a_resummary_keeps_the_last_evaluation(tmp_path):
   write_progress(tmp_path / "feudal_full-seed3" / "progress.csv", synthetic_rows())
   config = experiment.ExperimentConfig(out=tmp_path, agents=("feudal_full",), seeds=(3,), epochs=14, train=False,
