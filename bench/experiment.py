@@ -7,6 +7,9 @@ observation) trained by the training scripts, one run directory each, then a sum
     python bench/experiment.py react --parallel 6                         # DodgeBallReact-v0's balls
     python bench/experiment.py paper --no-train                           # summary and figures only
 
+--no-train refuses runs made with other flags than the command names (another task, --extra or
+low level): the summary and the evaluation would take them for this command's.
+
 Re-running a command continues its unfinished runs (--run.resume) and skips the finished ones
 (those whose progress.csv holds --epochs rows). Runs of an experiment may share the device
 (--parallel); each is its own process, seed and run directory. Ctrl-C or SIGTERM is passed on
@@ -312,11 +315,19 @@ def script_config(name: str, cmd: list[str]):
   experiment here, before the first launch, rather than in every run's log."""
   from wdodge.sac.agent import check_device  # noqa: PLC0415  (imports torch; the script's module does too)
 
+  run_config = parsed_flags(name, cmd)
+  try:
+    check_device(run_config.sac, run_config.device)  # a missing GPU, here rather than in every run's log
+  except ValueError as error:
+    raise ValueError(f"{name}: {error}") from None
+  return run_config
+
+
+def parsed_flags(name: str, cmd: list[str]):
+  """The config the training script makes of a run's command, not checked against this machine."""
   module = importlib.import_module(cmd[2])
   try:
-    run_config = tyro.extras.overridable_config_cli(module.PRESETS, prog=f"python -m {cmd[2]}", args=cmd[3:])
-    check_device(run_config.sac, run_config.device)  # a missing GPU, here rather than in every run's log
-    return run_config
+    return tyro.extras.overridable_config_cli(module.PRESETS, prog=f"python -m {cmd[2]}", args=cmd[3:])
   except SystemExit:  # tyro has printed why
     raise SystemExit(f"error: {name}: {cmd[2]} refuses the run's flags (above): {shlex.join(cmd[3:])}") from None
   except ValueError as error:
@@ -378,6 +389,31 @@ def other_flags(out: pathlib.Path, differ: list[str], states: set[str]) -> Value
   )
 
 
+# What a summary (--no-train) may read differently from how the runs were made: where they
+# ran and under which path their low level was, not what they learned (its hash is compared).
+SUMMARY_FREE = ("device", "num_worlds", "env.check_actions", "env.graph", "feudal.low_checkpoint")
+
+
+def summarised_differ(config: ExperimentConfig) -> list[str]:
+  """The runs under --out made for another task, observation, learner or low level than this
+  command's: a summary would label them, and the evaluation would run them, as this one's."""
+  from wdodge.feudal import low_sha256  # noqa: PLC0415  (imports torch)
+
+  low = low_sha256(config.low) if config.low.is_file() else None
+  differ = []
+  for agent in config.agents:
+    for seed in config.seeds:
+      name = run_name(agent, seed)
+      directory = config.out / name
+      changes = changed_fields(directory, parsed_flags(name, run_command(config, agent, seed, "finished")),
+                               SUMMARY_FREE)  # fmt: skip
+      trained_over = (read_json(directory / "config.json") or {}).get("low_sha256")
+      if AGENTS[agent][0] == "train_high" and None not in (low, trained_over) and trained_over != low:
+        changes.append(f"low_sha256: its low level is another policy than --low {config.low}")
+      differ += [f"  {name}: {change}" for change in changes]
+  return differ
+
+
 def preflight(config: ExperimentConfig) -> None:
   """Refuses, before the first launch, what would stop every feudal run or the steps after
   training (the evaluation, the frames, a summary of nothing)."""
@@ -400,6 +436,10 @@ def preflight(config: ExperimentConfig) -> None:
     found = [run_name(a, s) for a in config.agents for s in config.seeds if (config.out / run_name(a, s)).is_dir()]
     check(bool(found), "out", f"a folder that holds runs of {list(config.agents)}, seeds {list(config.seeds)} "
           "(--no-train summarises runs made before)", str(config.out))  # fmt: skip
+    if differ := summarised_differ(config):
+      raise ValueError(f"runs under {config.out} ran with other flags than this summary names (old -> new):\n"
+                       + "\n".join(differ) + "\nsummarise them with the preset, --task, --extra and --low they "
+                       "ran with")  # fmt: skip
 
 
 # ---- the summary ---------------------------------------------------------------------------

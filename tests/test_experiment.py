@@ -16,6 +16,7 @@ import stoppable
 import torch
 
 from wdodge import machine
+from wdodge.feudal import low_sha256
 from wdodge.train import pretrain_low
 
 BENCH = pathlib.Path(__file__).resolve().parents[1] / "bench"
@@ -310,6 +311,32 @@ def test_runs_of_another_config_are_refused_before_any_launch(tmp_path):
   sections = r"the sections \['env', 'feudal', 'run', 'sac'\], this script's \['env', 'run', 'sac'\]"
   with pytest.raises(ValueError, match=rf"e2e_full-seed0 \(finished\): the run's config has {sections}"):
     experiment.train(config, RecordingLauncher())
+
+
+def test_a_summary_refuses_runs_of_another_task_or_low_level(tmp_path):
+  low, other_low = tmp_path / "low.pt", tmp_path / "other_low.pt"
+  low.write_bytes(b"one policy")
+  other_low.write_bytes(b"another policy")
+  react = experiment.PRESETS["react"][1]
+  made = dataclasses.replace(react, out=tmp_path, agents=("feudal_full",), seeds=(0,), low=low, device="cpu")
+  cmd = experiment.run_command(made, "feudal_full", 0, "finished")
+  saved = dataclasses.asdict(experiment.parsed_flags("feudal_full-seed0", cmd))
+  saved["low_sha256"] = low_sha256(low)
+  run = tmp_path / "feudal_full-seed0"
+  write_progress(run / "progress.csv", synthetic_rows())
+  (run / "config.json").write_text(json.dumps(saved))
+  summary = dataclasses.replace(made, train=False, evaluate=False)
+  experiment.preflight(summary)  # as the runs were made; a CPU summary of the gpu preset's runs
+  plain = dataclasses.replace(summary, task="DodgeBall-v0", env_args="")
+  with pytest.raises(ValueError, match=r"feudal_full-seed0: env.num_balls: 3 -> 1") as refused:
+    experiment.preflight(plain)
+  assert "env.lead_aim: True -> False" in str(refused.value) and "--task, --extra and --low" in str(refused.value)
+  with pytest.raises(ValueError, match=r"feudal_full-seed0: low_sha256: its low level is another policy"):
+    experiment.preflight(dataclasses.replace(summary, low=other_low))
+  moved = tmp_path / "moved" / "low.pt"  # the same policy under another path: read alike
+  moved.parent.mkdir()
+  moved.write_bytes(low.read_bytes())
+  experiment.preflight(dataclasses.replace(summary, low=moved))
 
 
 def test_a_device_the_runs_cannot_use_is_refused_before_any_launch(tmp_path):
