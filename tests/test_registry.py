@@ -40,3 +40,14 @@ def test_config_object_and_fields_compose():
 def test_the_task_clis_offer_every_registered_task(cli):
   # Their --task is a Literal (its choices in --help): a task added to TASKS must be added there.
   assert set(typing.get_args(typing.get_type_hints(cli)["task"])) == set(TASKS)
+
+
+def test_the_ball_tasks_and_their_observation_fields():
+  assert wdodge.envs.ball_tasks() == ["DodgeBall-v0", "DodgeBallReact-v0"]
+  for task in TASKS:  # the fields make() takes: each ball task's config has the partial observation
+    balls = task in wdodge.envs.ball_tasks()
+    assert balls == hasattr(TASKS[task].config, "partial")
+    assert wdodge.envs.observation_fields(task, False) == ({"partial": False} if balls else {})
+  assert wdodge.envs.observation_fields("DodgeBallReact-v0", True) == {"partial": True}
+  with pytest.raises(ValueError, match=r"partial must be False on Direction-v0 \(no ball to hide\), got True"):
+    wdodge.envs.observation_fields("Direction-v0", True)

@@ -52,6 +52,7 @@ import tyro
 import wdodge
 from wdodge import robots
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, is_finite, is_int
+from wdodge.envs import ball_tasks
 from wdodge.envs.dodgeball import BALL_OBS
 from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, check_subgoal_action_size, feudal_use, subgoal
 from wdodge.jsonfile import write_json
@@ -114,9 +115,8 @@ class EvalConfig:
     unknown = sorted(set(self.controllers) - set(BUILT_INS) - set(POLICIES))
     if unknown or not self.controllers:
       raise ValueError(f"controllers must be among {list(BUILT_INS + POLICIES)}, at least one, got {unknown}")
-    if self.task not in wdodge.TASKS or not self.task.startswith("DodgeBall"):
-      presets = sorted(t for t in wdodge.TASKS if t.startswith("DodgeBall"))
-      raise ValueError(f"task must be a dodge-ball preset, one of {presets}, got {self.task!r}")
+    if self.task not in ball_tasks():
+      raise ValueError(f"task must be a dodge-ball preset, one of {ball_tasks()}, got {self.task!r}")
     robots.get(self.robot)
     if set(self.observations) - {"full", "partial"} or not self.observations:
       raise ValueError(f"observations must be among ('full', 'partial'), got {self.observations}")

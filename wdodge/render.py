@@ -18,7 +18,7 @@ import torch
 import tyro
 
 from wdodge.checks import check, check_counts, is_seed
-from wdodge.envs import BatchedEnv, make
+from wdodge.envs import BatchedEnv, ball_tasks, make, observation_fields
 from wdodge.sac.checkpoint import blame
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
@@ -137,8 +137,7 @@ class RenderConfig:
   def __post_init__(self):
     check_counts(self, "k", "steps")
     check(self.policy in ("random", "still"), "policy", "'random' or 'still'", self.policy)
-    check(not self.partial or self.task.startswith("DodgeBall"), "partial", f"False on {self.task} (no ball to hide)",
-          self.partial)  # fmt: skip
+    observation_fields(self.task, self.partial)
     # before the rollout, whose frames an unknown suffix would lose at the end
     check(pathlib.Path(self.out).suffix in (".mp4", ".gif"), "out", "a path ending in .mp4 or .gif", str(self.out))
     check(is_seed(self.seed), "seed", "an int in [0, 2**32)", self.seed)
@@ -150,7 +149,7 @@ def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
   if (config.high_checkpoint is None) != (config.low_checkpoint is None):
     raise ValueError("high_checkpoint and low_checkpoint go together (the feudal agent)")
   if config.high_checkpoint is not None:
-    if not config.task.startswith("DodgeBall"):
+    if config.task not in ball_tasks():
       raise ValueError(f"the feudal agent plays the dodge-ball tasks, got task {config.task!r}")
     high = _policy_for(env, config, "high_checkpoint")
     with blame("low_checkpoint"):
@@ -162,7 +161,7 @@ def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
     return FeudalPolicy(high, low, config.k)
   if config.checkpoint is not None:
     flat = _policy_for(env, config, "checkpoint")
-    if config.task.startswith("DodgeBall"):
+    if config.task in ball_tasks():
       flat.warn_if_used_otherwise(config.checkpoint, {"env.partial": config.partial})
     return flat
   if config.policy == "random":
@@ -204,10 +203,10 @@ def check_gl() -> None:
 
 def main():
   config = tyro.cli(RenderConfig)
-  task_config = {"partial": config.partial} if config.task.startswith("DodgeBall") else {}
   try:  # a wrong argument or a machine without OpenGL, not a bug: its message, no traceback
     check_gl()
-    env = make(config.task, num_worlds=1, device=config.device, seed=config.seed, robot=config.robot, **task_config)
+    fields = {"robot": config.robot, **observation_fields(config.task, config.partial)}
+    env = make(config.task, num_worlds=1, device=config.device, seed=config.seed, **fields)
     policy = make_policy(config, env)
   except (ValueError, NoOpenGL) as error:
     raise SystemExit(f"wdodge.render: error: {error}") from None

@@ -14,7 +14,7 @@ import tyro
 import warp as wp
 
 from wdodge.checks import check, check_counts
-from wdodge.envs import make
+from wdodge.envs import make, observation_fields
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,14 +38,13 @@ class RolloutConfig:
   def __post_init__(self):
     check_counts(self, "num_worlds", "steps")
     check(self.policy in ("random", "still"), "policy", "'random' or 'still'", self.policy)
-    check(not self.partial or self.task.startswith("DodgeBall"), "partial", f"False on {self.task} (no ball to hide)",
-          self.partial)  # fmt: skip
+    observation_fields(self.task, self.partial)
 
 
 def rollout(config: RolloutConfig) -> dict[str, float]:
   """Runs the rollout and returns totals over the episodes that ended."""
-  task_config = {"partial": config.partial} if config.task.startswith("DodgeBall") else {}
-  env = make(config.task, num_worlds=config.num_worlds, device=config.device, seed=config.seed, **task_config)
+  fields = observation_fields(config.task, config.partial)
+  env = make(config.task, num_worlds=config.num_worlds, device=config.device, seed=config.seed, **fields)
   generator = torch.Generator(device=env.device).manual_seed(config.seed)
   env.reset()
   shape = (env.num_worlds, env.action_size)

@@ -2,6 +2,7 @@
 
 import dataclasses
 
+from wdodge.checks import check
 from wdodge.envs.base import BatchedEnv as BatchedEnv
 from wdodge.envs.config import DirectionConfig as DirectionConfig
 from wdodge.envs.config import DodgeBallConfig as DodgeBallConfig
@@ -32,6 +33,19 @@ TASKS: dict[str, Task] = {
   ),
   "Direction-v0": Task(DirectionEnv, DirectionConfig()),
 }
+
+
+def ball_tasks() -> list[str]:
+  """The registered tasks that shoot balls (a DodgeBallEnv): those with a partial observation."""
+  return sorted(name for name, entry in TASKS.items() if issubclass(entry.env, DodgeBallEnv))
+
+
+def observation_fields(task: str, partial: bool) -> dict:
+  """make()'s fields for the full or partial observation of ``task``: {"partial": partial} on a
+  ball task, none on another (where ``partial`` is refused: there is no ball to hide)."""
+  balls = task in ball_tasks()
+  check(not partial or balls, "partial", f"False on {task} (no ball to hide)", partial)
+  return {"partial": partial} if balls else {}
 
 
 def make(
