@@ -378,3 +378,31 @@ def test_gymnasium_make_truncation_info_counts_the_episode_so_far():
 def test_a_bad_num_envs_is_named_as_the_caller_wrote_it():
   with pytest.raises(ValueError, match=r"num_envs must be an int >= 1, got 0"):
     gymnasium.make_vec("wdodge/DodgeBall-v0", num_envs=0, vectorization_mode="vector_entry_point")
+
+
+def test_unseeded_single_world_envs_differ_as_gymnasium_envs_do():
+  # SyncVectorEnv resets its sub-envs unseeded: each draws its own seed, not one world N times.
+  sync = gymnasium.make_vec("wdodge/Direction-v0", num_envs=2, vectorization_mode="sync")
+  obs, _ = sync.reset()
+  assert not np.array_equal(obs[0], obs[1])
+  sync.close()
+  seeded = [SingleWorldEnv("Direction-v0", seed=3), SingleWorldEnv("Direction-v0")]
+  first = seeded[0].reset()[0]  # a construction seed is the first reset's, as before
+  np.testing.assert_array_equal(first, seeded[1].reset(seed=3)[0])
+  np.testing.assert_array_equal(seeded[1].reset(seed=3)[0], first)  # a reset seed is reproducible
+
+
+def test_single_world_info_at_a_termination_counts_the_ended_episode():
+  env = SingleWorldEnv("DodgeBall-v0", terminate_when_unhealthy=True, respawn_phase=0, spawn_distance=0.6,
+                       ball_speed=4.0)  # fmt: skip
+  env.reset(seed=0)
+  zeros = np.zeros(8, dtype=np.float32)
+  for _ in range(30):
+    _, reward, terminated, _, info = env.step(zeros)
+    if info["hits"]:
+      break
+  assert info["hits"] == 1 and info["balls_spawned"] == 1 and not terminated
+  env.env.set_params(healthy_z_range=torch.tensor([5.0, 6.0]))  # unhealthy from the next step on
+  _, _, terminated, _, info = env.step(zeros)
+  assert terminated and info["episode_hits"] == 1 and info["episode_balls"] == 1
+  assert info["hits"] == 1 and info["balls_spawned"] == 1 and not info["ball_spawned"].any()

@@ -26,6 +26,8 @@ from wdodge.kernels import rng
 _NOT_PER_WORLD = ("done",)
 # Native info keys valid only where an episode ended; Gymnasium marks them with ``_key`` masks.
 _ENDED_PREFIXES = ("final_", "episode_")
+# The single-world env's counts of the episode so far, and the totals of an ended episode.
+_ENDED_COUNTS = {"hits": "episode_hits", "balls_spawned": "episode_balls"}
 
 
 def spaces_of(env: BatchedEnv) -> tuple[spaces.Box, spaces.Box]:
@@ -270,9 +272,12 @@ class SingleWorldEnv(gymnasium.Env):
 
   When an episode ends, the returned obs is its last one; call ``reset()`` next, as with
   any Gymnasium Env. Built by ``gymnasium.make``, episodes end at its TimeLimit, which the
-  env never sees: info's ``hits`` and ``balls_spawned`` count the episode so far, and the
-  ``episode_*`` entries are there only at the step of an end the env itself made (under
-  gymnasium.make, a termination; RecordEpisodeStatistics counts TimeLimit's episodes). The env runs on past
+  env never sees: info's ``hits`` and ``balls_spawned`` count the episode so far (at its last
+  step too), and the ``episode_*`` entries are there only at the step of an end the env itself
+  made (under gymnasium.make, a termination; RecordEpisodeStatistics counts TimeLimit's
+  episodes). At that step ``ball_status`` (and Direction-v0's ``goal``) are the next
+  episode's, which the native env began inside the step; ``ball_spawned`` is all False.
+  Unseeded, the first ``reset()`` draws the env's seed from entropy, as Gymnasium envs do. The env runs on past
   that limit, so a ball shot at the end of the last step (step 1,000 of DodgeBall-v0) is
   counted in ``balls_spawned`` and shown in the last obs, as it would be without a limit;
   it has not flown, so balls dodged are ``balls_spawned - hits - ball_spawned.sum()``.
@@ -282,13 +287,15 @@ class SingleWorldEnv(gymnasium.Env):
   metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
   def __init__(
-    self, task: str = "DodgeBall-v0", device: str = "cpu", seed: int = 0, render_mode: str | None = None, **config
-  ):
+    self, task: str = "DodgeBall-v0", device: str = "cpu", seed: int | None = None, render_mode: str | None = None,
+    **config,
+  ):  # fmt: skip
     check(render_mode in (None, "rgb_array"), "render_mode", "None or 'rgb_array'", render_mode)
     if "num_worlds" in config:
       raise ValueError("num_worlds: a gymnasium.make env is one world; gymnasium.make_vec(..., num_envs=N) steps N")
     self._spec = None
-    self.env = make(task, num_worlds=1, device=device, seed=seed, **config)
+    self._seeded = seed is not None
+    self.env = make(task, num_worlds=1, device=device, seed=0 if seed is None else seed, **config)
     self.render_mode = render_mode
     self.metadata = {"render_modes": ["rgb_array"], "render_fps": _env_fps(self.env)}
     self._renderer = None
@@ -310,6 +317,11 @@ class SingleWorldEnv(gymnasium.Env):
   def reset(self, *, seed: int | None = None, options: dict | None = None):
     check_options(options, ())
     super().reset(seed=seed)
+    if seed is None and not self._seeded:
+      # Gymnasium's rule: an env never seeded draws its seed from entropy (np_random), so the
+      # sub-envs of a SyncVectorEnv reset unseeded are not copies of one world.
+      seed = int(self.np_random.integers(2**32))
+    self._seeded = True
     return self.env.reset(seed=None if seed is None else int(seed))[0].cpu().numpy().copy(), {}
 
   def step(self, action):
@@ -326,6 +338,12 @@ class SingleWorldEnv(gymnasium.Env):
       k for k in info if k not in _NOT_PER_WORLD and k != "final_obs" and (ended or not k.startswith(_ENDED_PREFIXES))
     ]
     step_info = {k: info[k][0].cpu().numpy().copy() for k in kept}
+    if ended:  # the native env began the next episode inside this step: count the ended one
+      for count, total in _ENDED_COUNTS.items():
+        if count in step_info:
+          step_info[count] = step_info[total].copy()
+      if "ball_spawned" in step_info:  # shots at the end of this step are the next episode's
+        step_info["ball_spawned"] = np.zeros_like(step_info["ball_spawned"])
     return (
       obs[0].cpu().numpy().copy(),
       float(reward[0]),
