@@ -163,10 +163,12 @@ def test_vector_env_outputs_are_the_callers_not_env_buffers(vec):
   for action in actions:
     kept.append(vec.step(action))
     obs, reward, terminated, truncated, info = ref.step(action)
-    expected.append((obs.clone(), reward.clone(), truncated.clone(), info["final_obs"].clone()))
-  for (obs, reward, _, truncated, info), (obs_ref, reward_ref, truncated_ref, final_ref) in zip(kept, expected):
+    final = torch.where(info["done"][:, None], info["final_obs"], 0.0)  # zeros where no episode ended
+    expected.append((obs.clone(), reward.clone(), truncated.clone(), final, info["episode_length"].clone()))
+  for (obs, reward, _, truncated, info), (obs_ref, reward_ref, truncated_ref, final, length) in zip(kept, expected):
     assert torch.equal(obs, obs_ref) and torch.equal(reward, reward_ref) and torch.equal(truncated, truncated_ref)
-    assert torch.equal(info["final_obs"], final_ref)
+    assert torch.equal(info["final_obs"], final) and torch.equal(info["_final_obs"], truncated_ref)
+    assert torch.equal(info["episode_length"], torch.where(truncated_ref, length, 0))
   assert not torch.equal(kept[0][0], kept[1][0])
 
 

@@ -74,7 +74,7 @@ class VectorEnv(gymnasium.vector.VectorEnv):
   first and ``info["final_obs"]`` (masked by ``info["_final_obs"]``) is the last one.
   Every info value is per world, (num_envs, ...): the native info less ``done``, with a
   ``_key`` mask (the worlds whose episode ended) for ``final_obs`` and the ``episode_*``
-  keys. ``info["final_info"]`` (masked by ``_final_info``) holds those ``episode_*``
+  keys, which hold zeros outside it. ``info["final_info"]`` (masked by ``_final_info``) holds those ``episode_*``
   entries again, as SyncVectorEnv's ended envs' last info. Counters over all worlds
   (``bad_resets``) are ``counters``. All outputs are copies.
 
@@ -169,9 +169,13 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     for key, value in info.items():
       if key in _NOT_PER_WORLD:
         continue
-      out[key] = value.clone()
       if key.startswith(_ENDED_PREFIXES):
-        out[f"_{key}"] = ended
+        # zeros where no episode ended, as SyncVectorEnv fills an entry its env did not give:
+        # the native env's last values there would enter an unmasked mean
+        where = ended.view(-1, *(1,) * (value.ndim - 1))
+        out[key], out[f"_{key}"] = torch.where(where, value, torch.zeros_like(value)), ended
+      else:
+        out[key] = value.clone()
     # SyncVectorEnv's same-step autoreset also gives each ended env's last info: here its
     # episode's entries, the same (copied) tensors, for code written against it.
     final = {key: value for key, value in out.items() if key.lstrip("_").startswith("episode_")}
