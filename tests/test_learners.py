@@ -4,6 +4,7 @@ hundred env steps, their env checkers, recorded data against a reference steppin
 native env, and bad actions getting the native env's errors."""
 
 import atexit
+import warnings
 
 import numpy as np
 import pytest
@@ -108,6 +109,25 @@ def test_sb3_step_matches_native_and_infos_carry_terminal_obs():
   for (obs, reward), step in zip(kept, ref):  # still what was returned: nothing aliases
     np.testing.assert_array_equal(obs, step["obs"].numpy())
     np.testing.assert_array_equal(reward, step["reward"].numpy())
+
+
+def test_sb3_evaluate_policy_reads_the_envs_own_returns_under_vec_normalize():
+  from stable_baselines3.common.evaluation import evaluate_policy
+  from stable_baselines3.common.monitor import Monitor
+  from stable_baselines3.common.vec_env import VecNormalize
+
+  from wdodge.learners.sb3 import SB3VecEnv
+
+  env = SB3VecEnv("DodgeBall-v0", num_envs=NUM_ENVS, max_episode_steps=EPISODE, respawn_phase=0,
+                  spawn_distance=0.6, ball_speed=4.0)  # fmt: skip
+  assert env.env_is_wrapped(Monitor) == [True] * NUM_ENVS and not any(env.env_is_wrapped(VecNormalize))
+  normalized = VecNormalize(env, norm_obs=False, norm_reward=True)
+  still = type("Still", (), {"predict": lambda self, obs, **kw: (np.zeros((len(obs), 8), np.float32), None)})()
+  with warnings.catch_warnings():
+    warnings.simplefilter("error")  # no "not wrapped with a Monitor" warning
+    returns, lengths = evaluate_policy(still, normalized, n_eval_episodes=NUM_ENVS, return_episode_rewards=True)
+  # a motionless ant is hit by the ball shot at it from 0.6 m: the env's -5, not a scaled reward
+  assert returns == [-5.0] * NUM_ENVS and lengths == [EPISODE] * NUM_ENVS
 
 
 def test_sb3_set_attr_writes_checked_values_in_the_indexed_worlds():

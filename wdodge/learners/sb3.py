@@ -16,7 +16,8 @@ class SB3VecEnv(_vec_env.VecEnv):
 
   Where a world's episode ended, its ``infos[i]`` holds ``terminal_observation`` (the last
   obs, which SB3's off-policy buffers bootstrap from), ``TimeLimit.truncated`` and
-  ``episode`` (``r``, ``l``, and the task's episode metrics) for SB3's episode logs.
+  ``episode`` (``r``, ``l``, and the task's episode metrics) for SB3's episode logs, as a
+  ``Monitor`` gives it (``env_is_wrapped(Monitor)`` is True: ``evaluate_policy`` reads it).
   Actions (N, action_size) float32 are stepped as given: SB3 clips them to the space.
 
   Attributes:
@@ -84,4 +85,7 @@ class SB3VecEnv(_vec_env.VecEnv):
     return [result] * len(list(self._get_indices(indices)))
 
   def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-    return [False] * len(list(self._get_indices(indices)))
+    # Every ended world's info carries Monitor's "episode" entry of the env's own reward: SB3's
+    # evaluate_policy asks for a Monitor to read it, rather than sum rewards a VecNormalize scaled.
+    monitor = require("stable_baselines3.common.monitor", "sb3").Monitor
+    return [wrapper_class is monitor] * len(list(self._get_indices(indices)))
