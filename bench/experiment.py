@@ -45,7 +45,8 @@ import plot_runs
 import run_stats
 import tyro
 
-from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts
+from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, same_value
+from wdodge.envs import ball_tasks, task_fields
 from wdodge.jsonfile import write_json
 from wdodge.machine import card_name
 from wdodge.train import logs, rundir, signals
@@ -73,7 +74,7 @@ class ExperimentConfig:
   preset: Literal["paper", "gpu"] = "paper"
   """The training scripts' preset every run starts from."""
   task: str = "DodgeBall-v0"
-  """The registry task the evaluation plays; keep it the task that env_args build."""
+  """The registry task the runs are of and the evaluation plays: env_args must build it (checked)."""
   env_args: str = ""
   """--env flags of every run, one string: --env-args="--env.num-balls 3" (react: DodgeBallReact-v0's fields)."""
   out: pathlib.Path = pathlib.Path("runs/experiment-paper")
@@ -129,6 +130,7 @@ class ExperimentConfig:
       raise ValueError(f"agents must be among {list(AGENTS)}, got {list(self.agents)}")
     for name in ("seeds", "eval_seeds"):
       check(are_seeds(getattr(self, name)), name, SEEDS_ACCEPTED, list(getattr(self, name)))
+    check(self.task in ball_tasks(), "task", f"a dodge-ball preset, one of {ball_tasks()}", self.task)
     check(self.num_worlds is None or self.num_worlds >= 1, "num_worlds", "an int >= 1 or None", self.num_worlds)
     check(not self.out.exists() or self.out.is_dir(), "out", "a folder (or a path to make one)", str(self.out))
     # The runs' checkpoints are their last: an evaluation would not be of the first at_epoch epochs.
@@ -400,18 +402,39 @@ def summarised_differ(config: ExperimentConfig) -> list[str]:
   from wdodge.feudal import low_sha256  # noqa: PLC0415  (imports torch)
 
   low = low_sha256(config.low) if config.low.is_file() else None
-  differ = []
+  differ, unchecked, feudal = [], [], False
   for agent in config.agents:
     for seed in config.seeds:
       name = run_name(agent, seed)
       directory = config.out / name
+      saved = read_json(directory / "config.json")
+      if saved is None:
+        unchecked += [name] if directory.is_dir() else []
+        continue
       changes = changed_fields(directory, parsed_flags(name, run_command(config, agent, seed, "finished")),
                                SUMMARY_FREE)  # fmt: skip
-      trained_over = (read_json(directory / "config.json") or {}).get("low_sha256")
+      feudal |= AGENTS[agent][0] == "train_high"
+      trained_over = saved.get("low_sha256")
       if AGENTS[agent][0] == "train_high" and None not in (low, trained_over) and trained_over != low:
         changes.append(f"low_sha256: its low level is another policy than --low {config.low}")
       differ += [f"  {name}: {change}" for change in changes]
+  if unchecked:
+    print(f"{', '.join(unchecked)}: no config.json, so their flags are not checked against this command's",
+          file=sys.stderr, flush=True)  # fmt: skip
+  if feudal and low is None:
+    print(f"--low {config.low} is no file: the feudal runs' low level is not checked", file=sys.stderr, flush=True)
   return differ
+
+
+def task_differ(config: ExperimentConfig) -> list[str]:
+  """Where the runs' env (the preset with --env-args and --extra) is not --task's: the summary
+  and the evaluation would take them for that task (the training scripts build DodgeBall-v0
+  from --env flags, and know no task)."""
+  agent, seed = config.agents[0], config.seeds[0]
+  env = dataclasses.asdict(parsed_flags(run_name(agent, seed), run_command(config, agent, seed, "finished")).env)
+  fields = task_fields(config.task).items()
+  return [f"{name}: {value!r} in {config.task}, {env[name[4:]]!r} in the runs' flags" for name, value in fields
+          if not same_value(env[name[4:]], value)]  # fmt: skip
 
 
 def preflight(config: ExperimentConfig) -> None:
@@ -423,6 +446,9 @@ def preflight(config: ExperimentConfig) -> None:
           "working directory: run from the project's root)", str(config.low))  # fmt: skip
   check(config.low_summary is None or config.low_summary.is_file(), "low_summary",
         "None or an existing summary.json of pretrain_low", str(config.low_summary))  # fmt: skip
+  if differ := task_differ(config):
+    raise ValueError(f"task {config.task} and the runs' env flags disagree: {'; '.join(differ)} (pass the task's "
+                     "preset, e.g. react for DodgeBallReact-v0, or --env-args of its fields)")  # fmt: skip
   if config.evaluate:
     from wdodge import eval as wdodge_eval  # noqa: PLC0415  (checks the evaluation's fields)
 

@@ -377,17 +377,29 @@ def test_a_high_level_used_otherwise_than_it_was_trained_is_warned_of(tmp_path):
   for name, obs_size, action_size in (("low", env.state_size + 2, 8), ("other_low", env.state_size + 2, 8)):
     agent = SAC(obs_size, action_size, SACConfig(hidden_sizes=(8,)), "cpu")
     ckpt.save_atomic({"agent": agent.policy_state_dict()}, paths[name])
-  trained = {"feudal": {"k": 5}, "env": {"partial": True}, "low_sha256": low_sha256(paths["low"])}
+  # as a DodgeBall-v0 run's config.json holds its env (a pair as a list)
+  trained = {"feudal": {"k": 5}, "env": {"partial": True, "num_balls": 1, "ball_speed": 2.0, "spawn_distance": 5.0,
+             "lead_aim": False}, "low_sha256": low_sha256(paths["low"])}  # fmt: skip
   high = SAC(env.obs_size, 2, SACConfig(hidden_sizes=(8,)), "cpu")
   ckpt.save_atomic({"agent": high.policy_state_dict(), "config": trained}, paths["high"])
   base = dict(controllers=("feudal",), low=paths["low"], high=(paths["high"],), observations=("partial",))
+  react = {**trained, "env": {"partial": True, "num_balls": 3, "ball_speed": [5.0, 7.0], "spawn_distance": [3.0, 5.0],
+           "lead_aim": True}}  # fmt: skip
+  paths["react"] = tmp_path / "react.pt"
+  ckpt.save_atomic({"agent": high.policy_state_dict(), "config": react}, paths["react"])
   with warnings.catch_warnings():
     warnings.simplefilter("error")
     ev.check_policies(ev.EvalConfig(**base), env)  # as trained: nothing to say
+    ev.check_policies(ev.EvalConfig(**{**base, "high": (paths["react"],), "task": "DodgeBallReact-v0"}), env)
   for fields, message in (
     (dict(k=10), r"trained with feudal.k=5 \(here 10\)"),
     (dict(low=paths["other_low"]), "trained with another low level"),
     (dict(observations=("full",)), r"trained with env.partial=True \(here False\)"),
+    (
+      dict(task="DodgeBallReact-v0"),
+      r"trained with env.ball_speed=2.0 \(here \(5.0, 7.0\)\), env.lead_aim=False "
+      r"\(here True\), env.num_balls=1 \(here 3\), env.spawn_distance=5.0 \(here \(3.0, 5.0\)\)",
+    ),
   ):
     with pytest.warns(UserWarning, match=message):
       ev.check_policies(ev.EvalConfig(**{**base, **fields}), env)

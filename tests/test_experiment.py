@@ -313,7 +313,7 @@ def test_runs_of_another_config_are_refused_before_any_launch(tmp_path):
     experiment.train(config, RecordingLauncher())
 
 
-def test_a_summary_refuses_runs_of_another_task_or_low_level(tmp_path):
+def test_a_summary_refuses_runs_of_another_task_or_low_level(tmp_path, capsys):
   low, other_low = tmp_path / "low.pt", tmp_path / "other_low.pt"
   low.write_bytes(b"one policy")
   other_low.write_bytes(b"another policy")
@@ -331,12 +331,24 @@ def test_a_summary_refuses_runs_of_another_task_or_low_level(tmp_path):
   with pytest.raises(ValueError, match=r"feudal_full-seed0: env.num_balls: 3 -> 1") as refused:
     experiment.preflight(plain)
   assert "env.lead_aim: True -> False" in str(refused.value) and "--task, --extra and --low" in str(refused.value)
+  with pytest.raises(ValueError, match=r"task DodgeBall-v0 and the runs' env flags disagree: .*env.num_balls: 1 in "
+                     r"DodgeBall-v0, 3 in the runs' flags"):  # fmt: skip
+    experiment.preflight(dataclasses.replace(summary, task="DodgeBall-v0"))  # react's fields, another label
+  with pytest.raises(ValueError, match=r"task must be a dodge-ball preset, one of \['DodgeBall-v0', 'DodgeBallReact"):
+    dataclasses.replace(summary, task="Foo-v0")
   with pytest.raises(ValueError, match=r"feudal_full-seed0: low_sha256: its low level is another policy"):
     experiment.preflight(dataclasses.replace(summary, low=other_low))
   moved = tmp_path / "moved" / "low.pt"  # the same policy under another path: read alike
   moved.parent.mkdir()
   moved.write_bytes(low.read_bytes())
   experiment.preflight(dataclasses.replace(summary, low=moved))
+  capsys.readouterr()
+  gone = tmp_path / "gone.pt"
+  experiment.preflight(dataclasses.replace(summary, low=gone))
+  assert f"--low {gone} is no file: the feudal runs' low level is not checked" in capsys.readouterr().err
+  (run / "config.json").unlink()
+  experiment.preflight(plain)  # nothing to check it against: said so
+  assert "feudal_full-seed0: no config.json, so their flags are not checked" in capsys.readouterr().err
 
 
 def test_a_device_the_runs_cannot_use_is_refused_before_any_launch(tmp_path):

@@ -55,6 +55,12 @@ def plain_fields(config) -> None:
     object.__setattr__(config, field.name, tuple(value) if isinstance(value, list) else value)
 
 
+def same_value(a, b) -> bool:
+  """Whether two config values are equal, as a dataclass (a pair as a tuple) and a JSON file
+  (a list) may each hold one."""
+  return (tuple(a) if isinstance(a, list) else a) == (tuple(b) if isinstance(b, list) else b)
+
+
 def is_finite(value) -> bool:
   """A finite int or float, not a bool (True is no speed or radius)."""
   return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)

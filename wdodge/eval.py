@@ -52,7 +52,7 @@ import tyro
 import wdodge
 from wdodge import robots
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, is_finite, is_int
-from wdodge.envs import ball_tasks
+from wdodge.envs import ball_tasks, task_fields
 from wdodge.envs.dodgeball import BALL_OBS
 from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, check_subgoal_action_size, feudal_use, subgoal
 from wdodge.jsonfile import write_json
@@ -240,7 +240,7 @@ def check_policies(config: EvalConfig, env) -> None:
     kind = "feudal" if name.startswith("high") else "flat"
     if kind not in config.controllers:
       continue
-    used = high_use if kind == "feudal" else {}
+    used = {**(high_use if kind == "feudal" else {}), **task_fields(config.task)}  # a run of another task: warned
     for path in getattr(config, name):
       with blame(f"{name} '{path}'", CheckpointMismatch):
         policy = FrozenPolicy.from_checkpoint(path, env.device)

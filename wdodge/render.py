@@ -18,7 +18,7 @@ import torch
 import tyro
 
 from wdodge.checks import check, check_counts, is_seed
-from wdodge.envs import BatchedEnv, ball_tasks, make, observation_fields
+from wdodge.envs import BatchedEnv, ball_tasks, make, observation_fields, task_fields
 from wdodge.sac.checkpoint import blame
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
@@ -156,13 +156,13 @@ def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
       low = FrozenLowLevel.from_checkpoint(
         config.low_checkpoint, env.device, state_size=env.state_size, robot=env.robot
       )
-    used = {**feudal_use(config.k, config.low_checkpoint), "env.partial": config.partial}
+    used = {**feudal_use(config.k, config.low_checkpoint), "env.partial": config.partial, **task_fields(config.task)}
     high.warn_if_used_otherwise(config.high_checkpoint, used)
     return FeudalPolicy(high, low, config.k)
   if config.checkpoint is not None:
     flat = _policy_for(env, config, "checkpoint")
     if config.task in ball_tasks():
-      flat.warn_if_used_otherwise(config.checkpoint, {"env.partial": config.partial})
+      flat.warn_if_used_otherwise(config.checkpoint, {"env.partial": config.partial, **task_fields(config.task)})
     return flat
   if config.policy == "random":
     return lambda obs: torch.rand(1, env.action_size, device=env.device) * 2 - 1

@@ -48,6 +48,17 @@ def observation_fields(task: str, partial: bool) -> dict:
   return {"partial": partial} if balls else {}
 
 
+def task_fields(task: str) -> dict[str, object]:
+  """What sets ball task ``task`` apart from the others: ``env.<name>`` for each config field
+  that some ball task sets off DodgeBall-v0's default, with ``task``'s value: a policy trained
+  on another task differs there."""
+  default = dataclasses.asdict(DodgeBallConfig())
+  presets = [dataclasses.asdict(TASKS[name].config) for name in ball_tasks()]
+  names = sorted({name for preset in presets for name, value in preset.items() if value != default[name]})
+  config = dataclasses.asdict(TASKS[task].config)
+  return {f"env.{name}": config[name] for name in names}
+
+
 def make(
   task: str, num_worlds: int = 1, device: str = "cpu", seed: int = 0, config: SimConfig | None = None, **fields
 ) -> BatchedEnv:

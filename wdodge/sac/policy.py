@@ -6,6 +6,7 @@ import warnings
 import torch
 from torch import nn
 
+from wdodge.checks import same_value
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.networks import Actor
 from wdodge.sac.normalizer import RunningNormalizer
@@ -70,7 +71,7 @@ class FrozenPolicy(nn.Module):
       trained = self.trained_config
       for part in name.split("."):
         trained = trained.get(part) if isinstance(trained, dict) else None
-      if trained is not None and trained != value:
+      if trained is not None and not same_value(trained, value):
         differ.append("another low level" if name == "low_sha256" else f"{name}={trained!r} (here {value!r})")
     if differ:
       warnings.warn(f"{path} was trained with {', '.join(differ)}: it acts here as it was not trained to",
