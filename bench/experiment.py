@@ -45,7 +45,7 @@ import plot_runs
 import run_stats
 import tyro
 
-from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, same_value
+from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, creatable, is_finite, same_value
 from wdodge.envs import ball_tasks, task_fields
 from wdodge.jsonfile import write_json
 from wdodge.machine import card_name
@@ -132,7 +132,7 @@ class ExperimentConfig:
       check(are_seeds(getattr(self, name)), name, SEEDS_ACCEPTED, list(getattr(self, name)))
     check(self.task in ball_tasks(), "task", f"a dodge-ball preset, one of {ball_tasks()}", self.task)
     check(self.num_worlds is None or self.num_worlds >= 1, "num_worlds", "an int >= 1 or None", self.num_worlds)
-    check(not self.out.exists() or self.out.is_dir(), "out", "a folder (or a path to make one)", str(self.out))
+    check(creatable(self.out, folder=True), "out", "a folder (or a path to make one)", str(self.out))
     # The runs' checkpoints are their last: an evaluation would not be of the first at_epoch epochs.
     check(self.at_epoch is None or not (self.evaluate or self.frames), "at_epoch",
           "None when the evaluation or frames run (pass --no-evaluate, no --frames)", self.at_epoch)  # fmt: skip
@@ -144,7 +144,8 @@ class ExperimentConfig:
     if self.max_minutes is not None and not (math.isfinite(self.max_minutes) and self.max_minutes > 0):
       raise ValueError(f"max_minutes must be a float > 0 or None, got {self.max_minutes!r}")
     for name in ("stagger_s", "progress_s"):
-      check(getattr(self, name) >= 0, name, "a number >= 0 (seconds)", getattr(self, name))
+      check(is_finite(getattr(self, name)) and getattr(self, name) >= 0, name, "a finite number >= 0 (seconds)",
+            getattr(self, name))  # fmt: skip
 
 
 PRESETS = {

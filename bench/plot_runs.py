@@ -17,6 +17,7 @@ import tyro
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from wdodge.checks import check, check_counts, creatable
 from wdodge.train import logs
 
 X_LABELS = {"epoch": "epoch", "env_samples": "env samples", "updates": "updates", "wall_s": "wall-clock s (epochs)"}
@@ -36,6 +37,12 @@ class PlotConfig:
   """Episode-weighted mean over this many epochs ending at each point (1: each epoch's own)."""
   title: str = ""
 
+  def __post_init__(self):
+    check(len(self.runs) > 0, "runs", "at least one LABEL=PATH pair", list(self.runs))
+    check_counts(self, "window")
+    check(pathlib.Path(self.out).suffix == ".png" and creatable(self.out, folder=False), "out",
+          "a .png path in a folder that is or can be made", str(self.out))  # fmt: skip
+
 
 def read_groups(specs: tuple[str, ...]) -> dict[str, list[list[dict]]]:
   """{label: [rows of each of its runs]} from LABEL=PATH pairs, in the order given."""
@@ -44,7 +51,7 @@ def read_groups(specs: tuple[str, ...]) -> dict[str, list[list[dict]]]:
     label, sep, path = spec.partition("=")
     if not sep:
       raise ValueError(f"runs must be LABEL=PATH pairs, got {spec!r}")
-    if not pathlib.Path(path).is_file():
+    if not path.endswith(".csv") or not pathlib.Path(path).is_file():
       raise ValueError(f"runs: no progress.csv at {path!r} (from {spec!r})")
     groups.setdefault(label, []).append(logs.read_csv(pathlib.Path(path)))
   return groups
@@ -107,4 +114,7 @@ def main(config: PlotConfig) -> None:
 
 
 if __name__ == "__main__":
-  main(tyro.cli(PlotConfig))
+  try:  # a wrong argument, not a bug: its message, no traceback
+    main(tyro.cli(PlotConfig))
+  except ValueError as error:
+    raise SystemExit(f"plot_runs: error: {error}") from None

@@ -230,6 +230,10 @@ def test_bad_config_is_refused(tmp_path):
     ev.EvalConfig(controllers=("feudal",), low=pathlib.Path(__file__), high=(missing,))
   with pytest.raises(ValueError, match=rf"low must name an existing policy.pt file, got '{tmp_path}'"):
     ev.EvalConfig(controllers=("steady",), low=tmp_path)
+  (tmp_path / "afile").write_text("")
+  for out in (tmp_path / "afile", tmp_path / "afile" / "eval"):  # refused before the rollouts, not after them
+    with pytest.raises(ValueError, match=rf"out must be None or a folder \(or a path to make one\), got '{out}'"):
+      ev.EvalConfig(controllers=("still",), out=out)
 
 
 def test_each_observation_runs_its_own_policies():

@@ -24,6 +24,7 @@ sys.path.insert(0, str(BENCH))
 
 import bench_ddp  # noqa: E402
 import experiment  # noqa: E402
+import plot_runs  # noqa: E402
 import run_stats  # noqa: E402
 
 FIELDS = ("epoch", "env_samples", "updates", "episodes", "return", "hits", "dodged", "balls", "wall_s")
@@ -382,8 +383,12 @@ def test_experiment_refuses_what_would_fail_after_training(tmp_path):
   with pytest.raises(ValueError, match="eval_seeds must be distinct"):
     experiment.ExperimentConfig(eval_seeds=(11, 11))
   (tmp_path / "afile").write_text("")
-  with pytest.raises(ValueError, match="out must be a folder"):
-    experiment.ExperimentConfig(out=tmp_path / "afile")
+  for out in (tmp_path / "afile", tmp_path / "afile" / "runs"):
+    with pytest.raises(ValueError, match="out must be a folder"):
+      experiment.ExperimentConfig(out=out)
+  for name, value in (("progress_s", math.inf), ("stagger_s", math.nan), ("stagger_s", -1.0)):
+    with pytest.raises(ValueError, match=rf"{name} must be a finite number >= 0 \(seconds\), got {value}"):
+      experiment.ExperimentConfig(**{name: value})
 
 
 def test_the_evaluation_holds_the_subgoal_for_the_runs_k(tmp_path):
@@ -537,3 +542,20 @@ def test_the_default_low_level_is_what_pretrain_low_gpu_makes_today():
   episode = ("max_episode_steps", "goal_period", "terminate_when_unhealthy", "healthy_min_up")
   for field in reward + episode:
     assert trained[field] == preset[field], field
+
+
+def test_plot_runs_refuses_bad_input_before_reading_and_draws_seeds(tmp_path):
+  csv_path = tmp_path / "progress.csv"
+  write_progress(csv_path, synthetic_rows())
+  for fields, message in (
+    (dict(runs=()), r"runs must be at least one LABEL=PATH pair, got \[\]"),
+    (dict(window=0), "window must be an int >= 1, got 0"),
+    (dict(out=tmp_path / "fig.pdf"), "out must be a .png path in a folder that is or can be made"),
+  ):
+    with pytest.raises(ValueError, match=message):
+      plot_runs.PlotConfig(**{"runs": (f"a={csv_path}",), "out": tmp_path / "fig.png", **fields})
+  config = plot_runs.PlotConfig(runs=(f"a={tmp_path / 'config.json'}",), out=tmp_path / "fig.png")
+  with pytest.raises(ValueError, match="runs: no progress.csv at"):
+    plot_runs.main(config)
+  plot_runs.main(dataclasses.replace(config, runs=(f"a={csv_path}", f"a={csv_path}"), window=2))
+  assert (tmp_path / "fig.png").stat().st_size > 0

@@ -67,9 +67,12 @@ def test_policy_checkpoints_are_checked_against_the_task(tmp_path):
     render.make_policy(render.RenderConfig(checkpoint=tmp_path / "high.pt"), env)
   with pytest.raises(ValueError, match="steps must be an int >= 1, got 0"):
     render.RenderConfig(steps=0)
-  for out in ("clip", "clip.png"):  # refused before the rollout, not after it
-    with pytest.raises(ValueError, match=rf"out must be a path ending in .mp4 or .gif, got '{out}'"):
+  (tmp_path / "afile").write_text("")
+  for out in ("clip", "clip.png", tmp_path / "afile" / "clip.gif", tmp_path):  # refused before the rollout, not after
+    with pytest.raises(ValueError, match=rf"out must be a file path ending in .mp4 or .gif, in a folder that is or "
+                                         rf"can be made, got '{out}'"):  # fmt: skip
       render.RenderConfig(out=pathlib.Path(out))
+  render.RenderConfig(out=tmp_path / "new" / "clip.GIF")  # a folder to make, either case of the suffix
   with pytest.raises(ValueError, match=r"seed must be an int in \[0, 2\*\*32\), got -1"):
     render.RenderConfig(seed=-1)
   with pytest.raises(ValueError, match=r"partial must be False on Direction-v0 \(no ball to hide\), got True"):

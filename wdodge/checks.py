@@ -3,6 +3,7 @@ value given: the one error style of envs, learner and training configs."""
 
 import dataclasses
 import math
+import pathlib
 import sys
 import warnings
 
@@ -53,6 +54,16 @@ def plain_fields(config) -> None:
   for field in dataclasses.fields(config):
     value = plain(getattr(config, field.name))
     object.__setattr__(config, field.name, tuple(value) if isinstance(value, list) else value)
+
+
+def creatable(path, folder: bool) -> bool:
+  """Whether ``path`` is, or can be made, a folder (``folder``) or a file: nothing of the other
+  kind there, and its nearest existing parent a folder. Checked before the work whose results
+  it would hold, rather than failing on writing them."""
+  path = pathlib.Path(path)
+  if path.exists():
+    return path.is_dir() == folder
+  return next(parent for parent in path.parents if parent.exists()).is_dir()
 
 
 def same_value(a, b) -> bool:

@@ -51,7 +51,7 @@ import tyro
 
 import wdodge
 from wdodge import robots
-from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, is_finite, is_int
+from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, creatable, is_finite, is_int
 from wdodge.envs import ball_tasks, task_fields
 from wdodge.envs.dodgeball import BALL_OBS
 from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, check_subgoal_action_size, feudal_use, subgoal
@@ -118,6 +118,8 @@ class EvalConfig:
     if self.task not in ball_tasks():
       raise ValueError(f"task must be a dodge-ball preset, one of {ball_tasks()}, got {self.task!r}")
     robots.get(self.robot)
+    check(self.out is None or creatable(self.out, folder=True), "out", "None or a folder (or a path to make one)",
+          str(self.out))  # fmt: skip
     if set(self.observations) - {"full", "partial"} or not self.observations:
       raise ValueError(f"observations must be among ('full', 'partial'), got {self.observations}")
     check_counts(self, "k", "num_worlds", "reaction_steps", "bootstrap", "paths")

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 import tyro
 
-from wdodge.checks import check, check_counts, is_seed
+from wdodge.checks import check, check_counts, creatable, is_seed
 from wdodge.envs import BatchedEnv, ball_tasks, make, observation_fields, task_fields
 from wdodge.sac.checkpoint import blame
 
@@ -93,12 +93,12 @@ def save_video(frames: list[np.ndarray], path: pathlib.Path, fps: int = 20) -> p
 
   path = pathlib.Path(path)
   path.parent.mkdir(parents=True, exist_ok=True)
-  if path.suffix == ".mp4":
+  if path.suffix.lower() == ".mp4":
     try:
       import imageio_ffmpeg  # noqa: F401, PLC0415
     except ImportError:
       path = path.with_suffix(".gif")
-  if path.suffix == ".gif":
+  if path.suffix.lower() == ".gif":
     iio.imwrite(path, np.stack(frames), duration=1000 / fps, loop=0)
   else:
     # imageio-ffmpeg's default macro block of 16 would resize the default 480x360 to 368 rows;
@@ -139,7 +139,8 @@ class RenderConfig:
     check(self.policy in ("random", "still"), "policy", "'random' or 'still'", self.policy)
     observation_fields(self.task, self.partial)
     # before the rollout, whose frames an unknown suffix would lose at the end
-    check(pathlib.Path(self.out).suffix in (".mp4", ".gif"), "out", "a path ending in .mp4 or .gif", str(self.out))
+    check(pathlib.Path(self.out).suffix.lower() in (".mp4", ".gif") and creatable(self.out, folder=False), "out",
+          "a file path ending in .mp4 or .gif, in a folder that is or can be made", str(self.out))  # fmt: skip
     check(is_seed(self.seed), "seed", "an int in [0, 2**32)", self.seed)
 
 
