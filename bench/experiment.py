@@ -227,6 +227,13 @@ def run_command(config: ExperimentConfig, agent: str, seed: int, state: str) -> 
   return cmd + [*agent_args, *shlex.split(config.env_args), *shlex.split(config.extra)]
 
 
+def last_words(log: pathlib.Path) -> str:
+  """A failed run's reason for the console: its log's last line (its error, one line by the
+  training scripts' rule), which would otherwise be seen only in the log."""
+  lines = [line for line in log.read_text(errors="replace").splitlines() if line.strip()] if log.exists() else []
+  return f"; its log ends: {lines[-1].strip()}" if lines else ""
+
+
 def read_jsonl(path: pathlib.Path) -> list[dict]:
   """The records of a JSON-lines file (launches.jsonl, a run's resumes.jsonl); none if it is missing."""
   return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
@@ -291,7 +298,8 @@ class Launcher:
               "parallel": self.config.parallel, "cmd": cmd}  # fmt: skip
     with self.lock, open(self.config.out / "launches.jsonl", "a") as f:
       f.write(json.dumps(record) + "\n")
-    print(f"{name}: rc {rc}, epochs {before} -> {record['epochs_after']} in {record['wall_s']:.0f} s", flush=True)
+    print(f"{name}: rc {rc}, epochs {before} -> {record['epochs_after']} in {record['wall_s']:.0f} s"
+          f"{last_words(self.config.out / f'{name}.log') if rc else ''}", flush=True)  # fmt: skip
     return rc
 
   def run_all(self, jobs: list[tuple[str, list[str]]]) -> dict[str, int]:

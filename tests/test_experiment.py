@@ -245,6 +245,15 @@ def test_the_console_hears_of_the_running_runs(tmp_path, capsys):
   assert lines[-1].startswith("e2e_full-seed0: rc 0, epochs 0 -> 2")  # no progress line once it has ended
 
 
+def test_a_failed_run_tells_the_console_why(tmp_path, capsys):
+  config = experiment.ExperimentConfig(out=tmp_path, agents=("e2e_full",), seeds=(0,), epochs=3)
+  script = "import sys; print('loading'); sys.exit('error: low must name a low-level policy.pt')"
+  codes = experiment.Launcher(config).run_all([("e2e_full-seed0", [sys.executable, "-c", script])])
+  assert codes == {"e2e_full-seed0": 1}
+  last = capsys.readouterr().out.splitlines()[-1]
+  assert last.endswith("; its log ends: error: low must name a low-level policy.pt"), last
+
+
 TINY = (
   "--run.samples-per-epoch 8 --sac.learning-starts 4 --sac.batch-size 4 --sac.hidden-sizes 8 8 "
   "--sac.buffer-size 64 --env.max-episode-steps 4"
