@@ -345,11 +345,10 @@ def parsed_flags(name: str, cmd: list[str]):
     raise ValueError(f"{name}: {error}") from None
 
 
-def changed_fields(directory: pathlib.Path, run_config, allowed: Sequence[str] = ()) -> list[str]:
-  """The fields of run_config that differ from the run's config.json (none without one), less
-  the budget and bookkeeping (rundir.FREE) and the allowed ones: 'name: old -> new' (or why
-  the directory holds another script's run)."""
-  saved = read_json(directory / "config.json")
+def changed_fields(saved: dict | None, run_config, allowed: Sequence[str] = ()) -> list[str]:
+  """The fields of run_config that differ from saved, a run's config.json (none without one),
+  less the budget and bookkeeping (rundir.FREE) and the allowed ones: 'name: old -> new' (or
+  why the directory holds another script's run)."""
   if saved is None:
     return []
   here = dataclasses.asdict(run_config)
@@ -376,7 +375,7 @@ def train(config: ExperimentConfig, launcher: Launcher | None = None) -> dict[st
       run_config = script_config(name, cmd)
       if state != "restart":  # a restart (--run.overwrite) deletes what the directory held
         allowed = run_config.run.allow_change if state == "resume" else ()
-        changes = changed_fields(config.out / name, run_config, allowed)
+        changes = changed_fields(read_json(config.out / name / "config.json"), run_config, allowed)
         differ += [f"  {name} ({state}): {change}" for change in changes]
         if changes:
           states.add(state)
@@ -420,11 +419,11 @@ def summarised_differ(config: ExperimentConfig) -> list[str]:
       if saved is None:
         unchecked += [name] if directory.is_dir() else []
         continue
-      changes = changed_fields(directory, parsed_flags(name, run_command(config, agent, seed, "finished")),
-                               SUMMARY_FREE)  # fmt: skip
-      feudal |= AGENTS[agent][0] == "train_high"
+      changes = changed_fields(saved, parsed_flags(name, run_command(config, agent, seed, "finished")), SUMMARY_FREE)
+      over_low = AGENTS[agent][0] == "train_high"
+      feudal |= over_low
       trained_over = saved.get("low_sha256")
-      if AGENTS[agent][0] == "train_high" and None not in (low, trained_over) and trained_over != low:
+      if over_low and None not in (low, trained_over) and trained_over != low:
         changes.append(f"low_sha256: its low level is another policy than --low {config.low}")
       differ += [f"  {name}: {change}" for change in changes]
   if unchecked:
@@ -441,9 +440,12 @@ def task_differ(config: ExperimentConfig) -> list[str]:
   from --env flags, and know no task)."""
   agent, seed = config.agents[0], config.seeds[0]
   env = dataclasses.asdict(parsed_flags(run_name(agent, seed), run_command(config, agent, seed, "finished")).env)
-  fields = task_fields(config.task).items()
-  return [f"{name}: {value!r} in {config.task}, {env[name[4:]]!r} in the runs' flags" for name, value in fields
-          if not same_value(env[name[4:]], value)]  # fmt: skip
+  differ = []
+  for name, value in task_fields(config.task).items():
+    given = env[name.removeprefix("env.")]
+    if not same_value(given, value):
+      differ.append(f"{name}: {value!r} in {config.task}, {given!r} in the runs' flags")
+  return differ
 
 
 def preflight(config: ExperimentConfig) -> None:

@@ -74,8 +74,9 @@ class VectorEnv(gymnasium.vector.VectorEnv):
   first and ``info["final_obs"]`` (masked by ``info["_final_obs"]``) is the last one.
   Every info value is per world, (num_envs, ...): the native info less ``done``, with a
   ``_key`` mask (the worlds whose episode ended) for ``final_obs`` and the ``episode_*``
-  keys, which hold zeros outside it. ``info["final_info"]`` (masked by ``_final_info``) holds those ``episode_*``
-  entries again, as SyncVectorEnv's ended envs' last info. Counters over all worlds
+  keys, which hold zeros outside their mask. ``info["final_info"]`` (masked by
+  ``_final_info``) holds those ``episode_*`` entries again, as SyncVectorEnv's ended envs'
+  last info. Counters over all worlds
   (``bad_resets``) are ``counters``. All outputs are copies.
 
   Actions: (num_envs, action_size), a float32 torch tensor on ``device`` or a NumPy array
@@ -279,12 +280,14 @@ class SingleWorldEnv(gymnasium.Env):
   env never sees: info's ``hits`` and ``balls_spawned`` count the episode so far (at its last
   step too), and the ``episode_*`` entries are there only at the step of an end the env itself
   made (under gymnasium.make, a termination; RecordEpisodeStatistics counts TimeLimit's
-  episodes). At that step ``ball_status`` (and Direction-v0's ``goal``) are the next
-  episode's, which the native env began inside the step; ``ball_spawned`` is all False.
-  Unseeded, the first ``reset()`` draws the env's seed from entropy, as Gymnasium envs do. The env runs on past
-  that limit, so a ball shot at the end of the last step (step 1,000 of DodgeBall-v0) is
-  counted in ``balls_spawned`` and shown in the last obs, as it would be without a limit;
-  it has not flown, so balls dodged are ``balls_spawned - hits - ball_spawned.sum()``.
+  episodes). The env runs on past that limit, so a ball shot at the end of the last step
+  (step 1,000 of DodgeBall-v0) is counted in ``balls_spawned`` and shown in the last obs, as
+  it would be without a limit; it has not flown, so balls dodged are ``balls_spawned - hits -
+  ball_spawned.sum()``. At a step that ends an episode ``ball_status`` (and Direction-v0's
+  ``goal``) are the next episode's, which the native env began inside the step, and
+  ``ball_spawned`` is all False.
+
+  Unseeded, the first ``reset()`` draws the env's seed from entropy, as Gymnasium envs do.
   """
 
   # gymnasium.make reads the class's render_modes; each instance has its env's frame rate.
