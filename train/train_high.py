@@ -15,7 +15,7 @@ import tyro
 
 import wdodge
 from wdodge.checks import check, check_bools, check_counts
-from wdodge.feudal import SUBGOAL_ACTION_SIZES, FeudalCollector, FrozenLowLevel
+from wdodge.feudal import SUBGOAL_ACTION_SIZES, FeudalCollector, FrozenLowLevel, check_subgoal_form
 from wdodge.sac import SAC, ReplayBuffer
 from wdodge.train import common
 
@@ -31,9 +31,10 @@ class FeudalConfig:
   Of 5, 10 and 20, 5 dodged best (bench/RESULTS.md)."""
   low_deterministic: bool = True
   """Drive the low level with its mean action (False: sample from it)."""
-  subgoal: Literal["vector", "angle"] = "vector"
+  subgoal: Literal["vector", "angle", "velocity"] = "vector"
   """The high level's action: "vector" (2-D, normalised to the direction; the paper's) or "angle"
-  (1-D, the direction's angle / pi). The low level is the same for both (wdodge.feudal)."""
+  (1-D, the direction's angle / pi) for a direction low level (Direction-v0); "velocity" (2-D, its
+  length clipped to 1 times the low level's top speed) for a velocity one (Velocity-v0)."""
 
   def __post_init__(self):
     check_counts(self, "k")
@@ -66,7 +67,8 @@ def feudal_learner(config: Config, where: common.Placement) -> common.Learner:
   action_size = SUBGOAL_ACTION_SIZES[config.feudal.subgoal]
   high = SAC(env.obs_size, action_size, config.sac, env.device)
   replay = ReplayBuffer(config.sac.buffer_size, env.obs_size, action_size, env.device)
-  collector = FeudalCollector(env, high, low, replay, config.feudal.k)
+  check_subgoal_form(config.feudal.subgoal, low, f"feudal.low_checkpoint {low_path}")
+  collector = FeudalCollector(env, high, low, replay, config.feudal.k, config.feudal.subgoal)
   return common.Learner(high, replay, collector, env.num_worlds)
 
 

@@ -1,9 +1,13 @@
-"""Feudal agent: a high-level SAC picks a walking direction, a frozen low level walks it.
+"""Feudal agent: a high-level SAC picks a walking command, a frozen low level walks it.
 
-The low level is a SAC policy pretrained on Direction-v0 (obs [s_o, g (2)] -> motor
-commands: 27 and 8 for the ant). The high level is a SAC policy on DodgeBall-v0 whose action a is turned
-into the subgoal g, a unit direction in the world frame as in Direction-v0, held for k env steps:
-g = a / |a| for the paper's 2-D action ("vector"), g = (cos pi a, sin pi a) for a 1-D one ("angle").
+The low level is a SAC policy pretrained on Direction-v0 or Velocity-v0 (obs [s_o, c (2)] ->
+motor commands: 27 and 8 for the ant). Its command c takes one of two forms:
+  "direction" (Direction-v0, the paper's): a unit direction g in the world frame;
+  "velocity" (Velocity-v0, the agile walker): a velocity (m/s) in the world frame, its length the
+    speed, from 0 (stand) to the low level's max_speed.
+The high level is a SAC policy on DodgeBall-v0 whose action a is turned into the subgoal c, held
+for k env steps: g = a / |a| for the paper's 2-D action ("vector"), g = (cos pi a, sin pi a) for a
+1-D one ("angle"), c = max_speed a / max(1, |a|) for a velocity low level ("velocity").
 
 High-level transitions are per world and asynchronous: a window opens with a decision,
 collects the sum of the env rewards, and closes after k env steps or at the episode's
@@ -43,7 +47,9 @@ GOAL_SIZE = 2
 MIN_ACTION_NORM = 1e-6
 # The high level's action size by subgoal form. "angle" drops the vector's length, which the
 # subgoal ignores: SAC would otherwise spend entropy and critic capacity on a dimension with no effect.
-SUBGOAL_ACTION_SIZES = {"vector": 2, "angle": 1}
+SUBGOAL_ACTION_SIZES = {"vector": 2, "angle": 1, "velocity": 2}
+# The low level's command form each subgoal form drives.
+SUBGOAL_COMMANDS = {"vector": "direction", "angle": "direction", "velocity": "velocity"}
 
 
 def check_subgoal_action_size(size: int) -> None:
@@ -66,6 +72,24 @@ def subgoal(action: torch.Tensor) -> torch.Tensor:
   default = torch.zeros_like(action)
   default[..., 0] = 1.0  # built on the device: no host-to-device copy per step
   return torch.where(norm > MIN_ACTION_NORM, action / norm.clamp(min=MIN_ACTION_NORM), default)
+
+
+def velocity_subgoal(action: torch.Tensor, max_speed: float) -> torch.Tensor:
+  """Velocity command c (B, 2), m/s: the action (B, 2) with its length clipped to 1, times
+  ``max_speed``; the action box's corners run no faster than its edges' middles."""
+  norm = action.norm(dim=-1, keepdim=True)
+  return action * (max_speed / norm.clamp(min=1.0))
+
+
+def check_subgoal_form(form: str, low: "FrozenLowLevel", low_name: str = "the low level") -> None:
+  """Refuses a high level whose subgoal form commands another form than ``low`` takes."""
+  if form not in SUBGOAL_COMMANDS:
+    raise ValueError(f"subgoal must be one of {sorted(SUBGOAL_COMMANDS)}, got {form!r}")
+  if SUBGOAL_COMMANDS[form] != low.command_form:
+    fits = " or ".join(repr(f) for f, c in SUBGOAL_COMMANDS.items() if c == low.command_form)
+    raise ValueError(f"a high level of subgoal {form!r} commands a {SUBGOAL_COMMANDS[form]}; {low_name} takes a "
+                     f"{low.command_form} command (pretrained on {low.task}): use subgoal {fits} or a low level "
+                     "of the other form")  # fmt: skip
 
 
 def low_sha256(path: str | os.PathLike) -> str:
@@ -112,24 +136,82 @@ class FrozenLowLevel(FrozenPolicy):
   def state_size(self) -> int:
     return self.obs_size - GOAL_SIZE
 
+  @property
+  def _env_config(self) -> dict:
+    env = self.trained_config.get("env")
+    return env if isinstance(env, dict) else {}
+
+  @property
+  def command_form(self) -> str:
+    """ "velocity" for a low level pretrained on Velocity-v0 (its env config has command_speed),
+    "direction" for one of Direction-v0 and for files that record no config."""
+    return "velocity" if "command_speed" in self._env_config else "direction"
+
+  @property
+  def task(self) -> str:
+    return "Velocity-v0" if self.command_form == "velocity" else "Direction-v0"
+
+  @property
+  def max_speed(self) -> float | None:
+    """The fastest command (m/s) a velocity low level was pretrained on; None for a direction one."""
+    if self.command_form != "velocity":
+      return None
+    speed = self._env_config["command_speed"]
+    return float(max(speed) if isinstance(speed, (list, tuple)) else speed)
+
+  def subgoal(self, action: torch.Tensor, form: str) -> torch.Tensor:
+    """The command (B, 2) a high level's actions of subgoal ``form`` give this low level."""
+    if form == "velocity":
+      return velocity_subgoal(action, self.max_speed)
+    return subgoal(action)
+
+  def walk_command(self, direction: torch.Tensor) -> torch.Tensor:
+    """The command (B, 2) that walks along unit ``direction`` (B, 2) as fast as this low level was
+    taught: the direction itself, or max_speed along it."""
+    return direction if self.max_speed is None else direction * self.max_speed
+
+  def stop_command(self, n: int) -> torch.Tensor | None:
+    """The command (n, 2) that stands still (zeros), or None: a direction low level always walks."""
+    return None if self.max_speed is None else torch.zeros(n, GOAL_SIZE, device=self.actor.trunk[0].weight.device)
+
   def forward(self, s_o: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
     return super().forward(torch.cat([s_o, goal], dim=-1))
+
+
+def recorded_subgoal(high: FrozenPolicy, low: FrozenLowLevel) -> str:
+  """The subgoal form a high level was trained with: its run's feudal.subgoal where recorded,
+  else "angle" for a 1-D action and the form that fits ``low`` for a 2-D one."""
+  feudal = high.trained_config.get("feudal")
+  if isinstance(feudal, dict) and feudal.get("subgoal") in SUBGOAL_COMMANDS:
+    return feudal["subgoal"]
+  return implied_subgoal(high.action_size, low)
+
+
+def implied_subgoal(action_size: int, low: FrozenLowLevel) -> str:
+  """ "angle" for a 1-D action; for a 2-D one, the form that fits ``low``'s command."""
+  if action_size == 1:
+    return "angle"
+  return "velocity" if low.command_form == "velocity" else "vector"
 
 
 class FeudalPolicy:
   """The trained hierarchy for rollouts: the high level's mean subgoal, held for k steps,
   walked by the low level. Every world decides on the same steps (all start together)."""
 
-  def __init__(self, high: FrozenPolicy, low: FrozenLowLevel, k: int):
+  def __init__(self, high: FrozenPolicy, low: FrozenLowLevel, k: int, form: str | None = None):
+    """``form``: the high level's subgoal form; None: the one its training run recorded
+    (feudal.subgoal), else the one its action size and the low level's command imply."""
     check_count("k", k)
     check_subgoal_action_size(high.action_size)
+    self.form = form or recorded_subgoal(high, low)
+    check_subgoal_form(self.form, low)
     self.high, self.low, self.k = high, low, k
     self.steps = 0
     self.goal: torch.Tensor | None = None
 
   def __call__(self, obs: torch.Tensor) -> torch.Tensor:
     if self.steps % self.k == 0:
-      self.goal = subgoal(self.high(obs))
+      self.goal = self.low.subgoal(self.high(obs), self.form)
     self.steps += 1
     return self.low(obs[:, : self.low.state_size], self.goal)
 
@@ -142,14 +224,22 @@ class FeudalCollector:
     obs: current env obs (N, obs_size)
     window_obs: obs at the window's decision (N, obs_size)
     action: the high-level action of the window (N, 2 or 1), in [-1, 1]
-    goal: its unit direction g (N, 2)
+    goal: its command to the low level (N, 2): a unit direction or a velocity
     reward_sum: env reward summed over the window so far (N,)
     steps: env steps taken in the window so far (N,) int64; 0 means a decision is due
   """
 
-  def __init__(self, env: BatchedEnv, high: SAC, low: FrozenLowLevel, replay: ReplayBuffer, k: int):
+  def __init__(
+    self, env: BatchedEnv, high: SAC, low: FrozenLowLevel, replay: ReplayBuffer, k: int, form: str | None = None
+  ):
+    """``form``: the high level's subgoal form; None: the one its action size and the low level imply."""
     check_count("k", k)
     check_subgoal_action_size(high.action_size)
+    form = form or implied_subgoal(high.action_size, low)
+    check(SUBGOAL_ACTION_SIZES.get(form) == high.action_size, "the high level's action size",
+          f"{SUBGOAL_ACTION_SIZES.get(form)} for subgoal {form!r}", high.action_size)  # fmt: skip
+    check_subgoal_form(form, low)
+    self.form = form
     state_size = getattr(env, "state_size", low.state_size)
     if low.state_size != state_size or low.action_size != env.action_size:
       raise ValueError(
@@ -197,7 +287,7 @@ class FeudalCollector:
     n = self.env.num_worlds
     new = uniform_actions(n, self.high.action_size, self.env.device) if random_actions else self.high.act(self.obs)
     self.action = torch.where(due, new, self.action)
-    self.goal = torch.where(due, subgoal(new), self.goal)
+    self.goal = torch.where(due, self.low.subgoal(new, self.form), self.goal)
     self.window_obs = torch.where(due, self.obs, self.window_obs)
 
   def step(self, random_actions: bool) -> None:
