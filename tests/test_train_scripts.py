@@ -289,7 +289,7 @@ def test_bad_values_are_rejected_with_the_field_and_range(args, message, capsys)
 def test_bad_values_raise_value_error_in_code():
   with pytest.raises(ValueError, match="k must be an int >= 1, got 0"):
     train_high.FeudalConfig(k=0)
-  with pytest.raises(ValueError, match="subgoal must be 'vector' or 'angle', got 'polar'"):
+  with pytest.raises(ValueError, match="subgoal must be None, 'vector' or 'angle' or 'velocity', got 'polar'"):
     train_high.FeudalConfig(subgoal="polar")
   with pytest.raises(ValueError, match=r"sac.buffer_size must be >= num_worlds \(8\)"):
     train_e2e.Config(num_worlds=8, sac=dataclasses.replace(common.GPU_SAC, buffer_size=4, batch_size=4))

@@ -1,7 +1,9 @@
-"""Pretrain the low-level controller: SAC on Direction-v0, [s_o, g] -> 8 motor commands.
+"""Pretrain the low-level controller: SAC on Direction-v0 ([s_o, g] -> motor commands, the paper's
+walker) or Velocity-v0 ([s_o, c] with c a velocity command, balls knocking: the agile walker).
 
   python -m wdodge.train.pretrain_low paper --device cuda
   python -m wdodge.train.pretrain_low gpu --run.dir runs/low
+  python -m wdodge.train.pretrain_low agile --run.dir runs/agile   # Velocity-v0
 Beside the resumable checkpoint (<run dir>/checkpoint.pt) it writes <run dir>/policy.pt, the
 actor and normaliser alone: what train_high loads as its frozen low level.
 """
@@ -20,8 +22,13 @@ from wdodge.train import common, rundir
 class Config(common.ScriptConfig):
   """Low-level pretraining on the direction task."""
 
-  env: wdodge.DirectionConfig = wdodge.DirectionConfig()
-  """The direction task."""
+  # A preset picks the task by its config's type (no subcommand: its fields are --env.* flags).
+  env: tyro.conf.AvoidSubcommands[wdodge.DirectionConfig | wdodge.VelocityConfig] = wdodge.DirectionConfig()
+  """The task: Direction-v0's config (the paper, gpu presets) or Velocity-v0's (the agile preset)."""
+
+  @property
+  def task(self) -> str:
+    return "Velocity-v0" if isinstance(self.env, wdodge.VelocityConfig) else "Direction-v0"
 
 
 PRESETS = {
@@ -38,6 +45,13 @@ PRESETS = {
            sac=common.GPU_SAC, run=common.RunConfig(
       epochs=200, samples_per_epoch=4096 * 300, checkpoint_every=5)),
   ),
+  "agile": (
+    "The agile walker on Velocity-v0 at the gpu preset's scale: a velocity command (0-3 m/s) switched"
+    " every 5-100 steps, balls shot at the robot, a healthy reward of 1 a step.",
+    Config(device="cuda", num_worlds=4096, env=wdodge.VelocityConfig(check_actions=False),
+           sac=common.GPU_SAC, run=common.RunConfig(
+      epochs=200, samples_per_epoch=4096 * 300, checkpoint_every=5)),
+  ),
 }  # fmt: skip
 
 
@@ -47,9 +61,9 @@ def run(config: Config) -> dict[str, float]:
   directory = common.run_dir(config.run, "pretrain_low", config.seed)
   # Before the env is built.
   distributed.on_rank0(lambda: rundir.precheck(directory, config.run.resume, config.run.overwrite))
-  env = wdodge.make("Direction-v0", config.num_worlds, where.device, where.seed, config=config.env)
+  env = wdodge.make(config.task, config.num_worlds, where.device, where.seed, config=config.env)
   learner = common.flat_learner(env, config.sac)
-  title = "Direction-v0 (low level)"
+  title = f"{config.task} (low level)"
   return common.train(learner, config.run, directory, config.seed, common.saved_config(config), title)
 
 

@@ -15,7 +15,7 @@ import tyro
 
 import wdodge
 from wdodge.checks import check, check_bools, check_counts
-from wdodge.feudal import SUBGOAL_ACTION_SIZES, FeudalCollector, FrozenLowLevel, check_subgoal_form
+from wdodge.feudal import SUBGOAL_ACTION_SIZES, FeudalCollector, FrozenLowLevel, check_subgoal_form, implied_subgoal
 from wdodge.sac import SAC, ReplayBuffer
 from wdodge.train import common
 
@@ -31,16 +31,17 @@ class FeudalConfig:
   Of 5, 10 and 20, 5 dodged best (bench/RESULTS.md)."""
   low_deterministic: bool = True
   """Drive the low level with its mean action (False: sample from it)."""
-  subgoal: Literal["vector", "angle", "velocity"] = "vector"
+  subgoal: Literal["vector", "angle", "velocity"] | None = None
   """The high level's action: "vector" (2-D, normalised to the direction; the paper's) or "angle"
   (1-D, the direction's angle / pi) for a direction low level (Direction-v0); "velocity" (2-D, its
-  length clipped to 1 times the low level's top speed) for a velocity one (Velocity-v0)."""
+  length clipped to 1 times the low level's top speed) for a velocity one (Velocity-v0). None: the
+  2-D form of the low level's command ("vector" or "velocity")."""
 
   def __post_init__(self):
     check_counts(self, "k")
     check_bools(self, "low_deterministic")
     forms = " or ".join(map(repr, SUBGOAL_ACTION_SIZES))
-    check(self.subgoal in SUBGOAL_ACTION_SIZES, "subgoal", forms, self.subgoal)
+    check(self.subgoal is None or self.subgoal in SUBGOAL_ACTION_SIZES, "subgoal", f"None, {forms}", self.subgoal)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,11 +65,12 @@ def feudal_learner(config: Config, where: common.Placement) -> common.Learner:
   low = FrozenLowLevel.from_checkpoint(
     low_path, env.device, config.feudal.low_deterministic, state_size=env.state_size, robot=env.robot
   )
-  action_size = SUBGOAL_ACTION_SIZES[config.feudal.subgoal]
+  form = config.feudal.subgoal or implied_subgoal(2, low)
+  check_subgoal_form(form, low, f"feudal.low_checkpoint {low_path}")
+  action_size = SUBGOAL_ACTION_SIZES[form]
   high = SAC(env.obs_size, action_size, config.sac, env.device)
   replay = ReplayBuffer(config.sac.buffer_size, env.obs_size, action_size, env.device)
-  check_subgoal_form(config.feudal.subgoal, low, f"feudal.low_checkpoint {low_path}")
-  collector = FeudalCollector(env, high, low, replay, config.feudal.k, config.feudal.subgoal)
+  collector = FeudalCollector(env, high, low, replay, config.feudal.k, form)
   return common.Learner(high, replay, collector, env.num_worlds)
 
 

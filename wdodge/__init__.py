@@ -7,6 +7,8 @@ from wdodge.envs import DirectionConfig as DirectionConfig
 from wdodge.envs import DirectionEnv as DirectionEnv
 from wdodge.envs import DodgeBallConfig as DodgeBallConfig
 from wdodge.envs import DodgeBallEnv as DodgeBallEnv
+from wdodge.envs import VelocityConfig as VelocityConfig
+from wdodge.envs import VelocityEnv as VelocityEnv
 from wdodge.envs import make as make
 from wdodge.envs.physics import PhysicsConfig as PhysicsConfig
 from wdodge.robots import ROBOTS as ROBOTS

@@ -75,3 +75,63 @@ def direction_reward(
     outputs=[reward],
     device=qpos.device,
   )
+
+
+@wp.kernel
+def _velocity_reward(
+  # Model:
+  robot: RobotLayout,
+  nu: int,
+  # Params (per world):
+  dt: wp.array(dtype=float),
+  tracking_weight: wp.array(dtype=float),
+  healthy_reward: wp.array(dtype=float),
+  ctrl_cost_weight: wp.array(dtype=float),
+  rule: EpisodeRule,
+  # Data in:
+  qpos_in: wp.array2d(dtype=float),
+  ctrl_in: wp.array2d(dtype=float),
+  # In:
+  torso_xy_in: wp.array(dtype=wp.vec2),
+  command_in: wp.array(dtype=wp.vec2),
+  # In/out (the step's hit rewards are in already):
+  reward_inout: wp.array(dtype=float),
+):
+  worldid = wp.tid()
+  velocity = (root_xy(robot, qpos_in, worldid) - torso_xy_in[worldid]) / dt[worldid]
+  command = command_in[worldid]
+  ctrl_sq = float(0.0)
+  for i in range(nu):
+    ctrl_sq += ctrl_in[worldid, i] * ctrl_in[worldid, i]
+  alive = float(0.0)
+  if is_healthy(rule, qpos_in, robot.root_qposadr + 2, worldid):
+    alive = healthy_reward[worldid]
+  # |c| - |v - c|: below the commanded speed along c it is the direction task's speed along g;
+  # past it, and sideways, it falls: no term rewards overshoot, and 0 m/s asks to stand.
+  tracking = wp.length(command) - wp.length(velocity - command)
+  reward_inout[worldid] += tracking_weight[worldid] * tracking + alive - ctrl_cost_weight[worldid] * ctrl_sq
+
+
+def velocity_reward(
+  robot: RobotLayout,
+  nu: int,
+  dt: wp.array,
+  params: dict,
+  rule: EpisodeRule,
+  qpos: wp.array,
+  ctrl: wp.array,
+  torso_xy: wp.array,
+  command: wp.array,
+  reward: wp.array,
+):
+  """reward += w (|c| - |v - c|) + healthy_reward - c_ctrl |ctrl|^2, with v the root's horizontal
+  velocity over the env step (displacement / dt) and c the velocity command; the healthy
+  reward only where the root is healthy by rule."""
+  weights = [params[name] for name in ("tracking_weight", "healthy_reward", "ctrl_cost_weight")]
+  wp.launch(
+    _velocity_reward,
+    dim=qpos.shape[0],
+    inputs=[robot, nu, dt, *weights, rule, qpos, ctrl, torso_xy, command],
+    outputs=[reward],
+    device=qpos.device,
+  )

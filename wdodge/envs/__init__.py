@@ -7,8 +7,10 @@ from wdodge.envs.base import BatchedEnv as BatchedEnv
 from wdodge.envs.config import DirectionConfig as DirectionConfig
 from wdodge.envs.config import DodgeBallConfig as DodgeBallConfig
 from wdodge.envs.config import SimConfig as SimConfig
+from wdodge.envs.config import VelocityConfig as VelocityConfig
 from wdodge.envs.direction import DirectionEnv as DirectionEnv
 from wdodge.envs.dodgeball import DodgeBallEnv as DodgeBallEnv
+from wdodge.envs.velocity import VelocityEnv as VelocityEnv
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,12 +34,16 @@ TASKS: dict[str, Task] = {
     DodgeBallConfig(num_balls=3, respawn_period=100, ball_speed=(5.0, 7.0), spawn_distance=(3.0, 5.0), lead_aim=True),
   ),
   "Direction-v0": Task(DirectionEnv, DirectionConfig()),
+  # The agile low level's task: a velocity command switched at random down to the high level's
+  # k, balls knocking at the robot, the healthy reward kept (wdodge.envs.velocity).
+  "Velocity-v0": Task(VelocityEnv, VelocityConfig()),
 }
 
 
 def ball_tasks() -> list[str]:
-  """The registered tasks that shoot balls (a DodgeBallEnv): those with a partial observation."""
-  return sorted(name for name, entry in TASKS.items() if issubclass(entry.env, DodgeBallEnv))
+  """The registered tasks whose obs holds balls (a DodgeBallEnv that observes them): those with a
+  partial observation. Velocity-v0 shoots balls it does not show."""
+  return sorted(name for name, entry in TASKS.items() if getattr(entry.env, "observes_balls", False))
 
 
 def observation_fields(task: str, partial: bool) -> dict:

@@ -268,3 +268,56 @@ class DirectionConfig(SimConfig):
     check_counts(self, "max_episode_steps", "goal_period", int32=True)
     check_finite(self, "progress_weight", "healthy_reward", "ctrl_cost_weight")
     check_at_most(self, MAX_REWARD, "progress_weight", "healthy_reward", "ctrl_cost_weight")
+
+
+@dataclasses.dataclass(frozen=True)
+class VelocityConfig(DodgeBallConfig):
+  """The agile walker's task: track a commanded 2-D velocity (speed 0 to stand) that switches
+  at random intervals down to the high level's decision period, while balls are shot at the
+  robot to knock it over (the obs holds no ball: impacts are to be met with balance). The ball
+  fields are DodgeBallConfig's; the defaults shoot one ball every 50 steps at 2-7 m/s from
+  3-5 m, led at the walking root, and cost nothing when they hit (hit_reward 0)."""
+
+  max_episode_steps: int = 500
+  """Env steps per episode (then truncated)."""
+  terminate_when_unhealthy: bool = True
+  """End the episode when the root is unhealthy: a walker knocked over loses the healthy
+  rewards to come, so it learns to keep its feet."""
+  healthy_min_up: float = 0.0
+  """Lowest z component of the root's up axis counted as healthy: past its side it has flipped."""
+  respawn_period: int | tuple[int, ...] = 50
+  respawn_phase: int | tuple[int, ...] | None = 25
+  ball_speed: float | tuple[float, float] = (2.0, 7.0)
+  spawn_distance: float | tuple[float, float] = (3.0, 5.0)
+  lead_aim: bool = True
+  hit_reward: float = 0.0
+  command_period: int | tuple[int, int] = (5, 100)
+  """Env steps a command is held, or a range (lo, hi) drawn from uniformly per command; a new
+  one at every episode start. The lo of 5 is the feudal high level's k."""
+  command_speed: float | tuple[float, float] = (0.0, 3.0)
+  """Commanded speed (m/s), or a range (lo, hi) drawn from uniformly per command; its hi is the
+  low level's top speed, which the high level's subgoal scales to."""
+  stop_probability: float = 0.1
+  """Share of commands that ask to stand (speed 0)."""
+  tracking_weight: float = 1.0
+  """Weight of the tracking term |c| - |v - c| (v the root's horizontal velocity, c the command)."""
+  healthy_reward: float = 1.0
+  """Reward per step while the root is healthy (none on the step that ends the episode)."""
+  ctrl_cost_weight: float = 0.0
+  """Weight of the squared control cost."""
+
+  def __post_init__(self):
+    super().__post_init__()
+    check(not self.partial, "partial", "False on Velocity-v0 (its obs holds no ball to hide)", self.partial)
+    period = self.command_period
+    ends = period if isinstance(period, (tuple, list)) else (period,)
+    ok = all(is_int(v) and 1 <= v <= INT32_MAX for v in ends) and (ends is not period or len(ends) == 2)
+    check(ok and ends[0] <= ends[-1], "command_period", f"an int in [1, {INT32_MAX}] or a pair (lo, hi) of them "
+          "with lo <= hi", period)  # fmt: skip
+    check_number_or_range(self, "command_speed")
+    check(span(self.command_speed)[0] >= 0.0, "command_speed", "a speed >= 0 (m/s) or a range of them",
+          self.command_speed)  # fmt: skip
+    check_at_most(self, MAX_SPEED, "command_speed")
+    check_finite(self, "stop_probability", "tracking_weight", "healthy_reward", "ctrl_cost_weight")
+    check(0.0 <= self.stop_probability <= 1.0, "stop_probability", "in [0, 1]", self.stop_probability)
+    check_at_most(self, MAX_REWARD, "tracking_weight", "healthy_reward", "ctrl_cost_weight")

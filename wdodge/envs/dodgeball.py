@@ -42,6 +42,7 @@ class DodgeBallEnv(BatchedEnv):
   """
 
   task_id = "DodgeBall-v0"
+  observes_balls = True  # the obs holds the balls' entries (and the partial observation hides them)
   episode_metrics = ("return", "length", "hits", "balls")
   derived_metrics = MappingProxyType({"dodged": lambda means: means["balls"] - means["hits"]})
   config_type = DodgeBallConfig

@@ -1,0 +1,75 @@
+#!/usr/bin/env bash
+# The agile low level (Velocity-v0) and the feudal agents over it, for the ant and the Go1, in
+# stages that each fit one device call (10 minutes); results under $OUT/<stage>/.
+#   MINUTES=5.5 bash bench/gpu_agile.sh low      # pretrain_low agile, both robots at once on the card
+#   MINUTES=3.5 bash bench/gpu_agile.sh react    # train_high gpu on DodgeBallReact-v0 over them, then wdodge.eval
+#   MINUTES=3 bash bench/gpu_agile.sh dodge      # the same on DodgeBall-v0
+#   ROBOTS=go1 SEED=1 ...                        # one robot; another training seed
+# Runs share the card (both robots at once), so each one's samples/s is about half a lone run's.
+set -uo pipefail
+STAGE=${1:?stage: low, react or dodge}
+OUT=${OUT:-runs/gpu}/$STAGE
+MINUTES=${MINUTES:-5}
+SEED=${SEED:-0}
+read -ra robots <<<"${ROBOTS:-ant go1}"
+read -ra eval_seeds <<<"${EVAL_SEEDS:-23 24}"  # unseen: training draws from seed SEED's stream
+mkdir -p "$OUT"
+export PYTHONUNBUFFERED=1
+python -c "import wdodge.kernels, wdodge.train" 2>/dev/null || for p in kernels mjcf train; do ln -sfn "$PWD/$p" "wdodge/$p"; done
+nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv 2>&1 | tee "$OUT/card.txt"
+echo "${COMMIT:-$(git rev-parse HEAD 2>/dev/null || echo unknown)}" >"$OUT/commit.txt"
+RUNS=${RUNS:-/tmp/runs}  # outside the tree, which a later call's copy replaces
+budget=(--seed "$SEED" --run.max-minutes "$MINUTES" --run.no-progress --run.resume --run.checkpoint-every 10)
+
+# train NAME SCRIPT PRESET ARGS...: one run in runs/NAME, timed as a process (start-up and compile
+# included); its log, curve, summary, config and policy copied to $OUT.
+train() {
+  local name=$1 script=$2 preset=$3 start rc
+  shift 3
+  start=$(date +%s)
+  python -m "wdodge.train.$script" "$preset" --run.dir "$RUNS/$name" "${budget[@]}" "$@" 2>&1 | grep -v "^Module " >"$OUT/$name.log"
+  rc=${PIPESTATUS[0]}
+  echo "{\"run\": \"$name\", \"process_s\": $(($(date +%s) - start)), \"rc\": $rc}" >>"$OUT/process_times.jsonl"
+  for f in progress.csv summary.json config.json return.png policy.pt; do
+    [ -e "$RUNS/$name/$f" ] && cp "$RUNS/$name/$f" "$OUT/${name}_$f"
+  done
+  return "$rc"
+}
+
+# DodgeBallReact-v0's fields as --env flags (train_high builds DodgeBall-v0 from --env); in step
+# with the TASKS entry in wdodge/envs/__init__.py.
+react=(--env.num-balls 3 --env.lead-aim --env.ball-speed 5 7 --env.spawn-distance 3 5)
+
+# high TASK NAME FLAGS...: train_high gpu for every robot at once, then each one's evaluation on
+# unseen env seeds against the built-ins over the same low level.
+high() {
+  local task=$1 name=$2
+  shift 2
+  local delay=0
+  for robot in "${robots[@]}"; do
+    (sleep "$delay" && train "${name}_$robot" train_high gpu --env.robot "$robot" \
+      --feudal.low-checkpoint "$RUNS/agile_$robot/policy.pt" --feudal.subgoal velocity "$@") &
+    delay=$((delay + 10))  # the first compiles the kernels into the shared cache
+  done
+  wait
+  for robot in "${robots[@]}"; do
+    python -m wdodge.eval --task "$task" --robot "$robot" --device cuda --num-worlds 1024 --seeds "${eval_seeds[@]}" \
+      --low "$RUNS/agile_$robot/policy.pt" --high "$RUNS/${name}_$robot/policy.pt" \
+      --controllers still steady random feudal ${EVAL_EXTRA:-} --out "$OUT/eval_${name}_$robot" 2>&1 |
+      grep -v "^Module " | tee "$OUT/eval_${name}_$robot.log"
+  done
+}
+
+case "$STAGE" in
+  low)
+    delay=0
+    for robot in "${robots[@]}"; do
+      (sleep "$delay" && train "agile_$robot" pretrain_low agile --env.robot "$robot") &
+      delay=$((delay + 10))
+    done
+    wait
+    ;;
+  react) high DodgeBallReact-v0 react "${react[@]}" ;;
+  dodge) high DodgeBall-v0 dodge ;;
+  *) echo "stage must be low, react or dodge, got $STAGE" >&2; exit 2 ;;
+esac

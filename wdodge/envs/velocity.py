@@ -1,0 +1,95 @@
+"""Velocity-v0: track a commanded 2-D velocity while balls knock at the robot (the agile low level's task)."""
+
+import warp as wp
+
+from wdodge.envs import params as rules
+from wdodge.envs.base import per_world
+from wdodge.envs.config import MAX_REWARD, MAX_SPEED, VelocityConfig, span
+from wdodge.envs.dodgeball import DodgeBallEnv
+from wdodge.kernels.direction import goals, observe, reward
+
+COMMAND_SIZE = 2
+
+
+class VelocityEnv(DodgeBallEnv):
+  """N worlds of the velocity task: DodgeBall's balls and physics, Direction's observation.
+
+  Obs (N, state_size + 2): s_o, then the velocity command c (2, m/s, world frame): a uniform
+  bearing at a speed drawn from ``command_speed`` (0 for a share ``stop_probability``), held
+  for ``command_period`` steps (drawn per command from its range), a new one at every episode
+  start. The balls fly and hit as in DodgeBall-v0 but are not observed. Reward:
+  ``tracking_weight`` (|c| - |v - c|) with v the root's horizontal velocity over the step,
+  plus ``healthy_reward`` while healthy, less the control cost, plus ``hit_reward`` per hit.
+
+  Extra info: ``goal`` (N, 2), the current command; DodgeBall's ball counts.
+  """
+
+  task_id = "Velocity-v0"
+  config_type = VelocityConfig
+  observes_balls = False
+
+  def _model(self, config: VelocityConfig):
+    mjm = super()._model(config)
+    self.task_obs_size = COMMAND_SIZE
+    return mjm
+
+  def _task_params(self):
+    n, c = self.num_worlds, self.config
+    period, speed = span(c.command_period), span(c.command_speed)
+    return {
+      **super()._task_params(),
+      "command_period": per_world(period[0], n, int),
+      "command_period_spread": per_world(period[1] - period[0], n, int),
+      "command_speed": per_world(speed[0], n, float),
+      "command_speed_spread": per_world(speed[1] - speed[0], n, float),
+      "stop_probability": per_world(c.stop_probability, n, float),
+      "tracking_weight": per_world(c.tracking_weight, n, float),
+      "healthy_reward": per_world(c.healthy_reward, n, float),
+      "ctrl_cost_weight": per_world(c.ctrl_cost_weight, n, float),
+    }
+
+  def _param_rules(self):
+    weight = rules.at_most(rules.FINITE, MAX_REWARD)
+    return {
+      **super()._param_rules(),
+      "command_period": rules.COUNT,
+      "command_period_spread": rules.STEP,
+      "command_speed": rules.at_most(rules.NON_NEGATIVE, MAX_SPEED),
+      "command_speed_spread": rules.at_most(rules.NON_NEGATIVE, MAX_SPEED),
+      "stop_probability": rules.within(0.0, 1.0),
+      "tracking_weight": weight,
+      "healthy_reward": weight,
+      "ctrl_cost_weight": weight,
+    }
+
+  def _allocate_task(self):
+    super()._allocate_task()
+    n = self.num_worlds
+    self._dt = wp.full(n, self.mjm.opt.timestep * self.frame_skip, dtype=float)  # as DirectionEnv's
+    self._goal = wp.zeros(n, dtype=wp.vec2)
+    self._next_command = wp.zeros(n, dtype=int)
+    self._torso_xy = wp.zeros(n, dtype=wp.vec2)
+
+  def _task_info(self):
+    return {**super()._task_info(), "goal": wp.to_torch(self._goal)}
+
+  def _task_state(self):
+    return {**super()._task_state(), "goal": self._goal, "next_command": self._next_command}
+
+  def _before_physics(self):
+    super()._before_physics()
+    reward.save_torso_xy(self._layout, self.data.qpos, self._torso_xy)
+
+  def _task_reward(self):
+    d = self.data
+    reward.velocity_reward(
+      self._layout, self.mjm.nu, self._dt, self._params, self._rule, d.qpos, d.ctrl, self._torso_xy, self._goal,
+      self._reward,
+    )  # fmt: skip
+
+  def _begin_segments(self):
+    super()._begin_segments()
+    goals.sample_commands(self._params, self._step_count, self._rng, self._next_command, self._goal)
+
+  def _observe(self, obs):
+    observe.observe_direction(self._layout, self.data.qpos, self.data.qvel, self._goal, obs)
