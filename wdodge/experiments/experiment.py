@@ -41,8 +41,7 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Literal
 
 import numpy as np
-import plot_runs
-import run_stats
+from wdodge.experiments import plot_runs, run_stats
 import tyro
 
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, creatable, is_finite, same_value

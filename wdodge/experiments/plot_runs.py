@@ -12,7 +12,6 @@ import math
 import pathlib
 
 import numpy as np
-import run_stats
 import tyro
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
