@@ -7,7 +7,7 @@ samples/s (every rank's worlds) and updates/s (an update takes one batch on ever
 medians over the epochs after the first (which holds the warm-up and the graph captures), and
 the epoch-loop wall time and env samples to 90 % of balls dodged: in one epoch's episodes (the
 first sign) and over the first full --window of epochs (the time to dodge of
-bench/REPRODUCTION.md); not reached in the budget: none. One JSON line per run goes to --out,
+docs/reproduction.md); not reached in the budget: none. One JSON line per run goes to --out,
 and a Markdown table to stdout.
 """
 
@@ -17,8 +17,7 @@ import statistics
 import sys
 from pathlib import Path
 
-import run_stats
-
+from wdodge.experiments import run_stats
 from wdodge.train import logs
 
 DODGED = 0.9

@@ -1,6 +1,6 @@
 """Env step throughput of each path a learner can take into wdodge, side by side in one run.
 
-    python bench/bench_learners.py --num-worlds 64 --out bench/results-learners-cpu.jsonl
+    python bench/bench_learners.py --num-worlds 64 --out results/learners/cpu/results.jsonl
 
 Paths: the native env (zero-copy), the native env plus the clones that every other path
 pays, the Gymnasium VectorEnv, the single-world Gymnasium Env, and the adapters of rsl_rl,

@@ -10,8 +10,8 @@ Physics, per option (OPTIONS), each beside the paper preset (today's default) ke
     and data) and env steps/s (the env's graph, fixed random actions), at each world count,
     interleaved rounds with the default's, median kept;
   task: hits per episode of a motionless ant and of the low level walking one steady
-    direction per world (bench/dodge_baselines.py), the low level's speed along its goal on
-    Direction-v0 (bench/low_paths.py), NaN resets over a full episode of random actions;
+    direction per world (wdodge/experiments/dodge_baselines.py), the low level's speed along its goal on
+    Direction-v0 (wdodge/experiments/low_paths.py), NaN resets over a full episode of random actions;
     each with a 95 % interval over worlds (Wilson's for the NaN share).
 Update: updates/s of bench_update.py modes at each batch size.
 Memory: bytes of the env per world and of a replay transition, from the arrays allocated
@@ -34,10 +34,10 @@ import tyro
 import warp as wp
 from bench_env import _capture, _timed
 from bench_update import measure as measure_update
-from dodge_baselines import SO_SIZE, episode_hits, random_goals
 
 import wdodge
 from wdodge.envs.physics import PhysicsConfig
+from wdodge.experiments.dodge_baselines import SO_SIZE, episode_hits, random_goals
 from wdodge.feudal import GOAL_SIZE, FrozenLowLevel
 from wdodge.machine import card_name
 from wdodge.sac import ReplayBuffer
@@ -76,7 +76,7 @@ class SpeedConfig:
   """Wall time of each speed loop, over all rounds."""
   rounds: int = 3
   """Interleaved timing rounds (option, default) per loop; the median is kept."""
-  low: pathlib.Path = pathlib.Path("bench/training-h200/low_policy.pt")
+  low: pathlib.Path = pathlib.Path("results/training/h200/low_policy.pt")
   """The low level (policy.pt of pretrain_low) for the walking statistics."""
   seed: int = 11
   """Env seed of the statistics (another than the training runs' 0)."""
@@ -201,7 +201,7 @@ def dodge_statistics(env, low: FrozenLowLevel, config: SpeedConfig) -> dict:
 
 def walking_speed(env, low: FrozenLowLevel, seed: int) -> dict:
   """The low level's torso speed along its goal (m/s) on Direction-v0, per world over one
-  episode (bench/low_paths.py's measure)."""
+  episode (wdodge/experiments/low_paths.py's measure)."""
   obs = env.reset(seed=seed)
   dt = env.frame_skip * env.mjm.opt.timestep
   along = torch.zeros(env.num_worlds, device=env.device, dtype=torch.float64)

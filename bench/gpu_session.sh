@@ -18,7 +18,7 @@
 #                                                 # a later call's table adds the variants run before it
 #   MINUTES=2 GPUS="1 2 4 8" bash bench/gpu_session.sh scaling  # train_high gpu data-parallel on n GPUs (multi-GPU host)
 #   MINUTES=8 SEEDS="0 1 2 3" PER_DEVICE=1 bash bench/gpu_session.sh sweep  # independent seeds over the GPUs
-#   MINUTES=6 bash bench/gpu_session.sh experiment  # bench/experiment.py gpu: feudal full and partial, seeds 0-2, one card
+#   MINUTES=6 bash bench/gpu_session.sh experiment  # wdodge/experiments/experiment.py gpu: feudal full and partial, seeds 0-2, one card
 #   PRESET=react AGENTS="e2e_full e2e_partial" SEEDS="0 1" PARALLEL=4 ...  # another preset, agents, seeds, sharing
 #   EVALUATE=0 ...                                # no reaction evaluation (a later call, or --no-train, makes it)
 # EXTRA="--device cpu ..." adds flags to every training run.
@@ -45,10 +45,10 @@ python -c "import wdodge.kernels, wdodge.train" 2>/dev/null || for p in kernels 
 python -c "import tyro, gymnasium, mujoco, mujoco_warp, warp, matplotlib, wdodge.train.common" ||
   { echo "missing packages: stage their wheels with the others (tyro, docstring_parser, typeguard)" >&2; exit 1; }
 budget=(--run.max-minutes "$MINUTES" --run.no-progress --run.resume --run.checkpoint-every 10)
-SHIPPED_LOW=bench/training-cpu
+SHIPPED_LOW=results/training/cpu
 # The ant's frozen low level (dodge picks its own, the Go1 stages theirs): $LOW, else the H200's
 # of the gpu preset (healthy reward 1).
-FROZEN_LOW=${LOW:-bench/training-h200-healthy/low_policy.pt}
+FROZEN_LOW=${LOW:-results/training-healthy/h200/low_policy.pt}
 # The card's name for tables and summaries; a CPU dry run (no nvidia-smi) says so rather than "".
 card() { nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 | grep . || echo "no GPU (CPU dry run)"; }
 
@@ -157,7 +157,7 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     # before TF32 (4,096 worlds), tf32_w16k today's. The w8k and w16k variants collect the epoch's
     # 4,096,000 env samples over more worlds in fewer steps, at the same updates per sample (4 and 8
     # updates per step). tf32_u1 and tf32_w16k_u4 make half the updates (1 and 4 a step): at the
-    # paper's protocol half the updates per sample ended level (REPRODUCTION.md).
+    # paper's protocol half the updates per sample ended level (docs/reproduction.md).
     epoch="--run.samples-per-epoch 4096000"
     w4k="--num-worlds 4096 $epoch" w8k="--num-worlds 8192 $epoch" w16k="--num-worlds 16384 $epoch"
     half_updates="--sac.utd-ratio 0.000244140625"  # 1 / 4096: half the preset's 1 / 2048
@@ -184,7 +184,7 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     [ ${#specs[@]} -gt 0 ] || { echo "no arith run finished" >&2; exit 1; }
     python bench/bench_ddp.py --runs "${specs[@]}" --card "$card" --out "$OUT/arith.jsonl" | tee "$OUT/arith.md"
     for x in env_samples wall_s; do
-      python bench/plot_runs.py --runs "${curves[@]}" --metrics dodged --x "$x" --out "$OUT/arith_$x.png" \
+      python -m wdodge.experiments.plot_runs --runs "${curves[@]}" --metrics dodged --x "$x" --out "$OUT/arith_$x.png" \
         --title "train_high gpu by variant ($card)"
     done
     ;;
@@ -232,7 +232,7 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
       extra+=(--low-card "${LOW_CARD:-$(card)}")
       [ -e "$(dirname "$LOW")/summary.json" ] && extra+=(--low-summary "$(dirname "$LOW")/summary.json")
     fi
-    python bench/experiment.py "${PRESET:-gpu}" --out "$exp" --agents "${agents[@]}" --seeds "${seeds[@]}" \
+    python -m wdodge.experiments.experiment "${PRESET:-gpu}" --out "$exp" --agents "${agents[@]}" --seeds "${seeds[@]}" \
       --parallel "${PARALLEL:-6}" --max-minutes "$MINUTES" --low "$FROZEN_LOW" --device "${DEVICE:-cuda}" "${extra[@]}"
     cp "$exp"/summary.json "$exp"/launches.jsonl "$exp"/*.png "$exp"/*.log "$OUT/" 2>/dev/null
     [ -d "$exp/eval" ] && cp -r "$exp/eval" "$OUT/eval"

@@ -1,4 +1,4 @@
-"""The committed results under bench/ are strict JSON, so that any parser (jq, JavaScript, a
+"""The committed results under results/ are strict JSON, so that any parser (jq, JavaScript, a
 browser) reads the numbers that the docs quote: Python's json would write and read NaN."""
 
 import json
@@ -6,15 +6,15 @@ import pathlib
 
 import pytest
 
-BENCH = pathlib.Path(__file__).resolve().parents[1] / "bench"
-FILES = sorted([*BENCH.rglob("*.json"), *BENCH.rglob("*.jsonl")])
+RESULTS = pathlib.Path(__file__).resolve().parents[1] / "results"
+FILES = sorted([*RESULTS.rglob("*.json"), *RESULTS.rglob("*.jsonl")])
 
 
 def refuse(constant: str):
   raise ValueError(f"{constant} is not JSON")
 
 
-@pytest.mark.parametrize("path", FILES, ids=[str(p.relative_to(BENCH)) for p in FILES])
+@pytest.mark.parametrize("path", FILES, ids=[str(p.relative_to(RESULTS)) for p in FILES])
 def test_committed_results_are_strict_json(path):
   text = path.read_text()
   lines = text.splitlines() if path.suffix == ".jsonl" else [text]

@@ -1,4 +1,4 @@
-"""bench/experiment.py and its statistics: intervals over seeds, time to dodge, and which runs
+"""wdodge.experiments and its statistics: intervals over seeds, time to dodge, and which runs
 a re-run continues."""
 
 import csv
@@ -7,6 +7,7 @@ import json
 import math
 import pathlib
 import signal
+import subprocess
 import sys
 import time
 
@@ -16,16 +17,14 @@ import stoppable
 import torch
 
 from wdodge import machine
+from wdodge.experiments import experiment, plot_runs, run_stats
 from wdodge.feudal import low_sha256
 from wdodge.train import pretrain_low
 
-BENCH = pathlib.Path(__file__).resolve().parents[1] / "bench"
-sys.path.insert(0, str(BENCH))
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
 
 import bench_ddp  # noqa: E402
-import experiment  # noqa: E402
-import plot_runs  # noqa: E402
-import run_stats  # noqa: E402
 
 FIELDS = ("epoch", "env_samples", "updates", "episodes", "return", "hits", "dodged", "balls", "wall_s")
 
@@ -191,6 +190,9 @@ def test_a_restart_is_recorded_from_epoch_0(tmp_path):
   assert experiment.Launcher(config).launch("e2e_full-seed0", cmd, 0.0) == 0
   record = json.loads((tmp_path / "launches.jsonl").read_text())
   assert (record["epochs_before"], record["epochs_after"]) == (0, 2)
+  head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+  assert record["commit"] == (head.stdout.strip() if head.returncode == 0 else "unknown")
+  assert len(record["commit"]) == 40 or record["commit"] == "unknown"
 
 
 def test_a_resume_is_recorded_from_its_checkpoint_epoch(tmp_path):
@@ -420,7 +422,7 @@ def test_the_low_levels_pretraining_time_and_card_are_found_beside_it(tmp_path):
   (run / "summary.json").write_text(json.dumps({"wall_s": 12.5}))
   config = experiment.ExperimentConfig(out=tmp_path, low=run / "policy.pt")
   assert experiment.pretrain_seconds(config) == 12.5 and experiment.low_card(config) == "not recorded"
-  committed = tmp_path / "committed"  # bench/training-*/: low_summary.json, card.txt from nvidia-smi
+  committed = tmp_path / "committed"  # results/training*/<card>/: low_summary.json, card.txt from nvidia-smi
   committed.mkdir()
   (committed / "low_summary.json").write_text(json.dumps({"wall_s": 348.1}))
   (committed / "card.txt").write_text("name, driver_version, memory.total [MiB]\nNVIDIA H100 80GB HBM3, 580, 81559\n")
@@ -542,8 +544,8 @@ def test_the_default_low_level_is_what_pretrain_low_gpu_makes_today():
   it, trained with the env fields of today's `pretrain_low gpu` (a preset edited without
   retraining the shipped walker fails here)."""
   default = experiment.ExperimentConfig.low
-  low = BENCH.parent / default
-  assert f"FROZEN_LOW=${{LOW:-{default}}}" in (BENCH / "gpu_session.sh").read_text()
+  low = ROOT / default
+  assert f"FROZEN_LOW=${{LOW:-{default}}}" in (ROOT / "bench" / "gpu_session.sh").read_text()
   assert json.loads((low.parent / "low_summary.json").read_text())["wall_s"] > 0
   trained = torch.load(low, map_location="cpu", weights_only=False)["config"]["env"]
   preset = dataclasses.asdict(pretrain_low.PRESETS["gpu"][1].env)

@@ -1,4 +1,4 @@
-"""The committed low level (bench/training-cpu/low_policy.pt) still walks the commanded
+"""The committed low level (results/training/cpu/low_policy.pt) still walks the commanded
 direction: a change to the direction task's obs, actions or physics that breaks trained
 policies fails here."""
 
@@ -11,7 +11,7 @@ from wdodge.feudal import FrozenLowLevel
 
 SO_SIZE = 27  # the ant's s_o: qpos without the torso's x, y (13), then qvel (14)
 
-POLICY = pathlib.Path(__file__).parents[1] / "bench" / "training-cpu" / "low_policy.pt"
+POLICY = pathlib.Path(__file__).parents[1] / "results" / "training" / "cpu" / "low_policy.pt"
 
 
 def test_pretrained_low_level_walks_along_the_goal():

@@ -14,7 +14,7 @@ from wdodge.sac.policy import FrozenPolicy
 
 SO_SIZE = 27  # the ant's s_o: qpos without the torso's x, y (13), then qvel (14)
 
-BENCH = pathlib.Path(__file__).parents[1] / "bench"
+RESULTS = pathlib.Path(__file__).parents[1] / "results"
 STEPS = 400  # four balls per world
 
 
@@ -27,8 +27,8 @@ def hits_in_one_episode(policy) -> tuple[int, int]:
 
 
 def test_trained_feudal_agent_dodges_better_than_a_steady_walk():
-  low = FrozenLowLevel.from_checkpoint(BENCH / "training-h200" / "low_policy.pt", torch.device("cpu"))
-  high = FrozenPolicy.from_checkpoint(BENCH / "training-h100" / "high_k5_policy.pt", torch.device("cpu"))
+  low = FrozenLowLevel.from_checkpoint(RESULTS / "training" / "h200" / "low_policy.pt", torch.device("cpu"))
+  high = FrozenPolicy.from_checkpoint(RESULTS / "training" / "h100" / "high_k5_policy.pt", torch.device("cpu"))
   feudal_hits, balls = hits_in_one_episode(FeudalPolicy(high, low, k=5))
   steady = subgoal(torch.randn(16, 2, generator=torch.Generator().manual_seed(0)))
   steady_hits, _ = hits_in_one_episode(lambda obs: low(obs[:, :SO_SIZE], steady))

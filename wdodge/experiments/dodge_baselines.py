@@ -1,8 +1,8 @@
 """What the high level adds: hits per dodge-ball episode of a trained feudal agent against
 simpler controllers over the same frozen low level.
 
-    python bench/dodge_baselines.py --high bench/training-h100/high_k5_policy.pt \
-        --low bench/training-h200/low_policy.pt --out bench/training-h100/baselines.json
+    python -m wdodge.experiments.dodge_baselines --high results/training/h100/high_k5_policy.pt \
+        --low results/training/h200/low_policy.pt --out results/training/h100/baselines.json
 
 Controllers, each for one 1,000-step episode of the same worlds and seed:
   feudal: the high level's mean subgoal every k steps, walked by the low level;

@@ -2,10 +2,11 @@
 observation) trained by the training scripts, one run directory each, then a summary with
 95 % intervals over seeds, the time to dodge, the figures and the reaction evaluation.
 
-    python bench/experiment.py paper --epochs 250 --parallel 2            # the paper's protocol, CPU
-    python bench/experiment.py gpu --parallel 6 --agents feudal_full feudal_partial --extra="--sac.batch-size 4096"
-    python bench/experiment.py react --parallel 6                         # DodgeBallReact-v0's balls
-    python bench/experiment.py paper --no-train                           # summary and figures only
+    python -m wdodge.experiments.experiment paper --epochs 250 --parallel 2   # the paper's protocol, CPU
+    python -m wdodge.experiments.experiment gpu --parallel 6 --agents feudal_full feudal_partial \\
+        --extra="--sac.batch-size 4096"
+    python -m wdodge.experiments.experiment react --parallel 6                # DodgeBallReact-v0's balls
+    python -m wdodge.experiments.experiment paper --no-train                  # summary and figures only
 
 --no-train refuses runs made with other flags than the command names (another task, --extra or
 low level): the summary and the evaluation would take them for this command's.
@@ -16,7 +17,7 @@ Re-running a command continues its unfinished runs (--run.resume) and skips the 
 to the running runs, which stop after their epoch with a checkpoint (wdodge.train.signals), and
 no further run starts. What it writes under --out:
   <agent>-seed<seed>/   the run directory of train_high or train_e2e
-  <agent>-seed<seed>.log, launches.jsonl   each run's output, and every launch (command, wall, rc, card)
+  <agent>-seed<seed>.log, launches.jsonl   each run's output, and every launch (command, wall, rc, card, commit)
   summary.json          per agent: final return, balls dodged and hit (mean and 95 % t-interval over
                         seeds), time to 90 % and 95 % dodged, and how each run ran
   fig3_<x>.png          return and balls dodged against epoch, env samples and wall-clock time
@@ -41,11 +42,11 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Literal
 
 import numpy as np
-from wdodge.experiments import plot_runs, run_stats
 import tyro
 
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, creatable, is_finite, same_value
 from wdodge.envs import ball_tasks, task_fields
+from wdodge.experiments import plot_runs, run_stats
 from wdodge.jsonfile import write_json
 from wdodge.machine import card_name
 from wdodge.train import logs, rundir, signals
@@ -96,7 +97,7 @@ class ExperimentConfig:
   """Seconds between the starts of the first runs (the first compiles the kernels)."""
   progress_s: float = 60.0
   """Seconds between the console's lines on the running runs (their epochs and env samples/s); 0: none."""
-  low: pathlib.Path = pathlib.Path("bench/training-h200-healthy/low_policy.pt")
+  low: pathlib.Path = pathlib.Path("results/training-healthy/h200/low_policy.pt")
   """The frozen low level of the feudal agents (policy.pt of pretrain_low)."""
   low_summary: pathlib.Path | None = None
   """summary.json of the low level's pretraining (its wall_s); None: low_summary.json beside low, or
@@ -238,12 +239,24 @@ def read_jsonl(path: pathlib.Path) -> list[dict]:
   return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
 
 
+def git_commit() -> str:
+  """The commit of the code that runs (git rev-parse HEAD in this package's tree), so that a
+  launch record names what it ran; "unknown" outside a git checkout (an installed wheel)."""
+  try:
+    done = subprocess.run(["git", "rev-parse", "HEAD"], cwd=pathlib.Path(__file__).parent, capture_output=True,
+                          text=True, timeout=10)  # fmt: skip
+  except (OSError, subprocess.TimeoutExpired):
+    return "unknown"
+  return done.stdout.strip() if done.returncode == 0 else "unknown"
+
+
 class Launcher:
   """Runs the training commands, parallel at a time, and appends each launch to launches.jsonl."""
 
   def __init__(self, config: ExperimentConfig):
     self.config = config
     self.card = card_name(config.device)
+    self.commit = git_commit()
     self.lock = threading.Lock()
     self.running: dict[str, float] = {}  # run name: its launch's start (perf_counter)
     self.forward = signals.Forwarder()
@@ -294,7 +307,7 @@ class Launcher:
       before = new[0]["epoch"]
     record = {"run": name, "started": started, "wall_s": time.perf_counter() - start, "rc": rc,
               "epochs_before": before, "epochs_after": after, "host": socket.gethostname(), "card": self.card,
-              "parallel": self.config.parallel, "cmd": cmd}  # fmt: skip
+              "commit": self.commit, "parallel": self.config.parallel, "cmd": cmd}  # fmt: skip
     with self.lock, open(self.config.out / "launches.jsonl", "a") as f:
       f.write(json.dumps(record) + "\n")
     print(f"{name}: rc {rc}, epochs {before} -> {record['epochs_after']} in {record['wall_s']:.0f} s"
@@ -554,6 +567,7 @@ def run_summary(config: ExperimentConfig, agent: str, seed: int, pretrain_s: flo
     "launches": len(own),
     "launch_wall_s": sum(r["wall_s"] for r in own),
     "cards": sorted({r["card"] for r in own}),
+    "commits": sorted({r.get("commit", "unknown") for r in own}),  # records before commits were kept: unknown
   }
 
 
@@ -614,6 +628,7 @@ def summarize(config: ExperimentConfig) -> dict:
     "target_epochs": target_epochs(config),
     "summarised_epochs": summarised_epochs(config),
     "cards": cards,
+    "commits": sorted({commit for a in agents.values() for r in a["runs"] for commit in r["commits"]}),
     "low_level": {"path": str(config.low), "pretrain_s": pretrain_s, "card": low_card(config)},
     "statistics": "return, dodged, hits: each seed's episode-weighted mean over its last 10 epochs; mean over "
     "seeds and its 95 % Student-t interval (n - 1 dof), cut to what the metric can be (hits and dodged in "

@@ -1,6 +1,6 @@
 """How well a low level walks the commanded directions: torso paths and speeds.
 
-    python bench/low_paths.py --checkpoint runs/pretrain_low-seed0/policy.pt --out runs/low_paths.png
+    python -m wdodge.experiments.low_paths --checkpoint runs/pretrain_low-seed0/policy.pt --out runs/low_paths.png
 
 Steps Direction-v0 worlds with the frozen low level (its mean action) for one episode and
 plots each world's torso path, coloured by the goal segment; prints the mean torso speed

@@ -1,8 +1,10 @@
 """Figures of runs' progress.csv: metrics against epochs, env samples or wall-clock time, one
 line per run, or per agent the mean over its seeds with a 95 % t-band (run_stats.band).
 
-    python bench/plot_runs.py --runs k5=runs/gpu/high_k5_progress.csv k10=... --metrics dodged --out runs/k.png
-    python bench/plot_runs.py --runs feudal=s0/progress.csv feudal=s1/progress.csv --x wall_s --window 10 ...
+    python -m wdodge.experiments.plot_runs --runs k5=runs/gpu/high_k5_progress.csv k10=... --metrics dodged \\
+        --out runs/k.png
+    python -m wdodge.experiments.plot_runs --runs feudal=s0/progress.csv feudal=s1/progress.csv --x wall_s \\
+        --window 10 ...
 
 Runs that share a label are seeds of one agent.
 """
@@ -17,6 +19,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from wdodge.checks import check, check_counts, creatable
+from wdodge.experiments import run_stats
 from wdodge.train import logs
 
 X_LABELS = {"epoch": "epoch", "env_samples": "env samples", "updates": "updates", "wall_s": "wall-clock s (epochs)"}
