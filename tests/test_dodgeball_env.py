@@ -195,7 +195,7 @@ def test_nan_world_is_reset_and_counted():
   assert reward[1] == 0.0
   assert int(env.counters["bad_resets"][0]) == 1 and env.faults() == {"nan_physics": 1, "overflow": 0, "bad_action": 0}
   assert torch.isfinite(obs).all() and torch.isfinite(env.state["qpos"]).all()
-  # No successor obs to bootstrap from: zeros, not the NaN state's (the README's recipe reads it).
+  # No successor obs to bootstrap from: zeros, not the NaN state's (docs/learners.md's recipe reads it).
   assert (info["final_obs"][1] == 0).all() and torch.equal(info["final_obs"][[0, 2]], obs[[0, 2]])
   obs, *_ = env.step(action)
   assert torch.isfinite(obs).all() and not info["bad_reset"].any()

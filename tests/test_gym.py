@@ -296,17 +296,17 @@ def test_vector_env_episode_length_follows_set_attr(vec):
   assert vec.max_episode_steps == vec.spec.max_episode_steps == 5
 
 
-def readme_learner_snippets() -> list[str]:
-  """The Python blocks of README's "Use wdodge from your learner", in order."""
-  text = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
+def learner_guide_snippets() -> list[str]:
+  """The Python blocks of docs/learners.md's "Use wdodge from your learner", in order."""
+  text = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "learners.md").read_text()
   section = text.split("## Use wdodge from your learner", 1)[1].split("\n## ", 1)[0]
   return re.findall(r"```python\n(.*?)```", section, flags=re.DOTALL)
 
 
-def test_readme_final_obs_example_runs():
-  (snippet, *_) = readme_learner_snippets()
+def test_learner_guide_final_obs_example_runs():
+  (snippet, *_) = learner_guide_snippets()
   assert "final_obs" in snippet
-  exec(compile(snippet, "README.md", "exec"), {})
+  exec(compile(snippet, "docs/learners.md", "exec"), {})
 
 
 @pytest.mark.skipif(not os.environ.get("MUJOCO_GL"), reason="needs an OpenGL backend: set MUJOCO_GL (egl, osmesa)")

@@ -336,16 +336,16 @@ def test_bad_actions_through_each_adapter_get_the_native_errors(adapter):
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
-def test_readme_snippets_run(monkeypatch, tmp_path):
-  from test_gym import readme_learner_snippets
+def test_learner_guide_snippets_run(monkeypatch, tmp_path):
+  from test_gym import learner_guide_snippets
 
   monkeypatch.chdir(tmp_path)  # their runs/ folders
   at_exit = []  # skrl's trainer closes its env at exit: here, while the test's streams are open
   monkeypatch.setattr(atexit, "register", at_exit.append)
-  snippets = readme_learner_snippets()[1:]
+  snippets = learner_guide_snippets()[1:]
   assert len(snippets) == 5  # gymnasium, rsl_rl, SB3, TorchRL, skrl
   for snippet in snippets:
-    exec(compile(snippet, "README.md", "exec"), {})
+    exec(compile(snippet, "docs/learners.md", "exec"), {})
   for close in at_exit:
     close()
 

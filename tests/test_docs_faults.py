@@ -1,4 +1,4 @@
-"""README.md's bad-input table is what a user gets: every row is run as written."""
+"""docs/faults.md's bad-input table is what a user gets: every row is run as written."""
 
 import builtins
 import math
@@ -10,11 +10,11 @@ import torch
 
 import wdodge
 
-_README = pathlib.Path(__file__).parents[1] / "README.md"
+_GUIDE = pathlib.Path(__file__).parents[1] / "docs" / "faults.md"
 
 
 def _rows() -> list[tuple[str, str, str]]:
-  text = _README.read_text()
+  text = _GUIDE.read_text()
   table = text[text.index("<!-- bad-input-table -->") : text.index("<!-- end bad-input-table -->")]
   rows = re.findall(r"^\| `(.+?)` \| `(\w+): (.+?)`", table, flags=re.M)
   assert len(rows) >= 15, "the table's rows no longer parse"
@@ -33,4 +33,4 @@ def namespace():
 @pytest.mark.parametrize("code, error, message", _rows(), ids=[row[0][:60] for row in _rows()])
 def test_bad_input_table_row(namespace, code, error, message):
   with pytest.raises(getattr(builtins, error), match=re.escape(message)):
-    eval(code, namespace)  # the README's own rows
+    eval(code, namespace)  # the guide's own rows
