@@ -1,6 +1,7 @@
 """An installed wheel carries the kernels, the MJCF and the training scripts, and loads the
 models by package resource from any working directory."""
 
+import os
 import pathlib
 import subprocess
 import sys
@@ -32,6 +33,25 @@ def test_wheel_contains_kernels_mjcf_and_train(wheel):
   assert "wdodge/train/__init__.py" in names
   meshes = {f"wdodge/mjcf/go1/assets/{mesh}.stl" for mesh in ("trunk", "hip", "thigh", "thigh_mirror", "calf")}
   assert meshes <= names
+
+
+def source_packages() -> set[str]:
+  """Every package folder of the source, as the wheel's path (the top-level folders mapped into wdodge)."""
+  folders = {"wdodge": "wdodge", "wdodge/kernels": "kernels", "wdodge/mjcf": "mjcf", "wdodge/train": "train"}
+  found = set()
+  for inside, folder in folders.items():
+    for path, _, files in os.walk(ROOT / folder):  # not into wdodge/'s development links to the folders
+      if "__init__.py" in files:
+        found.add(str(pathlib.PurePosixPath(inside, pathlib.Path(path).relative_to(ROOT / folder))))
+  return found
+
+
+def test_wheel_holds_every_package_of_the_source(wheel):
+  """A new package folder (kernels/<task>/, say) ships with no list to edit (setup.py finds it)."""
+  names = set(zipfile.ZipFile(wheel).namelist())
+  packages = source_packages()
+  assert {"wdodge/envs", "wdodge/kernels/dodgeball", "wdodge/kernels/direction", "wdodge/train"} <= packages
+  assert {p for p in packages if f"{p}/__init__.py" not in names} == set()
 
 
 def test_installed_wheel_loads_models_outside_the_repo(wheel, tmp_path):
