@@ -1,7 +1,7 @@
 """Env step throughput against bare mujoco-warp on the same model, worlds and run.
 
     python bench/bench_env.py --device cpu --num-worlds 16 64
-    python bench/bench_env.py --device cuda:0 --num-worlds 1024 8192 32768 131072 --out bench/results.json
+    python bench/bench_env.py --device cuda:0 --num-worlds 1024 8192 32768 131072 --out results/env/<card>/results.jsonl
     python bench/bench_env.py --device cuda:0 --robot go1 --num-worlds 8192 32768
 
 For each N: bare = a captured graph of ``frame_skip`` x ``mujoco_warp.step`` on the env's
@@ -23,7 +23,7 @@ import warp as wp
 
 import wdodge
 from wdodge import models, robots
-from wdodge.machine import card_name
+from wdodge.machine import card_name, git_commit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,6 +115,7 @@ def bench_env(config: BenchConfig, num_worlds: int) -> dict:
   row["ratio_nocheck"] = row["env_steps_per_s_nocheck"] / row["bare_env_steps_per_s"]
   row["bad_resets"] = int(env.counters["bad_resets"][0])
   row["machine"] = card_name(config.device)
+  row["commit"] = git_commit()
   if device.is_cuda:
     row["gpu"] = row["machine"]
     used = torch.cuda.max_memory_allocated(env.device) + wp.get_mempool_used_mem_current(device)

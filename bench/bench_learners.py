@@ -22,7 +22,7 @@ import warp as wp
 
 import wdodge
 from wdodge.gym import SingleWorldEnv, VectorEnv
-from wdodge.machine import card_name
+from wdodge.machine import card_name, git_commit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,7 +115,7 @@ def main(c: BenchConfig):
     for name, (step, worlds) in paths.items():
       rates[name].append(steps_per_s(step, actions, c.seconds) * worlds)
   native = rates["native (zero-copy)"]
-  cpu, versions = card_name("cpu"), library_versions()
+  cpu, versions, commit = card_name("cpu"), library_versions(), git_commit()
   print(f"{c.task}, {c.num_worlds} worlds, {cpu}, torch {torch.__version__}")
   print("| path | env steps/s | vs native |\n| --- | ---: | ---: |")
   rows = []
@@ -124,7 +124,8 @@ def main(c: BenchConfig):
     print(f"| {name} | {rate:,.0f} | {ratio:.2f} |")
     worlds = paths[name][1]
     rows.append({"task": c.task, "num_worlds": worlds, "path": name, "env_steps_per_s": rate, "vs_native": ratio,
-                 "rounds": values, "cpu": cpu, "cores": os.cpu_count(), "versions": versions})  # fmt: skip
+                 "rounds": values, "cpu": cpu, "cores": os.cpu_count(), "versions": versions,
+                 "commit": commit})  # fmt: skip
   if c.out is not None:
     with c.out.open("a") as f:
       for row in rows:

@@ -39,7 +39,7 @@ import wdodge
 from wdodge.envs.physics import PhysicsConfig
 from wdodge.experiments.dodge_baselines import SO_SIZE, episode_hits, random_goals
 from wdodge.feudal import GOAL_SIZE, FrozenLowLevel
-from wdodge.machine import card_name
+from wdodge.machine import card_name, git_commit
 from wdodge.sac import ReplayBuffer
 
 FEET = ("torso_geom", "left_ankle_geom", "right_ankle_geom", "third_ankle_geom", "fourth_ankle_geom")
@@ -455,7 +455,7 @@ def meta(config: SpeedConfig) -> dict:
     "device": card_name(config.device),
     "cuda_driver": wp.get_cuda_driver_version() if cuda else None, "torch_threads": torch.get_num_threads(),
     "torch": torch.__version__, "warp": wp.__version__, "mujoco": mujoco.__version__,
-    "mujoco_warp": mjw.__version__, "cuda": torch.version.cuda, "config": _config_dict(config),
+    "mujoco_warp": mjw.__version__, "cuda": torch.version.cuda, "commit": git_commit(), "config": _config_dict(config),
   }  # fmt: skip
 
 

@@ -2,7 +2,7 @@
 the matmul precision, alone and combined.
 
     python bench/bench_update.py --device cpu --batch-sizes 256
-    python bench/bench_update.py --device cuda --batch-sizes 256 2048 8192 32768 --out bench/results-update.jsonl
+    python bench/bench_update.py --device cuda --batch-sizes 256 8192 32768 --out results/update/<card>/results.jsonl
     python bench/bench_update.py --device cuda --batch-sizes 8192 32768 --modes graph graph+fused+tf32 graph+bf16
 
 A mode is "+"-joined options (MODES): eager, compile, graph, fused, tf32, bf16.
@@ -22,7 +22,7 @@ import time
 import torch
 import tyro
 
-from wdodge.machine import card_name
+from wdodge.machine import card_name, git_commit
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateStep
 
 MODES = {"eager": {}, "compile": {"compile": True}, "graph": {"cuda_graph": True}, "fused": {"fused_critic": True},
@@ -98,7 +98,7 @@ def measure(mode: str, batch_size: int, config: BenchConfig) -> dict:
   name = card_name(config.device)
   return {"mode": mode, "batch_size": batch_size, "updates_per_s": rate, "samples_per_s": rate * batch_size,
           "hidden_sizes": list(config.hidden_sizes), "wall_s": time.perf_counter() - start, "device": name,
-          "torch": torch.__version__}  # fmt: skip
+          "torch": torch.__version__, "commit": git_commit()}  # fmt: skip
 
 
 CUDA_ONLY = ("graph", "tf32")

@@ -20,6 +20,7 @@ import tyro
 import warp as wp
 
 import wdodge
+from wdodge.machine import git_commit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,7 +105,7 @@ def episode_at_scale(device: str, num_worlds: int) -> dict:
 def main():
   wp.config.log_level = wp.LOG_WARNING
   config = tyro.cli(CheckConfig)
-  report = {"gpu": torch.cuda.get_device_name(config.device)}
+  report = {"gpu": torch.cuda.get_device_name(config.device), "commit": git_commit()}
   for check in (no_host_sync, cuda_matches_cpu, graph_matches_eager):
     report.update(check(config.device))
   report.update(episode_at_scale(config.device, config.num_worlds))

@@ -1,7 +1,9 @@
-"""The machine a result ran on, as every results file names it: the CUDA card, else the CPU model."""
+"""The machine and the code a result ran on, as every results file names them: the CUDA card, else
+the CPU model, and the git commit."""
 
 import pathlib
 import platform
+import subprocess
 
 
 def card_name(device: str | None) -> str:
@@ -18,3 +20,13 @@ def card_name(device: str | None) -> str:
     lines = []
   models = [line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")]
   return f"{models[0]} ({len(models)} cores)" if models else platform.processor() or platform.machine()
+
+
+def git_commit(where: pathlib.Path = pathlib.Path(__file__).parent) -> str:
+  """The commit of the code that runs (git rev-parse HEAD in this package's tree), so that a
+  result names what it ran; "unknown" outside a git checkout (an installed wheel)."""
+  try:
+    done = subprocess.run(["git", "rev-parse", "HEAD"], cwd=where, capture_output=True, text=True, timeout=10)
+  except (OSError, subprocess.TimeoutExpired):
+    return "unknown"
+  return done.stdout.strip() if done.returncode == 0 else "unknown"

@@ -48,7 +48,7 @@ from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, creata
 from wdodge.envs import ball_tasks, task_fields
 from wdodge.experiments import plot_runs, run_stats
 from wdodge.jsonfile import write_json
-from wdodge.machine import card_name
+from wdodge.machine import card_name, git_commit
 from wdodge.train import logs, rundir, signals
 
 # agent: (training script, its flags)
@@ -237,17 +237,6 @@ def last_words(log: pathlib.Path) -> str:
 def read_jsonl(path: pathlib.Path) -> list[dict]:
   """The records of a JSON-lines file (launches.jsonl, a run's resumes.jsonl); none if it is missing."""
   return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
-
-
-def git_commit() -> str:
-  """The commit of the code that runs (git rev-parse HEAD in this package's tree), so that a
-  launch record names what it ran; "unknown" outside a git checkout (an installed wheel)."""
-  try:
-    done = subprocess.run(["git", "rev-parse", "HEAD"], cwd=pathlib.Path(__file__).parent, capture_output=True,
-                          text=True, timeout=10)  # fmt: skip
-  except (OSError, subprocess.TimeoutExpired):
-    return "unknown"
-  return done.stdout.strip() if done.returncode == 0 else "unknown"
 
 
 class Launcher:
