@@ -106,7 +106,7 @@ GPU_SAC = SACConfig(
 # (8 per 16,384-world step): a high-level transition spans k env steps, so this is already 20
 # high-level samples trained on per transition at k = 5. TF32 matmuls and 16,384 worlds (for
 # 4,096 at float32) trained at 1.65x the env samples/s on an H100 and held 90 % dodged after
-# 1.7 minutes against 2.7, at the same updates per sample (bench/RESULTS.md, "Physics options").
+# 1.7 minutes against 2.7, at the same updates per sample (docs/results.md, "Physics options").
 GPU_DODGE_SAC = dataclasses.replace(GPU_SAC, utd_ratio=1 / 2048, precision="tf32")
 GPU_DODGE_WORLDS = 16384
 # 4,096,000 env samples an epoch: 250 steps of each world, so episodes end every 4th epoch.

@@ -33,7 +33,7 @@ PRESETS = {
     "Large batch: 4,096 worlds, batch 8,192, 8 CUDA-graphed updates per env step, 300 env steps per epoch;"
     " a healthy reward of 1 a step.",
     # The healthy reward (the paper's walker has none) cuts the shots of DodgeBall-v0 at a flipped
-    # ant, nearly all of which hit, by a third under the high level: bench/REPRODUCTION.md.
+    # ant, nearly all of which hit, by a third under the high level: docs/reproduction.md.
     Config(device="cuda", num_worlds=4096, env=wdodge.DirectionConfig(check_actions=False, healthy_reward=1.0),
            sac=common.GPU_SAC, run=common.RunConfig(
       epochs=200, samples_per_epoch=4096 * 300, checkpoint_every=5)),

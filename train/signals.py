@@ -7,7 +7,7 @@ caller in Python); a second one, a second or more later, stops
 it at once (from its last checkpoint). A repeat within the second is the same stop: a
 cluster's time limit signals every process of a job, and torchrun passes the signal on as
 well. Before the epochs begin a signal stops the run at once. The launchers
-(wdodge.train.sweep, bench/experiment.py) start their runs in sessions of their own, so that
+(wdodge.train.sweep, wdodge.experiments.experiment) start their runs in sessions of their own, so that
 Ctrl-C reaches the launcher alone, which passes each signal on to every run, starts no new
 one and exits with 128 + the signal; a run whose launcher is gone (SIGKILL, the OOM killer)
 stops as on SIGHUP. A signal that the process ignores (nohup, a background job of a script)

@@ -2,7 +2,7 @@
 and summarise them together.
 
   python -m wdodge.train.sweep train_high gpu --seeds 0 1 2 3 --per-device 1 --dir runs/sweep-high \\
-      -- --feudal.low-checkpoint bench/training-h200-healthy/low_policy.pt
+      -- --feudal.low-checkpoint results/training-healthy/h200/low_policy.pt
 Each seed is its own process (`python -m wdodge.train.<script> <preset> --seed S --device D
 --run.dir <dir>/seed<S> ...`, the arguments after -- appended; on cuda:i it sees GPU i alone),
 its output in <dir>/seed<S>.log; devices take seeds in turn, per_device at a time each. Once all have ended,

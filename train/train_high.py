@@ -28,7 +28,7 @@ class FeudalConfig:
   """policy.pt (or checkpoint.pt) of a pretrain_low run: the frozen low level."""
   k: int = 5
   """Env steps each subgoal is held (0.25 s at the env's 0.05 s step; a ball flies ~50 steps).
-  Of 5, 10 and 20, 5 dodged best (bench/RESULTS.md)."""
+  Of 5, 10 and 20, 5 dodged best (docs/results.md)."""
   low_deterministic: bool = True
   """Drive the low level with its mean action (False: sample from it)."""
   subgoal: Literal["vector", "angle"] = "vector"

@@ -1,8 +1,8 @@
 """Evaluation of dodging: per ball flight, whether it hit, how close it came, and when the
 robot reacted; statistics with bootstrap confidence intervals, JSON and figures.
 
-    python -m wdodge.eval --task DodgeBallReact-v0 --low bench/training-h200/low_policy.pt \
-        --high bench/training-h100/high_k5_policy.pt --out bench/eval-cpu/react
+    python -m wdodge.eval --task DodgeBallReact-v0 --low results/training/h200/low_policy.pt \
+        --high results/training/h100/high_k5_policy.pt --out results/eval/cpu/react
 
 Controllers: the built-ins ``still`` (zero actions), ``steady`` (the low level walking one
 random direction per world for the whole episode), ``random`` (a new random direction

@@ -25,7 +25,7 @@ TASKS: dict[str, Task] = {
   "DodgeBall-v0": Task(DodgeBallEnv, DodgeBallConfig()),
   # Balls that demand a reaction: three, each shot every 100 steps (staggered by 33), from
   # 3-5 m at 5-7 m/s, led at where the torso will be if it keeps walking. A motionless
-  # robot and a steady walk are both hit by most of them (bench/RESULTS.md), so only
+  # robot and a steady walk are both hit by most of them (docs/results.md), so only
   # changing course in time dodges them.
   "DodgeBallReact-v0": Task(
     DodgeBallEnv,

@@ -65,7 +65,7 @@ class SACConfig:
   """torch.compile the loss computations of the update step."""
   cuda_graph: bool = False
   """Replay the update step (replay sample included) as a captured CUDA graph; CUDA only.
-  bench/RESULTS.md measures it against eager and torch.compile."""
+  docs/results.md measures it against eager and torch.compile."""
   precision: Literal["float32", "tf32", "bf16"] = "float32"
   """Arithmetic of the networks in the update: "float32" (full precision), "tf32" (float32
   matmuls on TF32 tensor cores, CUDA only) or "bf16" (torch.autocast to bfloat16; losses,
