@@ -92,10 +92,9 @@ def _dtype(name: str, value: np.ndarray):
 def _run(state: dict, states: wp.array, launch_dt: float = 0.01) -> dict:
   """Runs respawn_balls on copies of ``state``, advancing ``states`` (the worlds' rng)."""
   arrays = {name: wp.array(value, dtype=_dtype(name, value), device=_DEVICE) for name, value in state.items()}
-  names = ("qpos", "qvel", "step_count", "ball_status", "ball_spawned", "balls_spawned", "hits")
   respawn.respawn_balls(
     _TORSO_QPOSADR, _TORSO_DOFADR, _BALL_QPOSADR, _BALL_DOFADR, launch_dt,
-    {k: v for k, v in arrays.items() if k not in names}, arrays["step_count"], states, arrays["qpos"],
+    respawn.make_shots(arrays), arrays["step_count"], states, arrays["qpos"],
     arrays["qvel"], arrays["ball_status"], arrays["ball_spawned"], arrays["balls_spawned"], arrays["hits"],
   )  # fmt: skip
   return {name: array.numpy() for name, array in arrays.items()}
@@ -417,7 +416,8 @@ def test_ballistic_launch_reaches_the_aim_point_in_mujoco(robot):
   qpos_wp, qvel_wp = wp.array(qpos, dtype=float, device=_DEVICE), wp.array(qvel, dtype=float, device=_DEVICE)
   status = wp.zeros((nworld, 2), dtype=int, device=_DEVICE)
   respawn.respawn_balls(
-    *robots.get(robot).root(mjm), ball_qposadr, ball_dofadr, dt, params, wp.zeros(nworld, dtype=int, device=_DEVICE),
+    *robots.get(robot).root(mjm), ball_qposadr, ball_dofadr, dt, respawn.make_shots(params),
+    wp.zeros(nworld, dtype=int, device=_DEVICE),
     _seeded(4, nworld), qpos_wp, qvel_wp, status, wp.zeros((nworld, 2), dtype=wp.bool, device=_DEVICE),
     wp.zeros(nworld, dtype=int, device=_DEVICE), wp.zeros(nworld, dtype=int, device=_DEVICE),
   )  # fmt: skip

@@ -13,6 +13,33 @@ IN_FLIGHT, HIT, WAITING = 0, 1, 2  # ball_status: shot and not yet hit, hit this
 PARK_HEIGHT = 100.0  # m: a waiting ball floats this high (plus 2 m per ball), out of every robot's way
 
 
+@wp.struct
+class Shots:
+  """When and how each world shoots its balls: views of the env's per-world parameters
+  (``env.params``, written by ``set_params``), periods and phases (N, B), heights and arcs
+  (N,) of vec2 pairs, the rest (N,)."""
+
+  respawn_period: wp.array2d(dtype=int)
+  respawn_phase: wp.array2d(dtype=int)
+  spawn_distance: wp.array(dtype=float)
+  spawn_distance_spread: wp.array(dtype=float)
+  spawn_height: wp.array(dtype=wp.vec2)
+  spawn_arc: wp.array(dtype=wp.vec2)
+  ball_speed: wp.array(dtype=float)
+  ball_speed_spread: wp.array(dtype=float)
+  lead_aim: wp.array(dtype=wp.bool)
+  aim_noise: wp.array(dtype=float)
+  ball_gravity: wp.array(dtype=float)
+
+
+def make_shots(params: dict[str, wp.array]) -> Shots:
+  """The Shots of ``params``, which holds (at least) an array of each of its fields' names."""
+  shots = Shots()
+  for name in Shots.vars:
+    setattr(shots, name, params[name])
+  return shots
+
+
 @wp.func
 def lead_time(offset: wp.vec3, velocity: wp.vec3, speed: float) -> float:
   """Smallest t > 0 with |offset + velocity t| = speed t: when a ball flying straight at
@@ -58,17 +85,7 @@ def _respawn_balls(
   num_balls: int,
   launch_dt: float,
   # Params (per world):
-  respawn_period: wp.array2d(dtype=int),
-  respawn_phase: wp.array2d(dtype=int),
-  spawn_distance: wp.array(dtype=float),
-  spawn_distance_spread: wp.array(dtype=float),
-  spawn_height: wp.array(dtype=wp.vec2),
-  spawn_arc: wp.array(dtype=wp.vec2),
-  ball_speed: wp.array(dtype=float),
-  ball_speed_spread: wp.array(dtype=float),
-  lead_aim: wp.array(dtype=wp.bool),
-  aim_noise: wp.array(dtype=float),
-  ball_gravity: wp.array(dtype=float),
+  shots: Shots,
   # In:
   step_count_in: wp.array(dtype=int),
   # In/out:
@@ -95,8 +112,8 @@ def _respawn_balls(
   for ball in range(num_balls):
     qposadr = ball_qposadr + 7 * ball
     dofadr = ball_dofadr + 6 * ball
-    period = respawn_period[worldid, ball]
-    phase = respawn_phase[worldid, ball]
+    period = shots.respawn_period[worldid, ball]
+    phase = shots.respawn_phase[worldid, ball]
     due = bool(False)
     if period > 0 and step >= phase:  # a raw write of a period <= 0 must not divide by zero: never shot
       due = (step - phase) % period == 0
@@ -111,20 +128,20 @@ def _respawn_balls(
           qvel_inout[worldid, dofadr + 3 + i] = 0.0
       continue
 
-    arc = spawn_arc[worldid]
+    arc = shots.spawn_arc[worldid]
     bearing = arc[0] + wp.randf(rng) * (arc[1] - arc[0])
-    height_range = spawn_height[worldid]
+    height_range = shots.spawn_height[worldid]
     height = height_range[0] + wp.randf(rng) * (height_range[1] - height_range[0])
-    r, rng = _uniform(rng, spawn_distance[worldid], spawn_distance_spread[worldid])
-    speed, rng = _uniform(rng, ball_speed[worldid], ball_speed_spread[worldid])
+    r, rng = _uniform(rng, shots.spawn_distance[worldid], shots.spawn_distance_spread[worldid])
+    speed, rng = _uniform(rng, shots.ball_speed[worldid], shots.ball_speed_spread[worldid])
     start = wp.vec3(torso[0] + r * wp.cos(bearing), torso[1] + r * wp.sin(bearing), height)
 
     aim = torso
-    if lead_aim[worldid]:
+    if shots.lead_aim[worldid]:
       t = lead_time(torso - start, torso_velocity, speed)
       if t > 0.0:
         aim = torso + t * torso_velocity
-    noise = aim_noise[worldid]
+    noise = shots.aim_noise[worldid]
     if noise > 0.0:  # uniform over a horizontal disc of radius aim_noise
       radius = noise * wp.sqrt(wp.randf(rng))
       angle = wp.randf(rng) * 2.0 * wp.pi
@@ -135,7 +152,7 @@ def _respawn_balls(
     # v_z by g (T + dt) / 2 lands semi-implicit Euler (dt = launch_dt, 0 for RK4) on the aim
     # point after T. g = 0 adds an exact 0: the straight shot.
     flight_time = wp.length(aim - start) / speed
-    velocity = velocity + wp.vec3(0.0, 0.0, 0.5 * ball_gravity[worldid] * (flight_time + launch_dt))
+    velocity = velocity + wp.vec3(0.0, 0.0, 0.5 * shots.ball_gravity[worldid] * (flight_time + launch_dt))
 
     for i in range(3):
       qpos_inout[worldid, qposadr + i] = start[i]
@@ -155,7 +172,7 @@ def respawn_balls(
   ball_qposadr: int,
   ball_dofadr: int,
   launch_dt: float,
-  params: dict[str, wp.array],
+  shots: Shots,
   step_count: wp.array,
   rng: wp.array,
   qpos: wp.array,
@@ -167,8 +184,8 @@ def respawn_balls(
 ):
   """Shoots every ball b of every world whose ``step_count`` is ``respawn_phase[w, b]`` +
   k ``respawn_period[w, b]`` (k >= 0). Balls are contiguous in qpos and qvel from
-  ``ball_qposadr`` (7 each) and ``ball_dofadr`` (6 each); ``params`` holds the per-world
-  arrays named as the kernel's parameters (periods and phases (N, B), the rest (N,) or (N, 2)).
+  ``ball_qposadr`` (7 each) and ``ball_dofadr`` (6 each); ``shots`` holds the per-world
+  parameters of the shots (``make_shots``).
 
   A ball is placed at a distance U(spawn_distance, + spread) from the robot's root in the
   horizontal plane, at a bearing U(spawn_arc) (rad, world frame), at a height
@@ -184,19 +201,13 @@ def respawn_balls(
   where not; counts ``balls_spawned``. At step 0 ``balls_spawned`` and ``hits`` restart at 0.
   """
   nworld, num_balls = ball_status.shape
-  p = params
   wp.launch(
     _respawn_balls,
     dim=nworld,
-    inputs=[
-      root_qposadr, root_dofadr, ball_qposadr, ball_dofadr, num_balls, launch_dt,
-      p["respawn_period"], p["respawn_phase"], p["spawn_distance"], p["spawn_distance_spread"], p["spawn_height"],
-      p["spawn_arc"], p["ball_speed"], p["ball_speed_spread"], p["lead_aim"], p["aim_noise"], p["ball_gravity"],
-      step_count,
-    ],
+    inputs=[root_qposadr, root_dofadr, ball_qposadr, ball_dofadr, num_balls, launch_dt, shots, step_count],
     outputs=[rng, qpos, qvel, ball_status, ball_spawned, balls_spawned, hits],
     device=qpos.device,
-  )  # fmt: skip
+  )
 
 
 @wp.kernel

@@ -128,6 +128,7 @@ class DodgeBallEnv(BatchedEnv):
     self._balls_spawned = wp.zeros(n, dtype=int)
     self._episode_hits = wp.zeros(n, dtype=int)
     self._episode_balls = wp.zeros(n, dtype=int)
+    self._shots = respawn.make_shots(self._params)
 
   def _task_info(self):
     t = wp.to_torch
@@ -163,7 +164,7 @@ class DodgeBallEnv(BatchedEnv):
     d = self.data
     respawn.respawn_balls(
       self._layout.root_qposadr, self._layout.root_dofadr, self._ball_qposadr, self._ball_dofadr, self._launch_dt,
-      self._params, self._step_count, self._rng, d.qpos, d.qvel,
+      self._shots, self._step_count, self._rng, d.qpos, d.qvel,
       self._ball_status, self._ball_spawned, self._balls_spawned, self._hits,
     )  # fmt: skip
 
