@@ -352,6 +352,7 @@ def measure(config: AgilityConfig, low: FrozenLowLevel | None = None, log=print)
   if low.state_size != env.state_size or low.action_size != env.action_size:
     raise ValueError(f"low maps s_o ({low.state_size}) to {low.action_size} actions; its robot {robot!r} has s_o of "
                      f"{env.state_size} and {env.action_size} actuators")  # fmt: skip
+  low.warn_if_trained_on_another(env.robot, config.low)
   trace = drive(env, low, list(phases.values()), config.phase_steps, config.seed)
   measures = switch_measures(low, trace, phases, config)
   log(f"agility {robot}: {' / '.join(phases)}, {len(phases) * config.phase_steps} steps of {config.num_worlds} "
