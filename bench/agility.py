@@ -19,10 +19,12 @@ Balls wait, unseen, above the worlds throughout, except in the impact run.
 Measures, each over the worlds, with median and interquartile range:
   top speed: the mean velocity along the command over the walk's last ``steady_steps``;
   time to reach: after a turn (or the start), the time until the velocity along the new command
-    reaches ``reach_fraction`` of the commanded speed (a velocity low level) or of the world's own
-    top speed (a direction one walks at one speed; at least ``min_speed``) and holds it for
-    ``hold_steps`` steps; a world that never does within the phase reads "never" (the share of
-    those is reported, the quartiles are of the others);
+    reaches ``reach_fraction`` of the commanded speed (a velocity low level) or of the median top
+    speed over the worlds (a direction one walks at its one speed; at least ``min_speed``) and
+    holds it for ``hold_steps`` steps; a world that never does within the phase reads "never"
+    (the share of those is reported, the quartiles are of the others). Beside it, the steady
+    speed after the switch (over the phase's last ``steady_steps``) tells a walker that turns
+    slowly from one that walks on more slowly;
   stopping: the time until the speed falls below ``rest_speed`` and stays there for
     ``hold_steps`` steps, and the distance covered until then;
   fallen: the share of steps the robot is unhealthy by the rule it was pretrained under (its up
@@ -75,7 +77,7 @@ class AgilityConfig:
   hold_steps: int = 3
   """Consecutive steps a speed must hold to count: a gait's speed swings within a stride."""
   min_speed: float = 0.2
-  """Lowest target (m/s) of a direction low level's world: a slower top speed is no walk at all."""
+  """Lowest target (m/s) of a direction low level: a slower top speed is no walk at all."""
   rest_speed: float = 0.1
   """Speed (m/s) below which a stopping robot is at rest."""
   impact_task: str = "DodgeBallReact-v0"
@@ -252,11 +254,11 @@ def switch_measures(low, trace: dict, phases: dict, config: AgilityConfig) -> di
   top = along(walk, phases["walk"].cpu().numpy())[-config.steady_steps :].mean(axis=0)
   top_speed = spread(top)
   if low.command_form == "velocity":
-    target, target_means = low.max_speed, f"the commanded speed, {low.max_speed:g} m/s"
-  else:
-    target = np.maximum(np.nan_to_num(top), config.min_speed)
-    target_means = f"each world's top speed (at least min_speed, {config.min_speed:g} m/s)"
-  out = {"top_speed": top_speed, "reach_target": target_means}
+    target, target_means = low.max_speed, "the commanded speed"
+  else:  # one target for every world, as a velocity low level's command is
+    target = max(np.nan_to_num(top_speed["median"]), config.min_speed)
+    target_means = f"the median top speed (at least min_speed, {config.min_speed:g} m/s)"
+  out = {"top_speed": top_speed, "reach_target": {"speed": float(target), "is": target_means}}
   fallen = unhealthy(trace["up"], trace["height"], *health_rule(low))
   for name in ("turn 90", "turn 180", "start"):
     key = "reach_" + name.replace(" ", "_")
@@ -266,7 +268,8 @@ def switch_measures(low, trace: dict, phases: dict, config: AgilityConfig) -> di
     speed = along(trace["velocity"][phase[name]], phases[name].cpu().numpy())
     at_switch = fallen[phase[name].start - 1]
     out[key] = {**spread(reach_time(speed, target, config.reach_fraction, config.hold_steps, dt)),
-                "fallen_at_switch": float(at_switch.mean())}  # fmt: skip
+                "fallen_at_switch": float(at_switch.mean()),
+                "steady_speed_after": spread(speed[-config.steady_steps :].mean(axis=0))}  # fmt: skip
   if "stop" in phases:
     seconds, metres = stopping(trace["velocity"][phase["stop"]], config.rest_speed, config.hold_steps, dt)
     out["stop_time"], out["stop_distance"] = spread(seconds), spread(metres)
@@ -315,25 +318,35 @@ def _stat(value: dict | str, unit: str, digits: int = 2) -> str:
   return text + (f"; never in {value['never']:.0%} of {value['n']} worlds" if value["never"] else "")
 
 
+def _reach(value: dict | str) -> str:
+  """A time to reach, and the speed walked once the phase settles."""
+  if isinstance(value, str):
+    return value
+  return f"{_stat(value, 's')}; then {_stat(value['steady_speed_after'], 'm/s')}"
+
+
 def markdown(result: dict) -> str:
   """The short table of a result: median [interquartile range] over the worlds."""
-  m, impact = result["measures"], result["measures"]["impacts"]
+  m, impact, config = result["measures"], result["measures"]["impacts"], result["config"]
   with_balls, without = impact["with_balls"], impact["without_balls"]
+  share = f"{config['reach_fraction']:.0%}"
   rows = [
     ("top speed (along the command)", _stat(m["top_speed"], "m/s")),
-    ("time to 90 % after a 90° turn", _stat(m["reach_turn_90"], "s")),
-    ("time to 90 % after a 180° turn", _stat(m["reach_turn_180"], "s")),
-    ("time to 90 % from standing", _stat(m["reach_start"], "s")),
+    (f"time to {share} after a 90° turn", _reach(m["reach_turn_90"])),
+    (f"time to {share} after a 180° turn", _reach(m["reach_turn_180"])),
+    (f"time to {share} from standing", _reach(m["reach_start"])),
     ("stopping time", _stat(m["stop_time"], "s")),
     ("stopping distance", _stat(m["stop_distance"], "m")),
-    (f"time fallen, {result['config']['impact_task']} balls", f"{with_balls['fallen_share']:.1%} (hit by "
+    (f"time fallen, {config['impact_task']} balls", f"{with_balls['fallen_share']:.1%} (hit by "
      f"{with_balls['hit_share']:.0%} of {with_balls['balls']} balls)"),
     ("time fallen, no balls", f"{without['fallen_share']:.1%}"),
   ]  # fmt: skip
-  low = result["low"]
+  low, target = result["low"], m["reach_target"]
   head = (f"Agility of `{low['path']}` ({low['robot']}, {low['command_form']} command; sha256 "
-          f"{low['sha256'][:12]}), {result['config']['num_worlds']} worlds, on {result['card']}, commit "
-          f"{result['commit']}. Reach target: {m['reach_target']}; median [interquartile range].")  # fmt: skip
+          f"{low['sha256'][:12]}), {config['num_worlds']} worlds, {config['phase_steps']} steps "
+          f"({config['phase_steps'] * result['dt']:g} s) a command, on {result['card']}, commit "
+          f"{result['commit']}. Reach target: {target['is']}, {target['speed']:.2f} m/s. Median [interquartile "
+          "range] over the worlds.")  # fmt: skip
   table = "\n".join(f"| {name} | {value} |" for name, value in rows)
   return f"{head}\n\n| measure | value |\n| --- | --- |\n{table}\n"
 

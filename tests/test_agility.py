@@ -122,7 +122,10 @@ def test_end_to_end_on_the_committed_ant(tmp_path):
   assert (result["low"]["robot"], result["low"]["command_form"], result["dt"]) == ("ant", "direction", 0.05)
   assert result["card"] and result["commit"]
   m = result["measures"]
-  assert set(m["reach_turn_90"]) == {"median", "q25", "q75", "mean", "never", "n", "fallen_at_switch"}
+  stats = {"median", "q25", "q75", "mean", "never", "n"}
+  assert set(m["reach_turn_90"]) == stats | {"fallen_at_switch", "steady_speed_after"}
+  assert set(m["reach_turn_180"]["steady_speed_after"]) == stats
+  assert m["reach_target"]["speed"] == m["top_speed"]["median"]  # one target: the low level's own speed
   assert m["reach_turn_90"]["n"] == 2
   assert m["top_speed"]["median"] > 0.5  # a walking ant, past its start in 8 steps
   for skipped in ("reach_start", "stop_time", "stop_distance"):
@@ -137,11 +140,12 @@ def test_a_motionless_low_level_never_reaches_and_rests_at_once():
   still = agility.measure(config, Still.from_checkpoint(ANT_LOW, "cpu"), log=lambda line: None)["measures"]
   assert still["reach_turn_90"]["never"] == 1.0 and still["reach_turn_180"]["never"] == 1.0
   assert abs(still["top_speed"]["median"]) < 0.3  # no walk: the start's noise and the legs settling
+  assert still["reach_target"]["speed"] == config.min_speed
   standing = agility.measure(config, as_velocity(Still.from_checkpoint(ANT_LOW, "cpu"), 1.5), log=lambda line: None)
   m = standing["measures"]
   assert m["reach_start"]["never"] == 1.0 and m["reach_turn_90"]["never"] == 1.0
   assert m["stop_time"]["median"] == 0.0 and m["stop_distance"]["median"] == 0.0
-  assert m["reach_target"] == "the commanded speed, 1.5 m/s"
+  assert m["reach_target"] == {"speed": 1.5, "is": "the commanded speed"}
 
 
 @pytest.mark.parametrize(
