@@ -207,12 +207,14 @@ def drive(env, low, commands: list[torch.Tensor], phase_steps: int, seed: int) -
         before = env.root_pos[:, :2].clone()
         obs, _, terminated, truncated, _ = env.step(low(obs[:, : env.state_size], command))
         step_velocity = (env.root_pos[:, :2] - before) / dt
-        velocity.append(torch.where((terminated | truncated)[:, None], torch.nan, step_velocity).cpu())
-        up.append(env.root_up.cpu())
-        height.append(env.root_pos[:, 2].cpu())
-  return {"velocity": torch.stack(velocity).numpy(), "up": torch.stack(up).numpy(),
-          "height": torch.stack(height).numpy(), "hits": env.info["hits"].cpu().numpy(),
-          "balls": env.info["balls_spawned"].cpu().numpy(), "dt": dt}  # fmt: skip
+        velocity.append(torch.where((terminated | truncated)[:, None], torch.nan, step_velocity))
+        up.append(env.root_up)
+        height.append(env.root_pos[:, 2].clone())
+  # Copied to the host once, at the end: a copy each step would wait on the device each step.
+  traces = {"velocity": velocity, "up": up, "height": height}
+  counts = {"hits": env.info["hits"], "balls": env.info["balls_spawned"]}
+  host = {name: torch.stack(steps).cpu().numpy() for name, steps in traces.items()}
+  return {**host, **{name: count.cpu().numpy() for name, count in counts.items()}, "dt": dt}
 
 
 def ball_free(robot: str, config: AgilityConfig, steps: int):
