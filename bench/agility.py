@@ -1,7 +1,7 @@
 """How agile a frozen low level is: how fast it takes a new command, how fast it runs, how it
 stops, and how often ball impacts knock it over.
 
-    python bench/agility.py --low bench/training-h200-healthy/low_policy.pt --out results/agility/cpu/ant.json
+    python bench/agility.py --low results/training-healthy/h200/low_policy.pt --out results/agility/cpu/ant.json
     python bench/agility.py --low runs/velocity/policy.pt --device cuda --num-worlds 1024 --out agility.json
 
 The low level walks on its own robot (the one its run recorded) in DodgeBall worlds, driven

@@ -18,7 +18,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 import agility  # noqa: E402
 
 DT = 0.05
-ANT_LOW = ROOT / "bench/training-h200-healthy/low_policy.pt"
+ANT_LOW = ROOT / "results/training-healthy/h200/low_policy.pt"
 
 
 def test_first_held_needs_the_whole_run_inside_the_trace():

@@ -139,3 +139,83 @@ def test_save_torso_xy(robot_layout):
     torso_xy = wp.array(np.full((nworld, 2), np.nan, dtype=np.float32), dtype=wp.vec2, device=_DEVICE)
     reward_kernels.save_torso_xy(robot_layout(root_qposadr=root), _f(qpos), torso_xy)
     np.testing.assert_array_equal(torso_xy.numpy(), qpos[:, root : root + 2])
+
+
+def _sample_commands(params, step, states, next0, command0):
+  next_command, command = _i(next0), _v(command0)
+  goals.sample_commands({k: (_i(v) if v.dtype == np.int32 else _f(v)) for k, v in params.items()}, _i(step), states,
+                        next_command, command)  # fmt: skip
+  return next_command.numpy(), command.numpy()
+
+
+def test_sample_commands_matches_reference(warp_rng):
+  nworld, seed = 64, 5
+  r = np.random.default_rng(4)
+  params = {
+    "command_period": r.choice([1, 5, 20], nworld).astype(np.int32),
+    "command_period_spread": r.choice([0, 3, 95], nworld).astype(np.int32),
+    "command_speed": r.choice([0.0, 0.5], nworld).astype(np.float32),
+    "command_speed_spread": r.choice([0.0, 2.5], nworld).astype(np.float32),
+    "stop_probability": r.choice([0.0, 0.3, 1.0], nworld).astype(np.float32),
+  }
+  step = r.integers(0, 40, nworld).astype(np.int32)
+  step[:8] = 0  # episode starts draw whatever their hold
+  next0 = r.integers(0, 60, nworld).astype(np.int32)
+  due = (step == 0) | (step >= next0)
+  assert due.sum() >= 10 and (~due).sum() >= 10
+  command0 = r.normal(size=(nworld, 2)).astype(np.float32)
+  command0[due] = np.nan
+
+  next_command, command = _sample_commands(params, step, _seeded(seed, nworld), next0, command0)
+
+  ref = warp_rng.seeded(seed, nworld)
+  angle = ref.randf(due) * np.float32(2.0 * np.pi)
+  speed = params["command_speed"] + ref.randf(due) * params["command_speed_spread"]
+  speed = np.where(ref.randf(due) < params["stop_probability"], 0.0, speed)
+  spread = params["command_period_spread"]
+  hold = params["command_period"] + np.minimum((ref.randf(due) * (spread + 1)).astype(np.int32), spread)
+  expected = speed[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+  np.testing.assert_array_equal(command[~due], command0[~due], err_msg="command changed in a world not due")
+  np.testing.assert_array_equal(next_command[~due], next0[~due], err_msg="hold changed in a world not due")
+  np.testing.assert_allclose(command[due], expected[due], rtol=1e-5, atol=1e-5, err_msg="mismatch: command")
+  np.testing.assert_array_equal(next_command[due], (step + hold)[due], err_msg="mismatch: next command step")
+  lo, hi = params["command_period"], params["command_period"] + spread
+  assert ((hold[due] >= lo[due]) & (hold[due] <= hi[due])).all()
+  stops = due & (params["stop_probability"] == 1.0)
+  assert stops.any() and (command[stops] == 0.0).all(), "stop_probability 1 must always stand"
+
+
+def test_velocity_reward_matches_reference(robot_layout):
+  nworld = 64
+  r = np.random.default_rng(5)
+  qpos = r.uniform(-3.0, 3.0, (nworld, _NQ)).astype(np.float32)
+  qpos[:, 2] = r.uniform(0.0, 1.2, nworld)
+  quat = r.normal(size=(nworld, 4))
+  qpos[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+  z_range = np.tile(np.float32([0.2, 1.0]), (nworld, 1))
+  min_up = r.choice([-1.0, 0.0, 0.5], nworld).astype(np.float32)
+  ctrl = r.uniform(-1.0, 1.0, (nworld, _NU)).astype(np.float32)
+  torso_xy = (qpos[:, 0:2] - r.normal(scale=0.1, size=(nworld, 2))).astype(np.float32)
+  command = (r.normal(size=(nworld, 2)) * r.choice([0.0, 1.0, 3.0], (nworld, 1))).astype(np.float32)
+  dt = r.choice([0.01, 0.05], nworld).astype(np.float32)
+  params = {
+    "tracking_weight": r.uniform(0.5, 2.0, nworld).astype(np.float32),
+    "healthy_reward": r.choice([0.0, 1.0], nworld).astype(np.float32),
+    "ctrl_cost_weight": r.choice([0.0, 0.5], nworld).astype(np.float32),
+  }
+  hit_reward = r.choice([0.0, -5.0], nworld).astype(np.float32)  # already in: the kernel adds to it
+
+  reward = _f(hit_reward.copy())
+  reward_kernels.velocity_reward(
+    robot_layout(), _NU, _f(dt), {k: _f(v) for k, v in params.items()}, _health_rule(z_range, min_up), _f(qpos),
+    _f(ctrl), _v(torso_xy), _v(command), reward,
+  )  # fmt: skip
+
+  up = up_z(qpos[:, 3:7].astype(np.float64))
+  healthy = (qpos[:, 2] >= z_range[:, 0]) & (qpos[:, 2] <= z_range[:, 1]) & (up >= min_up)
+  velocity = (qpos[:, 0:2].astype(np.float64) - torso_xy) / dt[:, None]
+  tracking = np.linalg.norm(command, axis=1) - np.linalg.norm(velocity - command, axis=1)
+  ctrl_sq = (ctrl.astype(np.float64) ** 2).sum(axis=1)
+  expected = (hit_reward + params["tracking_weight"] * tracking + healthy * params["healthy_reward"]
+              - params["ctrl_cost_weight"] * ctrl_sq)  # fmt: skip
+  np.testing.assert_allclose(reward.numpy(), expected, rtol=1e-4, atol=1e-3, err_msg="mismatch: reward")

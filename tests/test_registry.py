@@ -46,8 +46,10 @@ def test_the_ball_tasks_and_their_observation_fields():
   assert wdodge.envs.ball_tasks() == ["DodgeBall-v0", "DodgeBallReact-v0"]
   for task in TASKS:  # the fields make() takes: each ball task's config has the partial observation
     balls = task in wdodge.envs.ball_tasks()
-    assert balls == hasattr(TASKS[task].config, "partial")
+    assert balls == TASKS[task].env.observes_balls  # Velocity-v0 shoots balls its obs does not hold
     assert wdodge.envs.observation_fields(task, False) == ({"partial": False} if balls else {})
   assert wdodge.envs.observation_fields("DodgeBallReact-v0", True) == {"partial": True}
   with pytest.raises(ValueError, match=r"partial must be False on Direction-v0 \(no ball to hide\), got True"):
     wdodge.envs.observation_fields("Direction-v0", True)
+  with pytest.raises(ValueError, match=r"partial must be False on Velocity-v0 \(no ball to hide\), got True"):
+    wdodge.envs.observation_fields("Velocity-v0", True)

@@ -109,7 +109,7 @@ def save_video(frames: list[np.ndarray], path: pathlib.Path, fps: int = 20) -> p
 
 @dataclasses.dataclass(frozen=True)
 class RenderConfig:
-  task: Literal["DodgeBall-v0", "DodgeBallReact-v0", "Direction-v0"] = "DodgeBall-v0"
+  task: Literal["DodgeBall-v0", "DodgeBallReact-v0", "Direction-v0", "Velocity-v0"] = "DodgeBall-v0"
   """Task to film."""
   robot: str = "ant"
   """The robot (wdodge.robots), filmed by its camera named track, else one following its root."""

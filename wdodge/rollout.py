@@ -19,7 +19,7 @@ from wdodge.envs import make, observation_fields
 
 @dataclasses.dataclass(frozen=True)
 class RolloutConfig:
-  task: Literal["DodgeBall-v0", "DodgeBallReact-v0", "Direction-v0"] = "DodgeBall-v0"
+  task: Literal["DodgeBall-v0", "DodgeBallReact-v0", "Direction-v0", "Velocity-v0"] = "DodgeBall-v0"
   """Which task to roll out."""
   num_worlds: int = 64
   """Worlds stepped together."""

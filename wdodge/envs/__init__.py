@@ -43,7 +43,7 @@ TASKS: dict[str, Task] = {
 def ball_tasks() -> list[str]:
   """The registered tasks whose obs holds balls (a DodgeBallEnv that observes them): those with a
   partial observation. Velocity-v0 shoots balls it does not show."""
-  return sorted(name for name, entry in TASKS.items() if getattr(entry.env, "observes_balls", False))
+  return sorted(name for name, entry in TASKS.items() if entry.env.observes_balls)
 
 
 def observation_fields(task: str, partial: bool) -> dict:

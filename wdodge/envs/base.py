@@ -156,6 +156,8 @@ class BatchedEnv:
   derived_metrics: Mapping[str, Callable[[dict], float]] = MappingProxyType({})  # read-only: shared by the class
 
   config_type: type[SimConfig]
+  observes_balls: bool = False
+  """Whether the obs holds balls' entries, which a partial observation hides (DodgeBall's tasks)."""
 
   def __init__(
     self,
