@@ -87,17 +87,22 @@ def _health_rule(z_range: np.ndarray, min_up: np.ndarray):
   return rule
 
 
-def test_direction_reward_matches_reference(robot_layout):
-  nworld = 64
-  r = np.random.default_rng(1)
+def _random_robot(r: np.random.Generator, nworld: int):
+  """qpos with torso heights about Ant-v5's healthy range and unit quaternions of every tilt, a
+  health rule's z range and min_up, and controls."""
   qpos = r.uniform(-3.0, 3.0, (nworld, _NQ)).astype(np.float32)
-  # The torso: heights about Ant-v5's healthy range, unit quaternions of every tilt.
   qpos[:, 2] = r.uniform(0.0, 1.2, nworld)
   quat = r.normal(size=(nworld, 4))
   qpos[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
   z_range = np.tile(np.float32([0.2, 1.0]), (nworld, 1))
   min_up = r.choice([-1.0, 0.0, 0.5], nworld).astype(np.float32)
-  ctrl = r.uniform(-1.0, 1.0, (nworld, _NU)).astype(np.float32)
+  return qpos, z_range, min_up, r.uniform(-1.0, 1.0, (nworld, _NU)).astype(np.float32)
+
+
+def test_direction_reward_matches_reference(robot_layout):
+  nworld = 64
+  r = np.random.default_rng(1)
+  qpos, z_range, min_up, ctrl = _random_robot(r, nworld)
   torso_xy = (qpos[:, 0:2] - r.normal(scale=0.05, size=(nworld, 2))).astype(np.float32)
   angle = r.uniform(0.0, 2.0 * np.pi, nworld)
   goal = np.stack([np.cos(angle), np.sin(angle)], axis=1).astype(np.float32)
@@ -188,13 +193,7 @@ def test_sample_commands_matches_reference(warp_rng):
 def test_velocity_reward_matches_reference(robot_layout):
   nworld = 64
   r = np.random.default_rng(5)
-  qpos = r.uniform(-3.0, 3.0, (nworld, _NQ)).astype(np.float32)
-  qpos[:, 2] = r.uniform(0.0, 1.2, nworld)
-  quat = r.normal(size=(nworld, 4))
-  qpos[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
-  z_range = np.tile(np.float32([0.2, 1.0]), (nworld, 1))
-  min_up = r.choice([-1.0, 0.0, 0.5], nworld).astype(np.float32)
-  ctrl = r.uniform(-1.0, 1.0, (nworld, _NU)).astype(np.float32)
+  qpos, z_range, min_up, ctrl = _random_robot(r, nworld)
   torso_xy = (qpos[:, 0:2] - r.normal(scale=0.1, size=(nworld, 2))).astype(np.float32)
   command = (r.normal(size=(nworld, 2)) * r.choice([0.0, 1.0, 3.0], (nworld, 1))).astype(np.float32)
   dt = r.choice([0.01, 0.05], nworld).astype(np.float32)

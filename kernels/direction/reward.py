@@ -19,6 +19,22 @@ def save_torso_xy(robot: RobotLayout, qpos: wp.array, torso_xy: wp.array):
   wp.launch(_save_torso_xy, dim=qpos.shape[0], inputs=[robot, qpos], outputs=[torso_xy], device=qpos.device)
 
 
+@wp.func
+def _alive_less_ctrl_cost(
+  robot: RobotLayout, nu: int, healthy_reward: float, ctrl_cost_weight: float, rule: EpisodeRule,
+  qpos_in: wp.array2d(dtype=float), ctrl_in: wp.array2d(dtype=float), worldid: int,
+) -> float:  # fmt: skip
+  """Ant-v5's optional terms: the healthy reward (none on an unhealthy step, the one that ends
+  the episode included) less the control cost."""
+  ctrl_sq = float(0.0)
+  for i in range(nu):
+    ctrl_sq += ctrl_in[worldid, i] * ctrl_in[worldid, i]
+  alive = float(0.0)
+  if is_healthy(rule, qpos_in, robot.root_qposadr + 2, worldid):
+    alive = healthy_reward
+  return alive - ctrl_cost_weight * ctrl_sq
+
+
 @wp.kernel
 def _direction_reward(
   # Model:
@@ -41,15 +57,10 @@ def _direction_reward(
 ):
   worldid = wp.tid()
   moved = root_xy(robot, qpos_in, worldid) - torso_xy_in[worldid]
-  ctrl_sq = float(0.0)
-  for i in range(nu):
-    ctrl_sq += ctrl_in[worldid, i] * ctrl_in[worldid, i]
   velocity_along_goal = wp.dot(moved, goal_in[worldid]) / dt[worldid]
-  # Ant-v5's rule: no healthy reward on an unhealthy step, the one that ends the episode included.
-  alive = float(0.0)
-  if is_healthy(rule, qpos_in, robot.root_qposadr + 2, worldid):
-    alive = healthy_reward[worldid]
-  reward_out[worldid] = progress_weight[worldid] * velocity_along_goal + alive - ctrl_cost_weight[worldid] * ctrl_sq
+  rest = _alive_less_ctrl_cost(robot, nu, healthy_reward[worldid], ctrl_cost_weight[worldid], rule, qpos_in, ctrl_in,
+                               worldid)  # fmt: skip
+  reward_out[worldid] = progress_weight[worldid] * velocity_along_goal + rest
 
 
 def direction_reward(
@@ -100,16 +111,12 @@ def _velocity_reward(
   worldid = wp.tid()
   velocity = (root_xy(robot, qpos_in, worldid) - torso_xy_in[worldid]) / dt[worldid]
   command = command_in[worldid]
-  ctrl_sq = float(0.0)
-  for i in range(nu):
-    ctrl_sq += ctrl_in[worldid, i] * ctrl_in[worldid, i]
-  alive = float(0.0)
-  if is_healthy(rule, qpos_in, robot.root_qposadr + 2, worldid):
-    alive = healthy_reward[worldid]
   # |c| - |v - c|: below the commanded speed along c it is the direction task's speed along g;
   # past it, and sideways, it falls: no term rewards overshoot, and 0 m/s asks to stand.
   tracking = wp.length(command) - wp.length(velocity - command)
-  reward_inout[worldid] += tracking_weight[worldid] * tracking + alive - ctrl_cost_weight[worldid] * ctrl_sq
+  rest = _alive_less_ctrl_cost(robot, nu, healthy_reward[worldid], ctrl_cost_weight[worldid], rule, qpos_in, ctrl_in,
+                               worldid)  # fmt: skip
+  reward_inout[worldid] += tracking_weight[worldid] * tracking + rest
 
 
 def velocity_reward(
