@@ -14,20 +14,24 @@ import torch
 import wdodge
 from wdodge import eval as ev
 from wdodge import machine, render
+from wdodge.feudal import subgoal
 
 DT = 0.05
 
 
-def _frames(steps, root_pos, root_vel, ball_pos, ball_vel, hit=None, seen=None, root_up=None):
-  """Frames of one world with one ball shot at frame 0."""
+def _frames(steps, root_pos, root_vel, ball_pos, ball_vel, hit=None, seen=None, root_up=None, twin_vel=None,
+            twin_hit=None, twin_in_step=None):  # fmt: skip
+  """Frames of one world with one ball shot at frame 0; its twin stands still unless told."""
   spawned = np.zeros((steps, 1, 1), bool)
   spawned[0] = True
+  column = lambda value, default: (default if value is None else value)[:, None, None]  # noqa: E731
   return {
     "root_pos": root_pos[:, None], "root_vel": root_vel[:, None],
     "root_up": np.ones((steps, 1)) if root_up is None else root_up[:, None],
     "ball_pos": ball_pos[:, None, None], "ball_vel": ball_vel[:, None, None], "spawned": spawned,
-    "hit": np.zeros((steps, 1, 1), bool) if hit is None else hit[:, None, None],
-    "seen": np.ones((steps, 1, 1), bool) if seen is None else seen[:, None, None], "dt": np.float64(DT),
+    "hit": column(hit, np.zeros(steps, bool)), "seen": column(seen, np.ones(steps, bool)), "dt": np.float64(DT),
+    "twin_vel": column(twin_vel, np.zeros((steps, 2))), "twin_hit": column(twin_hit, np.zeros(steps, bool)),
+    "twin_in_step": column(twin_in_step, np.ones(steps, bool)),
   }  # fmt: skip
 
 
@@ -44,14 +48,19 @@ def _root(steps, turn, velocity):
   return pos, vel
 
 
-def test_reaction_of_a_sidestep():
-  """A ball from 5 m at 2 m/s; the root steps aside at 1 m/s from frame 20: the reaction is
-  frame 20, 1.0 s after the shot, with the ball 3 m away."""
+def _flight(frames, **fields):
+  (flight,) = ev.flights(frames, ev.EvalConfig(controllers=("still",), **fields))[0]
+  return flight
+
+
+def test_reaction_of_a_sidestep_the_twin_did_not_make():
+  """A ball from 5 m at 2 m/s; the root steps aside at 1 m/s from frame 20, its twin stays:
+  the reaction is frame 20, 1.0 s after the shot, with the ball 3 m away."""
   steps = 80
   ball, ball_vel = _straight_ball(steps)
   root, root_vel = _root(steps, 20, (0.0, 1.0, 0.0))
-  (flight,) = ev.flights(_frames(steps, root, root_vel, ball, ball_vel), ev.EvalConfig(controllers=("still",)))[0]
-  assert flight["counted"] and not flight["hit"]
+  flight = _flight(_frames(steps, root, root_vel, ball, ball_vel))
+  assert flight["counted"] and flight["measured"] and not flight["hit"]
   assert flight["reaction_time"] == pytest.approx(20 * DT)
   assert flight["reaction_distance"] == pytest.approx(3.0)
   # Closest: the least distance over the frames, the root stepping 1 m/s along y as the ball flies along x.
@@ -60,46 +69,76 @@ def test_reaction_of_a_sidestep():
   assert flight["closest"] == pytest.approx(reference) and 1.0 < reference < 1.5
 
 
-def test_no_reaction_when_moving_along_or_towards_the_line():
+def test_motion_the_twin_makes_too_is_no_reaction():
+  """Walking, however fast and whichever way, is no reaction where the twin that never saw the
+  ball walks alike; a difference within the threshold is none either."""
   steps = 80
-  ball, ball_vel = _straight_ball(steps, start=(5.0, 1.0, 0.5))  # the line y = 1
-  config = ev.EvalConfig(controllers=("still",))
-  # Along it both ways, and towards it (not crossing it before the closest approach).
-  for velocity in ((1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 0.3, 0.0)):
+  ball, ball_vel = _straight_ball(steps, start=(5.0, 1.0, 0.5))
+  for velocity in ((1.0, 0.0, 0.0), (0.0, -0.8, 0.0), (0.0, 2.5, 0.0)):
     root, root_vel = _root(steps, 0, velocity)
-    (flight,) = ev.flights(_frames(steps, root, root_vel, ball, ball_vel), config)[0]
-    assert math.isnan(flight["reaction_time"]) and math.isnan(flight["reaction_distance"]), velocity
-  root, root_vel = _root(steps, 0, (0.0, -0.8, 0.0))  # away from it from the start: reacts at once
-  (flight,) = ev.flights(_frames(steps, root, root_vel, ball, ball_vel), config)[0]
+    flight = _flight(_frames(steps, root, root_vel, ball, ball_vel, twin_vel=root_vel[:, :2] + 0.1))
+    assert flight["measured"] and math.isnan(flight["reaction_time"]), velocity
+    assert math.isnan(flight["reaction_distance"])
+  root, root_vel = _root(steps, 0, (0.0, -0.8, 0.0))
+  flight = _flight(_frames(steps, root, root_vel, ball, ball_vel, twin_vel=root_vel[:, :2] + 0.1),
+                   reaction_threshold=0.1)  # fmt: skip
   assert flight["reaction_time"] == 0.0 and flight["reaction_distance"] == pytest.approx(np.hypot(5.0, 1.0))
 
 
-def test_reaction_needs_consecutive_steps_before_the_touch():
+def test_reaction_must_come_before_the_touch_in_either_world():
   steps = 80
   ball, ball_vel = _straight_ball(steps)
-  root, root_vel = _root(steps, 0, (0.0, 0.0, 0.0))
-  root_vel[10:12, 1] = 1.0  # two steps of away speed: not three
-  root_vel[30:, 1] = 1.0  # from frame 30 on, but the ball touches at 32
-  hit = np.zeros(steps, bool)
-  hit[32:] = True
-  config = ev.EvalConfig(controllers=("still",), reaction_steps=3)
-  (flight,) = ev.flights(_frames(steps, root, root_vel, ball, ball_vel, hit=hit), config)[0]
-  assert flight["hit"] and math.isnan(flight["reaction_time"])
-  hit[:] = False
-  hit[33:] = True  # now the run 30..32 ends before the touch
-  (flight,) = ev.flights(_frames(steps, root, root_vel, ball, ball_vel, hit=hit), config)[0]
-  assert flight["reaction_time"] == pytest.approx(30 * DT)
+  root, root_vel = _root(steps, 30, (0.0, 1.0, 0.0))
+  for touch in ("hit", "twin_hit"):
+    touched = np.zeros(steps, bool)
+    touched[30:] = True  # at the step the velocities part: knocked, not a reaction
+    flight = _flight(_frames(steps, root, root_vel, ball, ball_vel, **{touch: touched}))
+    assert flight["measured"] and math.isnan(flight["reaction_time"]), touch
+    touched[:] = False
+    touched[31:] = True
+    flight = _flight(_frames(steps, root, root_vel, ball, ball_vel, **{touch: touched}))
+    assert flight["reaction_time"] == pytest.approx(30 * DT), touch
+  assert flight["hit"] is False  # a touch in the twin alone is no hit
 
 
 def test_partial_reaction_counts_from_first_seen():
-  """Seen from frame 15 (within 3.5 m): the line is taken there, the time counted from there."""
+  """Seen from frame 15 (within 3.5 m): the time counted from there; a difference before it
+  (a CUDA rollout's noise: unseen, the worlds act alike) is none."""
   steps = 80
   ball, ball_vel = _straight_ball(steps)
   root, root_vel = _root(steps, 25, (0.0, -1.0, 0.0))
+  root_vel[5, 0] = 1.0
   seen = np.arange(steps) >= 15
-  frames = _frames(steps, root, root_vel, ball, ball_vel, seen=seen)
-  (flight,) = ev.flights(frames, ev.EvalConfig(controllers=("still",)))[0]
+  flight = _flight(_frames(steps, root, root_vel, ball, ball_vel, seen=seen))
   assert flight["reaction_time"] == pytest.approx(10 * DT) and flight["reaction_distance"] == pytest.approx(2.5)
+
+
+def test_flights_out_of_step_with_their_twin_are_not_measured():
+  """A world that restarted its episode (or a flight its twin did not run for) is left out; a
+  reaction before the restart stands."""
+  steps = 80
+  ball, ball_vel = _straight_ball(steps)
+  root, root_vel = _root(steps, 20, (0.0, 1.0, 0.0))
+  in_step = np.arange(steps) < 10
+  flight = _flight(_frames(steps, root, root_vel, ball, ball_vel, twin_in_step=in_step))
+  assert not flight["measured"] and math.isnan(flight["reaction_time"])
+  in_step = np.arange(steps) < 25
+  flight = _flight(_frames(steps, root, root_vel, ball, ball_vel, twin_in_step=in_step))
+  assert flight["measured"] and flight["reaction_time"] == pytest.approx(20 * DT)
+  not_run = np.full((steps, 2), np.nan)
+  flight = _flight(_frames(steps, root, root_vel, ball, ball_vel, twin_vel=not_run))
+  assert not flight["measured"] and math.isnan(flight["reaction_time"])
+  twin_ended = np.where(np.arange(steps)[:, None] < 15, 0.0, np.nan)  # its last frame 14: measured up to it
+  flight = _flight(_frames(steps, root, root_vel, ball, ball_vel, twin_vel=twin_ended))
+  assert flight["measured"] and math.isnan(flight["reaction_time"])
+  frames = _frames(steps, root, root_vel, ball, ball_vel)
+  for key in ("twin_vel", "twin_hit", "twin_in_step"):  # measured without twins: no reaction read
+    frames.pop(key)
+  assert not _flight(frames)["measured"]
+  stats = ev.summarise([[[_flight(_frames(steps, root, root_vel, ball, ball_vel, twin_vel=v))] for v in
+                         (None, not_run, root_vel[:, :2])]], resamples=20)  # fmt: skip
+  assert stats["measured"]["mean"] == pytest.approx(2 / 3) and stats["reacted"]["mean"] == 0.5
+  assert stats["reacted"]["n"] == 2
 
 
 def test_short_flights_are_not_counted():
@@ -145,13 +184,6 @@ def test_root_up_against_mujoco_on_random_orientations(robot):
   for q, up in zip(quat, env.root_up.numpy()):
     mujoco.mju_quat2Mat(matrix, q)
     assert up == pytest.approx(matrix[8], abs=1e-6)
-
-
-def test_away_speed_on_the_line():
-  """On the line the side is undefined: any speed across it is away."""
-  velocity = np.array([[0.0, -0.7, 0.0], [0.3, 0.0, 0.0]])
-  speed = ev.away_speed(np.zeros((2, 3)), velocity, np.zeros(2), np.array([1.0, 0.0]))
-  np.testing.assert_allclose(speed, [0.7, 0.0])
 
 
 def test_bootstrap_intervals():
@@ -201,9 +233,12 @@ def test_bad_config_is_refused(tmp_path):
   presets = r"task must be a dodge-ball preset, one of \['DodgeBall-v0', 'DodgeBallReact-v0'\], got 'Direction-v0'"
   with pytest.raises(ValueError, match=presets):
     ev.EvalConfig(task="Direction-v0", controllers=("still",))
-  for speed in (0.0, float("inf"), True):  # inf: nothing could ever count as a reaction
-    with pytest.raises(ValueError, match=r"reaction_speed must be a finite number > 0 \(m/s\)"):
-      ev.EvalConfig(controllers=("still",), reaction_speed=speed)
+  for name, unit in (("reaction_threshold", "m/s"), ("dodger_margin", "m")):
+    for value in (0.0, float("inf"), True):  # inf: nothing could ever count as a reaction, or every ball as a threat
+      with pytest.raises(ValueError, match=rf"{name} must be a finite number > 0 \({unit}\), got {value}"):
+        ev.EvalConfig(controllers=("still",), **{name: value})
+  with pytest.raises(ValueError, match=r"reaction must be True or False, got 1"):
+    ev.EvalConfig(controllers=("still",), reaction=1)
   with pytest.raises(ValueError, match=r"controllers must be among .*, at least one, got \[\]"):
     ev.EvalConfig(controllers=())
   with pytest.raises(ValueError, match=r"controllers must be a tuple, got None"):
@@ -350,7 +385,7 @@ def test_checkpoints_drive_the_env_and_several_are_training_seeds(tmp_path):
   feudal = ev.make_controller("feudal", env, config, 0, paths["high"])
   high = ev.FrozenPolicy.from_checkpoint(paths["high"], "cpu")
   low = ev.FrozenLowLevel.from_checkpoint(paths["low"], "cpu")
-  expected = low(obs[:, : env.state_size], ev.subgoal(high(ev.ball_view(obs, env.state_size, 3))))
+  expected = low(obs[:, : env.state_size], subgoal(high(ev.ball_view(obs, env.state_size, 3))))
   torch.testing.assert_close(feudal(obs), expected)
   summary = ev.evaluate(config, log=lambda line: None)
   assert len(summary["_flights"]["flat"]) == 2 and len(summary["_flights"]["feudal"]) == 1

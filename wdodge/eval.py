@@ -1,31 +1,30 @@
 """Evaluation of dodging: per ball flight, whether it hit, how close it came, and when the
-robot reacted; statistics with bootstrap confidence intervals, JSON and figures.
+robot reacted to it; statistics with bootstrap confidence intervals, JSON and figures.
 
     python -m wdodge.eval --task DodgeBallReact-v0 --low bench/training-h200/low_policy.pt \
         --high bench/training-h100/high_k5_policy.pt --out bench/eval-cpu/react
 
 Controllers: the built-ins ``still`` (zero actions), ``steady`` (the low level walking one
 random direction per world for the whole episode), ``random`` (a new random direction
-every k steps), and policies: ``feudal`` (each ``--high`` checkpoint over ``--low``) and
-``flat`` (each ``--flat`` end-to-end checkpoint). Several checkpoints of one kind are
-training seeds. Each runs one episode of ``num_worlds`` worlds per env seed, fully and/or
-partially observed.
+every k steps), ``dodger`` (the scripted dodger: reads the true ball states from the
+simulator and walks away from the most imminent ball's line; wdodge.controllers), and
+policies: ``feudal`` (each ``--high`` checkpoint over ``--low``) and ``flat`` (each
+``--flat`` end-to-end checkpoint). Several checkpoints of one kind are training seeds. Each
+runs one episode of ``num_worlds`` worlds per env seed, fully and/or partially observed.
 
 Per flight (a ball's shot, until its next shot or the episode's end):
   hit: the ball touched the robot in this flight (``info["ball_status"]``);
   closest: the least distance (m) from the ball's centre to the root over the flight's steps;
-  reaction: the robot's way out of the ball's line of flight. The line is the horizontal
-    line through the ball's position along its horizontal velocity at the first step it
-    is seen (its shot under full observation; the first step its obs entries are not
-    zero under partial). At each later step t of the flight, the away speed is the root's
-    horizontal velocity along the horizontal unit normal from that line to the root
-    (the root's whole perpendicular speed where it stands on the line, |offset| < 1 mm).
-    The reaction step is the first step t, from the first seen step on, from which the
-    away speed exceeds ``reaction_speed`` (m/s) for ``reaction_steps`` consecutive steps,
-    all before the flight's closest approach and before the ball first touches the robot
-    (so that being knocked away by the ball is no reaction). Reported: its time after the first
-    seen step (s) and the ball's distance to the root then (m); none where there is no
-    such step. A robot already moving away when it first sees the ball reacts at time 0.
+  reaction: what the robot did because it saw the ball. At the shot, each world is forked
+    into a twin that is stepped by the same controller (same clock and random stream) with
+    the ball's obs entries hidden (wdodge.reaction). The reaction step is the first step,
+    from the one the ball is first seen (its shot under full observation; the first step
+    its obs entries are not zero under partial), at which the real and the twin roots'
+    horizontal velocities differ by more than ``reaction_threshold`` (m/s), before the ball
+    first touches the robot in either world and before its closest approach. Reported: the
+    share of measured flights with a reaction, its time after the first seen step (s) and
+    the ball's distance to the root then (m). A controller that never reads the ball never
+    reacts; a flight whose world restarted its episode is not measured.
   flipped: the robot was past its side when the ball was shot (its root's up axis pointing
     down, ``env.root_up`` < 0): an ant on its back cannot walk, so its hits are the low
     level's falls rather than the high level's dodging. Reported: the share of flights shot
@@ -40,6 +39,7 @@ episode is one), and first the training seeds where a controller has several che
 
 import collections
 import dataclasses
+import functools
 import os
 import pathlib
 from collections.abc import Callable
@@ -50,20 +50,22 @@ import torch
 import tyro
 
 import wdodge
-from wdodge import robots
-from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, creatable, is_finite, is_int
+from wdodge import reaction, robots
+from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_bools, check_counts, creatable, is_finite, is_int
+from wdodge.controllers import Dodger, Policy, Still, Walk
 from wdodge.envs import ball_tasks, task_fields
 from wdodge.envs.dodgeball import BALL_OBS
-from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, check_subgoal_action_size, feudal_use, subgoal
+from wdodge.feudal import FeudalPolicy, FrozenLowLevel, check_subgoal_action_size, feudal_use
 from wdodge.jsonfile import write_json
 from wdodge.machine import card_name
+from wdodge.reaction import Twins
 from wdodge.sac.checkpoint import blame
 from wdodge.sac.policy import FrozenPolicy
 
-BUILT_INS = ("still", "steady", "random")
+BUILT_INS = ("still", "steady", "random", "dodger")
 POLICIES = ("feudal", "flat")
+WALKERS = {"steady", "random", "dodger", "feudal"}  # the controllers that walk --low
 _PATHS = ("high", "high_partial", "flat", "flat_partial")
-ON_LINE = 1e-3  # m: a root this close to the line of flight has no side; its whole perpendicular speed is away
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,9 +75,9 @@ class EvalConfig:
   robot: str = "ant"
   """The robot (wdodge.robots) the policies were trained on."""
   controllers: tuple[str, ...] = ("still", "steady", "random", "feudal")
-  """Built-ins (still, steady, random) and policies (feudal: --low, --high or --high-partial; flat: --flat...)."""
+  """Built-ins (still, steady, random, dodger) and policies (feudal: --low, --high or --high-partial; flat: --flat)."""
   low: pathlib.Path | None = None
-  """The pretrain_low policy.pt walked by steady, random and feudal."""
+  """The pretrain_low policy.pt walked by steady, random, dodger and feudal."""
   high: tuple[pathlib.Path, ...] = ()
   """Feudal high-level policy.pt files (several: training seeds)."""
   high_partial: tuple[pathlib.Path, ...] = ()
@@ -85,7 +87,7 @@ class EvalConfig:
   flat_partial: tuple[pathlib.Path, ...] = ()
   """End-to-end policies for the partial observation variant; empty: --flat."""
   k: int = 5
-  """Env steps a subgoal is held (feudal, random)."""
+  """Env steps a subgoal is held (feudal, random, dodger)."""
   observations: tuple[str, ...] = ("full",)
   """Observation variants to run each controller under: full, partial."""
   num_worlds: int = 64
@@ -94,10 +96,12 @@ class EvalConfig:
   """Env seeds: one episode of every world each."""
   episode_steps: int | None = None
   """Steps per episode, at most the task's max_episode_steps less the last (which resets); None: all those."""
-  reaction_speed: float = 0.3
-  """Away speed (m/s) that counts as getting out of the way."""
-  reaction_steps: int = 3
-  """Consecutive steps the away speed must stay above reaction_speed."""
+  reaction: bool = True
+  """Measure reactions against a twin that does not see the ball (doubles the stepping while balls approach)."""
+  reaction_threshold: float = 0.2
+  """Difference (m/s) of the real and the twin roots' horizontal velocities that is a reaction."""
+  dodger_margin: float = 1.0
+  """The dodger's threat radius (m): a ball whose straight line passes farther from the root is none."""
   arrival_margin: int = 5
   """Steps past a shot's straight arrival time its flight must last to count."""
   bootstrap: int = 2000
@@ -122,7 +126,8 @@ class EvalConfig:
           str(self.out))  # fmt: skip
     if set(self.observations) - {"full", "partial"} or not self.observations:
       raise ValueError(f"observations must be among ('full', 'partial'), got {self.observations}")
-    check_counts(self, "k", "num_worlds", "reaction_steps", "bootstrap", "paths")
+    check_counts(self, "k", "num_worlds", "bootstrap", "paths")
+    check_bools(self, "reaction")
     check(is_int(self.arrival_margin) and self.arrival_margin >= 0, "arrival_margin", "an int >= 0 (env steps)",
           self.arrival_margin)  # fmt: skip
     steps, last = self.episode_steps, wdodge.TASKS[self.task].config.max_episode_steps - 1
@@ -133,14 +138,15 @@ class EvalConfig:
       for path in (paths,) if name == "low" else paths:
         if path is not None and not (isinstance(path, (str, os.PathLike)) and pathlib.Path(path).is_file()):
           raise ValueError(f"{name} must name an existing policy.pt file, got '{path}'")
-    speed = self.reaction_speed
-    check(is_finite(speed) and speed > 0.0, "reaction_speed", "a finite number > 0 (m/s)", speed)
+    for name, unit in (("reaction_threshold", "m/s"), ("dodger_margin", "m")):
+      value = getattr(self, name)
+      check(is_finite(value) and value > 0.0, name, f"a finite number > 0 ({unit})", value)
     check(are_seeds(self.seeds), "seeds", f"env seeds, {SEEDS_ACCEPTED}", list(self.seeds))
     self._check_policies()  # last: a bare command with a bad value names that value first
 
   def _check_policies(self):
     """Each controller has the policy files it needs, for each observation it runs under."""
-    needs_low = set(self.controllers) & {"steady", "random", "feudal"}
+    needs_low = set(self.controllers) & WALKERS
     if needs_low and self.low is None:
       raise ValueError(f"low must name a low-level policy.pt for {sorted(needs_low)}")
     for kind, name, what in (("feudal", "high", "high-level"), ("flat", "flat", "end-to-end")):
@@ -168,7 +174,7 @@ class EvalConfig:
 
 # ---- controllers ---------------------------------------------------------------------------
 
-Controller = Callable[[torch.Tensor], torch.Tensor]
+Controller = Still | Walk | Dodger | Policy  # obs (N, obs_size) -> actions; fork(env, hidden) copies it
 
 
 def ball_view(obs: torch.Tensor, state_size: int, num_balls: int) -> torch.Tensor:
@@ -183,33 +189,21 @@ def ball_view(obs: torch.Tensor, state_size: int, num_balls: int) -> torch.Tenso
   return torch.cat([obs[:, :state_size], nearest], dim=1)
 
 
-def _directions(n: int, generator: torch.Generator, device) -> torch.Tensor:
-  return subgoal(torch.randn(n, GOAL_SIZE, generator=generator).to(device))
-
-
 def make_controller(name: str, env, config: EvalConfig, seed: int, checkpoint: pathlib.Path | None) -> Controller:
   """A fresh controller (its clock at the episode's start) for ``env``: obs (N, obs_size) -> actions."""
-  n, device = env.num_worlds, env.device
+  device = env.device
   if name == "still":
-    return lambda obs: torch.zeros(n, env.action_size, device=device)
+    return Still(env)
   if name == "flat":
     flat = FrozenPolicy.from_checkpoint(checkpoint, device)
-    return lambda obs: flat(_fit(obs, flat.obs_size, env))
+    return Policy(flat, functools.partial(_fit, policy_obs_size=flat.obs_size, env=env))
   low = FrozenLowLevel.from_checkpoint(config.low, device, state_size=env.state_size)  # robot: check_policies
   if name == "feudal":
     high = FrozenPolicy.from_checkpoint(checkpoint, device)
-    feudal = FeudalPolicy(high, low, config.k)
-    return lambda obs: feudal(_fit(obs, high.obs_size, env))
-  generator = torch.Generator().manual_seed(seed)
-  goal = {"g": _directions(n, generator, device), "t": 0}
-
-  def walk(obs: torch.Tensor) -> torch.Tensor:
-    if name == "random" and goal["t"] % config.k == 0:
-      goal["g"] = _directions(n, generator, device)
-    goal["t"] += 1
-    return low(obs[:, : env.state_size], goal["g"])
-
-  return walk
+    return Policy(FeudalPolicy(high, low, config.k), functools.partial(_fit, policy_obs_size=high.obs_size, env=env))
+  if name == "dodger":
+    return Dodger(env, low, config.k, config.dodger_margin)
+  return Walk(env, low, seed, config.k if name == "random" else None)
 
 
 def _fit(obs: torch.Tensor, policy_obs_size: int, env) -> torch.Tensor:
@@ -229,7 +223,7 @@ def _fit(obs: torch.Tensor, policy_obs_size: int, env) -> torch.Tensor:
 def check_policies(config: EvalConfig, env) -> None:
   """Loads every checkpoint the runs use and checks it fits ``env`` before any rollout, so
   that a wrong file fails at once and names its argument, not after the runs before it."""
-  if set(config.controllers) & {"steady", "random", "feudal"}:
+  if set(config.controllers) & WALKERS:
     with blame("low", CheckpointMismatch):
       FrozenLowLevel.from_checkpoint(config.low, env.device, state_size=env.state_size, robot=env.robot)
   partial_runs = collections.defaultdict(set)  # checkpoint: under which observations it runs
@@ -264,10 +258,11 @@ class CheckpointMismatch(ValueError):
 # ---- rollouts ------------------------------------------------------------------------------
 
 
-def rollout(env, controller: Controller, steps: int, seed: int | None = None) -> dict[str, np.ndarray]:
+def rollout(env, controller: Controller, steps: int, seed: int | None = None, twins: Twins | None = None) -> dict:
   """One episode of every world from a reset (with ``seed``, if given). Returns frames 0
   (after the reset) .. steps: root_pos, root_vel (T+1, N, 3), ball_pos, ball_vel (T+1, N, B,
-  3), root_up (T+1, N), spawned, hit, seen (T+1, N, B) bool, and dt (s per env step)."""
+  3), root_up (T+1, N), spawned, hit, seen (T+1, N, B) bool, and dt (s per env step); with
+  ``twins`` (wdodge.reaction, forked at each shot) also their twin_vel, twin_hit, twin_in_step."""
   obs = env.reset(seed)
   frames = collections.defaultdict(list)  # the keys record() writes
 
@@ -280,39 +275,24 @@ def rollout(env, controller: Controller, steps: int, seed: int | None = None) ->
 
   record(obs)
   with torch.no_grad():
-    for _ in range(steps):
+    for t in range(1, steps + 1):
+      if twins is not None:
+        twins.fork(t - 1, controller)  # before the controller acts on frame t - 1: the twin's copy acts alike
       obs, *_ = env.step(controller(obs))
+      if twins is not None:
+        twins.step(t)
       record(obs)
   out = {k: torch.stack(v).numpy() for k, v in frames.items()}
   out["dt"] = np.float64(env.frame_skip * env.mjm.opt.timestep)
+  if twins is not None:
+    out.update(twins.close())
   return out
-
-
-def away_speed(root_pos: np.ndarray, root_vel: np.ndarray, line_point: np.ndarray, line_dir: np.ndarray) -> np.ndarray:
-  """Horizontal speed (T,) of the root away from a horizontal line (point, unit direction
-  (2,)): its velocity along the unit normal from the line to the root; where the root is
-  on the line (within ON_LINE), its whole speed across the line."""
-  offset = root_pos[:, :2] - line_point
-  normal = offset - (offset @ line_dir)[:, None] * line_dir
-  side = np.linalg.norm(normal, axis=1)
-  across = root_vel[:, :2] - (root_vel[:, :2] @ line_dir)[:, None] * line_dir
-  along_normal = np.einsum("ti,ti->t", across, normal / np.maximum(side, ON_LINE)[:, None])
-  return np.where(side > ON_LINE, along_normal, np.linalg.norm(across, axis=1))
-
-
-def reaction_step(speed: np.ndarray, threshold: float, run: int, end: int) -> int:
-  """First index t from which ``speed`` exceeds ``threshold`` for ``run`` consecutive
-  steps, all before ``end``; -1 where none."""
-  above = speed[: max(end, 0)] > threshold
-  for t in range(len(above) - run + 1):
-    if above[t : t + run].all():
-      return t
-  return -1
 
 
 def flights(frames: dict[str, np.ndarray], config: EvalConfig) -> list[list[dict]]:
   """The flights of each world (N lists): per flight ball, start, hit, closest, counted,
-  flipped, reaction_time and reaction_distance (NaN without a reaction)."""
+  flipped, measured (its reaction: frames of its twin in step), reaction_time and
+  reaction_distance (NaN without a reaction)."""
   spawned, dt = frames["spawned"], float(frames["dt"])
   steps, nworld, num_balls = spawned.shape
   out = []
@@ -332,29 +312,25 @@ def _flight(frames, w, b, start, stop, dt, config: EvalConfig) -> dict:
   closest = int(np.argmin(distance))
   speed0 = np.linalg.norm(frames["ball_vel"][start, w, b])
   arrival = distance[0] / max(speed0, 1e-9) / dt
+  hit = frames["hit"][start:stop, w, b]
   record = {
-    "ball": b, "start": int(start), "hit": bool(frames["hit"][start:stop, w, b].any()),
+    "ball": b, "start": int(start), "hit": bool(hit.any()),
     "closest": float(distance.min()), "counted": bool(stop - start - 1 >= arrival + config.arrival_margin),
-    "flipped": bool(frames["root_up"][start, w] < 0.0),
+    "flipped": bool(frames["root_up"][start, w] < 0.0), "measured": False,
     "reaction_time": float("nan"), "reaction_distance": float("nan"),
   }  # fmt: skip
   seen = np.flatnonzero(frames["seen"][start:stop, w, b])
-  if len(seen) == 0:
+  if "twin_vel" not in frames or len(seen) == 0:
     return record
-  first = int(seen[0])
-  direction = frames["ball_vel"][start + first, w, b, :2]
-  if np.linalg.norm(direction) < 1e-9:
-    return record
-  direction = direction / np.linalg.norm(direction)
-  speed = away_speed(root[first:], frames["root_vel"][start + first : stop, w], ball[first, :2], direction)
-  end = closest
-  touched = np.flatnonzero(frames["hit"][start:stop, w, b])
-  if len(touched):
-    end = min(end, int(touched[0]))
-  t = reaction_step(speed, config.reaction_speed, config.reaction_steps, end - first)
+  touched = np.flatnonzero(hit | frames["twin_hit"][start:stop, w, b])
+  end = min(closest, int(touched[0])) if len(touched) else closest
+  t, record["measured"] = reaction.reaction_step(
+    frames["root_vel"][start:stop, w, :2], frames["twin_vel"][start:stop, w, b],
+    frames["twin_in_step"][start:stop, w, b], int(seen[0]), end, config.reaction_threshold,
+  )  # fmt: skip
   if t >= 0:
-    record["reaction_time"] = t * dt
-    record["reaction_distance"] = float(distance[first + t])
+    record["reaction_time"] = (t - int(seen[0])) * dt
+    record["reaction_distance"] = float(distance[t])
   return record
 
 
@@ -400,7 +376,8 @@ def summarise(episodes: list[list[list[dict]]], resamples: int) -> dict:
     "flights": flights_total,
     "hit_rate": bootstrap(values(itemgetter("hit")), resamples),
     "closest": bootstrap(values(itemgetter("closest")), resamples),
-    "reacted": bootstrap(values(lambda f: not np.isnan(f["reaction_time"])), resamples),
+    "measured": bootstrap(values(itemgetter("measured")), resamples),
+    "reacted": bootstrap(values(lambda f: not np.isnan(f["reaction_time"]) if f["measured"] else np.nan), resamples),
     "flipped": bootstrap(values(itemgetter("flipped")), resamples),
     "hit_rate_upright": bootstrap(hit_if(False), resamples),
     "hit_rate_flipped": bootstrap(hit_if(True), resamples),
@@ -433,7 +410,7 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
   check_policies(config, wdodge.make(config.task, 1, config.device, robot=config.robot))
   # One env per observation, reseeded per run: a reset with a seed restarts every world's
   # streams as a fresh make with that seed does, without a build and a graph capture each.
-  envs = {}
+  envs, twin_pools = {}, collections.defaultdict(list)  # per observation: the env, idle twin envs
   results, kept_flights, kept_frames = {}, {}, {}
   planned = runs(config)
   checkpoints = collections.Counter(label for label, *_ in planned)
@@ -445,7 +422,8 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
         envs[partial] = wdodge.make(config.task, config.num_worlds, config.device, partial=partial, robot=config.robot)
       env = envs[partial]
       steps = config.episode_steps or env.max_episode_steps - 1
-      frames = rollout(env, make_controller(name, env, config, seed, checkpoint), steps, seed)
+      twins = Twins(env, steps, config.arrival_margin, twin_pools[partial]) if config.reaction else None
+      frames = rollout(env, make_controller(name, env, config, seed, checkpoint), steps, seed, twins)
       per_seed.append(flights(frames, config))
       kept_frames.setdefault(label, frames)
     kept_flights.setdefault(label, []).append([ep for seed_flights in per_seed for ep in seed_flights])
@@ -457,8 +435,9 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
       log(f"{label:>16}{so_far}: no flight counted in {steps} steps: one counts from its shot to its straight "
           f"arrival plus arrival_margin ({config.arrival_margin}) steps; give a longer episode_steps")  # fmt: skip
       continue
-    log(f"{label:>16}{so_far}: hit rate {_fmt(stats['hit_rate'])} of {stats['flights']} flights, reaction "
-        f"{_fmt(stats['reaction_distance'])} m, {_fmt(stats['reaction_time'])} s; shot at a flipped robot "
+    log(f"{label:>16}{so_far}: hit rate {_fmt(stats['hit_rate'])} of {stats['flights']} flights, reacted "
+        f"{_fmt(stats['reacted'], count=True)}, at {_fmt(stats['reaction_distance'])} m, "
+        f"{_fmt(stats['reaction_time'])} s; shot at a flipped robot "
         f"{_fmt(stats['flipped'])}, hit rate upright {_fmt(stats['hit_rate_upright'], count=True)}, "
         f"flipped {_fmt(stats['hit_rate_flipped'], count=True)}")  # fmt: skip
   summary = {
