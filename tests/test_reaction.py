@@ -112,3 +112,16 @@ def test_built_ins_that_never_read_the_ball_read_no_reaction_and_the_dodger_does
     assert results[label]["reacted"]["mean"] <= 0.01, label
   assert results["dodger"]["reacted"]["mean"] > 0.5
   assert 0.0 < results["dodger"]["reaction_time"]["mean"] < 1.0  # s: within a flight of 3-5 m at 5-7 m/s
+
+
+def test_the_dodger_is_hit_less_than_a_steady_walk_over_the_same_low_level():
+  """DodgeBallReact-v0 on the Go1 over its committed low level (direction commands), 6 worlds,
+  160 steps: the dodger, reading the simulator's balls, is hit by far fewer of the same
+  flights than the low level walking one direction (7 of 30 against 24 of 30 when written)."""
+  config = ev.EvalConfig(task="DodgeBallReact-v0", robot="go1", controllers=("steady", "dodger"), low=GO1_LOW,
+                         num_worlds=6, seeds=(3,), episode_steps=160, reaction=False, bootstrap=20)  # fmt: skip
+  flights = ev.evaluate(config, log=lambda line: None)["_flights"]
+  counted = {label: [f for g in flights[label] for ep in g for f in ep if f["counted"]] for label in flights}
+  hits = {label: sum(f["hit"] for f in counted[label]) for label in counted}
+  assert min(len(counted["dodger"]), len(counted["steady"])) >= 24
+  assert hits["dodger"] + 0.25 * len(counted["dodger"]) < hits["steady"], hits

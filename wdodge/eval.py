@@ -100,7 +100,7 @@ class EvalConfig:
   """Measure reactions against a twin that does not see the ball (doubles the stepping while balls approach)."""
   reaction_threshold: float = 0.2
   """Difference (m/s) of the real and the twin roots' horizontal velocities that is a reaction."""
-  dodger_margin: float = 1.0
+  dodger_margin: float = 2.0
   """The dodger's threat radius (m): a ball whose straight line passes farther from the root is none."""
   arrival_margin: int = 5
   """Steps past a shot's straight arrival time its flight must last to count."""
