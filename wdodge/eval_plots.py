@@ -42,18 +42,19 @@ def reactions(flights_by_label: dict, path: pathlib.Path, title: str) -> None:
   each label with the share of its measured flights that read a reaction: the root's velocity
   parted from its twin's, which did not see the ball (wdodge.reaction)."""
   fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
-  for label, groups in flights_by_label.items():
+  for i, (label, groups) in enumerate(flights_by_label.items()):
     measured = [f for g in groups for ep in g for f in ep if f["counted"] and f["measured"]]
     reacted = [f for f in measured if not np.isnan(f["reaction_time"])]
-    if not reacted:
-      continue
     share = f"{label} (reacted {len(reacted)} of {len(measured)})"
+    if not reacted:  # in the legend all the same: a controller that ignores the ball says so
+      axes[1].plot([], [], ls="none", color=f"C{i}", label=share)
+      continue
     for ax, key in zip(axes, ("reaction_distance", "reaction_time")):
-      ax.hist([f[key] for f in reacted], bins=25, histtype="step", density=True, label=share)
+      ax.hist([f[key] for f in reacted], bins=25, histtype="step", density=True, color=f"C{i}", label=share)
   axes[0].set_xlabel("ball distance at reaction (m)")
   axes[1].set_xlabel("reaction time after first seen (s)")
   axes[0].set_ylabel("density")
-  if axes[1].get_legend_handles_labels()[0]:  # no label reacted: an empty figure, no legend
+  if axes[1].get_legend_handles_labels()[0]:  # no flight measured: an empty figure, no legend
     axes[1].legend(fontsize=7)
   fig.suptitle(f"{title}: reactions (the root parts from its twin that does not see the ball)", fontsize=9)
   fig.tight_layout()

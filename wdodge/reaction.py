@@ -20,8 +20,8 @@ seen in the real world (its shot under full observation; the first step its obs 
 not zero under partial), at which the two roots' horizontal velocities differ by more than
 ``threshold`` (m/s), before the ball first touches the robot in either world and before its
 closest approach to the real root; "no reaction" where none. A controller that never reads
-the ball steps both worlds alike and never reacts; the threshold only keeps a CUDA rollout's
-non-deterministic contact order from reading as one.
+the ball steps both worlds alike (to the bit on the CPU) and never reacts; the threshold keeps
+rounding differences (a GPU's atomic sums may add in another order) from reading as one.
 """
 
 import dataclasses
