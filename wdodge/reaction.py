@@ -5,8 +5,10 @@ its state (``get_state`` / ``set_state``) and is stepped beside it by a fork of 
 (the same clock, held command and random stream; wdodge.controllers) that is given the obs with
 that ball's 6 entries zeroed, and (the scripted dodger) ignores that ball in the simulator.
 Everything else is the same, so the two roots move apart only where the controller acted on
-the ball. One twin runs per ball in flight (a pool, so that balls in flight at once each have
-theirs; DodgeBallReact-v0's three balls fly 33 steps apart and reuse one).
+the ball. Under partial observation this is a fork at first sight: until the ball comes within
+the visibility radius the real world's obs holds zeros for it as well. One twin runs per ball
+in flight (a pool, so that balls in flight at once each have theirs; DodgeBallReact-v0's three
+balls fly 33 steps apart and reuse one).
 
 A twin runs from the shot for the straight arrival time of the slowest-arriving world's ball
 (its distance to the root over its speed) plus ``arrival_margin`` steps: the span a flight
