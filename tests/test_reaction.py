@@ -124,4 +124,5 @@ def test_the_dodger_is_hit_less_than_a_steady_walk_over_the_same_low_level():
   counted = {label: [f for g in flights[label] for ep in g for f in ep if f["counted"]] for label in flights}
   hits = {label: sum(f["hit"] for f in counted[label]) for label in counted}
   assert min(len(counted["dodger"]), len(counted["steady"])) >= 24
+  assert not any(f["measured"] for f in counted["dodger"])  # --no-reaction: no twin, no reaction read
   assert hits["dodger"] + 0.25 * len(counted["dodger"]) < hits["steady"], hits
