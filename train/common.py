@@ -38,6 +38,7 @@ from wdodge.feudal import low_sha256
 from wdodge.jsonfile import write_atomic, write_json
 from wdodge.sac import SAC, ReplayBuffer, SACConfig, UpdateSchedule, UpdateStep, distributed
 from wdodge.sac import checkpoint as ckpt
+from wdodge.sac.agent import HEALTH
 from wdodge.sac.collect import BatchedEnv, Collector, FlatCollector
 from wdodge.train import logs, rundir, signals
 
@@ -331,9 +332,13 @@ def restore(state: dict, learner: Learner) -> tuple[Counters, bool]:
 
 
 def run_epoch(learner: Learner, schedule: UpdateSchedule, counters: Counters, steps: int) -> dict[str, float]:
-  """Collects steps env steps of every world with the updates owed in between."""
+  """Collects steps env steps of every world with the updates owed in between. The row holds,
+  besides the logged values, nonfinite_<part> (the updates whose losses, gradients or
+  parameters went non-finite, HEALTH) and nonfinite_at_end (1 where a learned tensor is
+  non-finite after the epoch): flags summed on the device, read with the means."""
   agent, config = learner.agent, learner.agent.config
   metric_sums = torch.zeros(len(METRICS), device=agent.device)
+  health = torch.zeros(len(HEALTH), device=agent.device)
   updates = 0
   start = time.perf_counter()
   for _ in range(steps):
@@ -342,16 +347,38 @@ def run_epoch(learner: Learner, schedule: UpdateSchedule, counters: Counters, st
     for _ in range(schedule.owed(counters.env_samples)):
       metrics = learner.update()
       metric_sums += torch.stack([metrics[name] for name in METRICS])
+      health += metrics["nonfinite"]
       updates += 1
   counters.updates += updates
+  at_end = (~agent.parameters_max_abs().isfinite()).to(health.dtype)[None]
   # Every rank makes the same updates on its own batch: the logged losses are the ranks' mean.
-  metric_sums = distributed.sum_(metric_sums) / distributed.world_size()
-  means = (metric_sums / max(updates, 1)).tolist()  # host syncs: here and in stats.read, once per epoch
+  totals = distributed.sum_(torch.cat([metric_sums / distributed.world_size(), health, at_end]))
+  totals = totals.tolist()  # host syncs: here and in stats.read, once per epoch
+  means = [total / max(updates, 1) for total in totals[: len(METRICS)]]
   wall = time.perf_counter() - start
   row = learner.collector.stats.read()
   row.update({name: value if updates else float("nan") for name, value in zip(METRICS, means)})
+  row.update({f"nonfinite_{name}": value for name, value in zip((*HEALTH, "at_end"), totals[len(METRICS) :])})
   row.update(env_sps=steps * learner.num_worlds * distributed.world_size() / wall, ups=updates / wall, wall_s=wall)
   return row
+
+
+class Diverged(RuntimeError):
+  """A run stopped after an epoch that must not be saved: its learner went non-finite, or
+  every world was reset as bad at every step. No checkpoint or policy of it was written."""
+
+
+def unhealthy(row: dict[str, float], updates: int, world_steps: int) -> str | None:
+  """Why an epoch's learner must not be checkpointed (run_epoch's row), or None."""
+  flagged = [f"{name} in {row[f'nonfinite_{name}']:,.0f}" for name in HEALTH if row[f"nonfinite_{name}"]]
+  if flagged:
+    return f"the learner went non-finite: {', '.join(flagged)} of the epoch's {updates:,} updates"
+  if row["nonfinite_at_end"]:
+    return "the learner holds non-finite weights or normaliser statistics"
+  if row["bad_resets"] >= world_steps:
+    return (f"every world was reset as bad at every step ({row['bad_resets']:,.0f} of {world_steps:,} world-steps; "
+            f"{logs.fault_line(row)})")  # fmt: skip
+  return None
 
 
 def live_env_params(learner: Learner) -> dict[str, torch.Tensor]:
@@ -438,7 +465,8 @@ def train(
         message = (f"--run.resume: {directory} has {counters.epoch} epochs, --run.epochs {run.epochs} asks no more; "
                    "nothing to train (raise --run.epochs to continue)")  # fmt: skip
         distributed.on_rank0(lambda: print(message, file=sys.stderr, flush=True))
-        return distributed.on_rank0(lambda: finish(directory, learner.collector.stats.names, title))
+        end = ended("completed", f"epoch {counters.epoch}")
+        return distributed.on_rank0(lambda: finish(directory, learner.collector.stats.names, title, end))
       distributed.on_rank0(record)
     else:
       counters, restored = Counters(), False
@@ -477,14 +505,18 @@ def run_epochs(
   bar = tqdm(total=run.epochs, initial=counters.epoch, disable=not (run.progress and lead), unit="epoch",
              dynamic_ncols=True)  # fmt: skip
   start = time.perf_counter()
-  signalled = None
+  signalled, diverged, saved_epoch = None, None, counters.epoch
   try:
     for epoch in range(counters.epoch, run.epochs):
+      updates_before = counters.updates
       row = run_epoch(learner, schedule, counters, steps)
       counters.epoch = epoch + 1
       row.update(epoch=epoch, env_samples=counters.env_samples * ranks, updates=counters.updates)
       if log is not None:
         log.add(row)
+      diverged = unhealthy(row, counters.updates - updates_before, steps * learner.num_worlds * ranks)
+      if diverged is not None:  # every rank read the same sums: all stop here, none saves
+        break
       bar.update(1)
       bar.set_postfix(
         sps=f"{row['env_sps']:.0f}", ups=f"{row['ups']:.1f}", ret=logs.returned(row, 2), bad=f"{row['bad_resets']:.0f}"
@@ -497,6 +529,7 @@ def run_epochs(
       checkpointed = counters.epoch % run.checkpoint_every == 0 or counters.epoch == run.epochs or stopping
       if checkpointed:
         save_checkpoint(path, learner, counters, config)
+        saved_epoch = counters.epoch
       if lead and checkpointed and not run.progress:
         print(logs.progress_line(row, run.epochs), flush=True)
       elif lead and any(row[name] for name in logs.FAULT_SCALARS):  # a faulty epoch is never silent
@@ -507,7 +540,14 @@ def run_epochs(
     bar.close()
     if log is not None:
       log.close()
-  summary = distributed.on_rank0(lambda: finish(directory, metrics, title))
+  if diverged is not None:
+    kept = f"the last checkpoint, epoch {saved_epoch}, is kept" if saved_epoch else "no checkpoint was written"
+    message = (f"stopped at epoch {counters.epoch} of {run.epochs}: {diverged}; nothing of it was saved and {kept} "
+               "(lower the learning rates, or check the env's rewards and observations)")  # fmt: skip
+    distributed.on_rank0(lambda: finish(directory, metrics, title, ended("diverged", message)))
+    raise Diverged(message)
+  how = "completed" if counters.epoch >= run.epochs else "stopped" if signalled is not None else "out of time"
+  summary = distributed.on_rank0(lambda: finish(directory, metrics, title, ended(how, f"epoch {counters.epoch}")))
   if signalled is not None and counters.epoch < run.epochs:
     message = f"stopped at epoch {counters.epoch} of {run.epochs} with a checkpoint; --run.resume continues"
     distributed.on_rank0(lambda: print(message, file=sys.stderr, flush=True))
@@ -518,11 +558,18 @@ def run_epochs(
   return summary
 
 
-def finish(directory: Path, metrics: tuple[str, ...], title: str) -> dict[str, float]:
-  """The return plot and summary.json of a run's progress.csv; returns the summary."""
+def ended(how: str, detail: str) -> dict[str, str]:
+  """How a run ended, for its summary: "completed", "stopped" (a signal), "out of time"
+  (run.max_minutes) or "diverged" (a non-finite learner or every world bad: Diverged)."""
+  return {"ended": how, "ended_detail": detail}
+
+
+def finish(directory: Path, metrics: tuple[str, ...], title: str, end: dict[str, str]) -> dict:
+  """The return plot and summary.json of a run's progress.csv, with how the run ended (ended);
+  returns the summary."""
   rows = logs.read_csv(directory / logs.CSV_NAME)
   logs.plot_returns(rows, directory / "return.png", title)
-  summary = logs.summarize(rows, metrics)
+  summary = {**logs.summarize(rows, metrics), **end}
   write_json(summary, directory / "summary.json")
   print(logs.summary_line(summary, metrics), flush=True)
   return summary
@@ -557,7 +604,7 @@ def cli(main: Callable[[], object]) -> None:
   try:
     with signals.handled(signals.interrupt):  # before the epochs: nothing to save yet
       main()
-  except (rundir.RunDirError, ckpt.CheckpointError, ValueError, FileNotFoundError) as error:
+  except (rundir.RunDirError, ckpt.CheckpointError, Diverged, ValueError, FileNotFoundError) as error:
     raise SystemExit(f"error: {error}" if distributed.rank() == 0 else 1) from None
   except KeyboardInterrupt as error:
     signum = signals.signum_of(error)

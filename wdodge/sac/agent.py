@@ -101,19 +101,31 @@ class SACConfig:
     check_bools(self, "normalize_obs", "compile", "cuda_graph", "fused_critic")
 
 
-def _apply_gradients(*steps: tuple[torch.optim.Optimizer, torch.Tensor, list[nn.Parameter]]) -> None:
+HEALTH = ("losses", "gradients", "parameters")  # what SAC.update's "nonfinite" metric flags, in order
+
+
+def _apply_gradients(*steps: tuple[torch.optim.Optimizer, torch.Tensor, list[nn.Parameter]]) -> torch.Tensor:
   """One optimiser step per (optimizer, loss, params), each on loss w.r.t. params only, with
-  the gradients of all of them averaged across data-parallel ranks first (one all_reduce).
+  the gradients of all of them averaged across data-parallel ranks first (one all_reduce);
+  returns the largest gradient magnitude (a device scalar, NaN where any gradient is NaN).
 
   autograd.grad leaves every other leaf alone: under the actor loss the backward pass
   flows through the critics to the action but computes no critic weight gradients.
   """
   grads = [torch.autograd.grad(loss, params) for _, loss, params in steps]
-  distributed.average_([g for step_grads in grads for g in step_grads])
+  flat = [g for step_grads in grads for g in step_grads]
+  distributed.average_(flat)
   for (optimizer, _, params), step_grads in zip(steps, grads):
     for param, grad in zip(params, step_grads):
       param.grad = grad
     optimizer.step()
+  return max_abs(flat)
+
+
+def max_abs(tensors: list[torch.Tensor]) -> torch.Tensor:
+  """The largest |element| of tensors, on their device without a host sync; NaN propagates
+  (the inf-norm, which cannot overflow where a 2-norm of large finite values would)."""
+  return torch.nn.utils.get_total_norm(tensors, norm_type=math.inf, foreach=None)
 
 
 def check_device(config: SACConfig, device: torch.device | str) -> torch.device:
@@ -221,7 +233,8 @@ class SAC:
 
   def update(self, batch: Batch) -> dict[str, torch.Tensor]:
     """One gradient step of every part on a batch of raw transitions; returns detached
-    scalar metrics (no host sync)."""
+    scalar metrics and "nonfinite", a (3,) float flag of non-finite losses, gradients and
+    parameters after the step (HEALTH; no host sync: a captured graph writes it too)."""
     with self._matmul_precision():
       return self._update(batch)
 
@@ -229,16 +242,20 @@ class SAC:
     alpha = self.alpha
     obs, next_obs = self.normalize(batch.obs), self.normalize(batch.next_obs)
     critic_loss, q_mean = self._critic_loss(obs, next_obs, batch, alpha)
-    _apply_gradients((self.critic_opt, critic_loss, self._critic_params))
+    critic_grad = _apply_gradients((self.critic_opt, critic_loss, self._critic_params))
 
     # The temperature's loss reads the actor pass's log-probs (detached) and log(alpha),
     # which the actor's step leaves alone: both steps share one gradient all_reduce.
     actor_loss, log_prob = self._actor_loss(obs, alpha)
     alpha_loss = losses.alpha_loss(self.log_alpha, log_prob, self.target_entropy)
-    _apply_gradients((self.actor_opt, actor_loss, self._actor_params), (self.alpha_opt, alpha_loss, [self.log_alpha]))
+    actor_grad = _apply_gradients(
+      (self.actor_opt, actor_loss, self._actor_params), (self.alpha_opt, alpha_loss, [self.log_alpha])
+    )
 
     self._update_targets()
+    health = [torch.stack([critic_loss, actor_loss, alpha_loss]).detach(), torch.stack([critic_grad, actor_grad])]
     return {
+      "nonfinite": torch.stack([~t.isfinite().all() for t in (*health, self.parameters_max_abs())]).float(),
       "critic_loss": critic_loss.detach(),
       "actor_loss": actor_loss.detach(),
       "alpha_loss": alpha_loss.detach(),
@@ -246,6 +263,17 @@ class SAC:
       "entropy": -log_prob.detach().mean(),
       "q": q_mean,
     }
+
+  @torch.no_grad()
+  def parameters_max_abs(self) -> torch.Tensor:
+    """The largest |weight| of the actor, critics, targets, log(alpha) and normaliser (NaN
+    where any is NaN): a device scalar."""
+    return max_abs([t for t in self.policy_tensors() if t.is_floating_point()])
+
+  def policy_tensors(self) -> list[torch.Tensor]:
+    """Every learned tensor: what a checkpoint must never hold non-finite."""
+    parts = [self.actor, self.critic, self.critic_target] + ([self.obs_norm] if self.obs_norm is not None else [])
+    return [t.detach() for part in parts for t in (*part.parameters(), *part.buffers())] + [self.log_alpha.detach()]
 
   @torch.no_grad()
   def _update_targets(self) -> None:
