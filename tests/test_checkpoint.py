@@ -102,10 +102,13 @@ def test_a_file_or_folder_that_is_no_policy_is_named_in_a_clear_error(tmp_path):
     ckpt.CheckpointError, match=re.escape(f"checkpoint {tmp_path} is a directory: name its policy.pt")
   ):
     FrozenPolicy.from_checkpoint(tmp_path, "cpu")
-  for other in ({"weights": torch.zeros(3)}, {"agent": {"obs_size": 4}}, [torch.zeros(3)]):
+  for other in ({"weights": torch.zeros(3)}, {"agent": {"obs_size": 4}}):
     ckpt.save_atomic(other, tmp_path / "other.pt")
     with pytest.raises(ckpt.CheckpointError, match=r"other.pt is not a wdodge policy .*: it holds no actor"):
       FrozenPolicy.from_checkpoint(tmp_path / "other.pt", "cpu")
+  torch.save([torch.zeros(3)], tmp_path / "other.pt")
+  with pytest.raises(ckpt.CheckpointError, match=r"other.pt is no wdodge checkpoint: it holds a list, not a dict"):
+    FrozenPolicy.from_checkpoint(tmp_path / "other.pt", "cpu")
 
 
 def test_round_trip_restores_everything(tmp_path):

@@ -114,7 +114,7 @@ def test_resume_refuses_a_changed_config_with_a_field_by_field_diff(tmp_path):
     pendulum_run(tmp_path, allowed, resized)
   assert "  sac.buffer_size: 2000 -> 3000 (the replay buffer's capacity)" in str(error.value).splitlines()
   assert "  sac.normalize_obs: True -> False (the obs normaliser's statistics" in str(error.value)
-  with pytest.raises(rundir.RunDirError, match="run.allow_change names sac.actr_lr, which is no field"):
+  with pytest.raises(rundir.RunDirError, match="--run.allow-change names sac.actr_lr, which is no field"):
     pendulum_run(tmp_path, dataclasses.replace(longer, allow_change=("sac.actr_lr",)), changed)
   assert run_files(tmp_path) == before
 

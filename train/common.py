@@ -237,7 +237,7 @@ def save_checkpoint(path: Path, learner: Learner, counters: Counters, config: di
   under torchrun every other rank's share first (rank_path)."""
   rank = distributed.rank()
   if rank > 0:
-    ckpt.save_atomic(rank_share(learner, counters), rank_path(path, rank), keep_previous=True)
+    ckpt.save_atomic(rank_share(learner, counters), rank_path(path, rank), keep_previous=True, kind="share")
   distributed.barrier()
   if rank > 0:
     return
@@ -247,28 +247,50 @@ def save_checkpoint(path: Path, learner: Learner, counters: Counters, config: di
     "config": config,
     "world_size": distributed.world_size(),
   }
-  ckpt.save_atomic(state, path, keep_previous=True)
+  ckpt.save_atomic(state, path, keep_previous=True, kind="checkpoint")
   # Its counters say which epoch's actor it holds (a kill between the two saves leaves it one behind).
-  policy = {"agent": learner.agent.policy_state_dict(), "config": config, "counters": dataclasses.asdict(counters)}
-  ckpt.save_atomic(policy, path.with_name(POLICY), keep_previous=True)
+  ckpt.save_atomic(policy_file(learner, counters, config), path.with_name(POLICY), keep_previous=True, kind="policy")
+
+
+def policy_file(learner: Learner, counters: Counters, config: dict) -> dict:
+  return {"agent": learner.agent.policy_state_dict(), "config": config, "counters": dataclasses.asdict(counters)}
+
+
+def ensure_policy(directory: Path, learner: Learner, counters: Counters, config: dict) -> None:
+  """Writes policy.pt from the resumed learner where it is missing, unreadable or older than
+  the checkpoint (a run killed between the two saves), saying so."""
+  path = directory / POLICY
+  epoch = None
+  try:
+    epoch = ckpt.load(path, kind="policy")["counters"]["epoch"]
+    was = f"of epoch {epoch}"
+  except FileNotFoundError:
+    was = "missing"
+  except (ckpt.CheckpointError, KeyError) as error:
+    was = f"unusable ({error})"
+  if epoch is not None and epoch >= counters.epoch:
+    return
+  ckpt.save_atomic(policy_file(learner, counters, config), path, keep_previous=epoch is not None, kind="policy")
+  print(f"--run.resume: {path} was {was}; written from the checkpoint (epoch {counters.epoch})", file=sys.stderr,
+        flush=True)  # fmt: skip
 
 
 def load_checkpoint(path: Path, learner: Learner) -> tuple[Counters, bool]:
   """Restores the learner; returns the counters and whether the open episodes came back
   too (checkpoints of envs without snapshots restart their episodes)."""
-  return restore(ckpt.load(path), learner)
+  return restore(ckpt.load(path, kind="checkpoint"), learner)
 
 
 def load_latest(path: Path) -> tuple[dict, Path]:
   """The checkpoint at path or, if that one is missing or unreadable, the previous one (with a
   warning); returns the state and the file it came from."""
   try:
-    return ckpt.load(path), path
+    return ckpt.load(path, kind="checkpoint"), path
   except (FileNotFoundError, ckpt.CheckpointError) as error:
     latest_error = f"checkpoint {path} is missing" if isinstance(error, FileNotFoundError) else str(error)
   prev = ckpt.previous(path)
   try:
-    state = ckpt.load(prev)
+    state = ckpt.load(prev, kind="checkpoint")
   except (FileNotFoundError, ckpt.CheckpointError) as error:
     prev_error = f"the previous one, {prev}, is missing" if isinstance(error, FileNotFoundError) else str(error)
     raise ckpt.CheckpointError(f"cannot resume: {latest_error}, and {prev_error}") from None
@@ -316,7 +338,7 @@ def rank_shares(path: Path, epoch: int, world_size: int) -> list[Path]:
 
 def _epoch_of(path: Path) -> int | None:
   try:
-    return ckpt.load(path)["counters"]["epoch"]
+    return ckpt.load(path, kind="share")["counters"]["epoch"]
   except ckpt.CheckpointError:
     return None
 
@@ -406,7 +428,11 @@ def resume(
 
   path, changes, shares = distributed.on_rank0(check_on_rank0)
   rank = distributed.rank()
-  state = loaded["state"] if rank == 0 else {**ckpt.load(path), **ckpt.load(shares[rank - 1])}
+  state = (
+    loaded["state"]
+    if rank == 0
+    else {**ckpt.load(path, kind="checkpoint"), **ckpt.load(shares[rank - 1], kind="share")}
+  )
   fresh = {name: view.clone() for name, view in params.items()}  # as the new config built them
   counters, episodes_restored = restore(state, learner)
   agent = learner.agent
@@ -456,11 +482,13 @@ def train(
 ) -> dict[str, float]:
   """The epoch loop with checkpoints, logs, the final plot and summary, holding the run
   directory's lock; returns the summary."""
+  rundir.check_allowed(run.allow_change, config)
   stop = signals.StopRequest()
   with rank0_lock(directory), signals.handled(stop):
     resuming = distributed.on_rank0(lambda: rundir.prepare(directory, run.resume, run.overwrite))
     if resuming:
       counters, restored, record = resume(directory, learner, config, run.allow_change)
+      distributed.on_rank0(lambda: ensure_policy(directory, learner, counters, config))
       if counters.epoch >= run.epochs:
         message = (f"--run.resume: {directory} has {counters.epoch} epochs, --run.epochs {run.epochs} asks no more; "
                    "nothing to train (raise --run.epochs to continue)")  # fmt: skip
@@ -580,6 +608,7 @@ def train_dodge(make_learner: Callable[[], Learner], config, script: str, agent:
   and agent; the run directory is checked before make_learner builds the env."""
   partial = config.env.partial
   directory = run_dir(config.run, f"{script}-partial" if partial else script, config.seed)
+  rundir.check_allowed(config.run.allow_change, dataclasses.asdict(config))
   distributed.on_rank0(lambda: rundir.precheck(directory, config.run.resume, config.run.overwrite))
   title = f"DodgeBall-v0 ({'partial' if partial else 'full'} obs), {agent}"
   return train(make_learner(), config.run, directory, config.seed, saved_config(config), title)
@@ -599,13 +628,19 @@ def saved_config(config) -> dict:
 def cli(main: Callable[[], object]) -> None:
   """Runs a script's main from the command line: a run directory, checkpoint or value that
   the run cannot use (the checks' ValueError, a missing file) ends it with the error's message
-  (exit status 1; said by rank 0 alone under torchrun, where every rank stops), not a traceback;
+  (exit status 1; said by rank 0 alone under torchrun, where every rank stops), not a traceback,
+  as does a full disk (one line naming the file);
   a run stopped by a signal (wdodge.train.signals) exits with 128 + its number."""
   try:
     with signals.handled(signals.interrupt):  # before the epochs: nothing to save yet
       main()
   except (rundir.RunDirError, ckpt.CheckpointError, Diverged, ValueError, FileNotFoundError) as error:
     raise SystemExit(f"error: {error}" if distributed.rank() == 0 else 1) from None
+  except OSError as error:
+    if not ckpt.disk_full(error):
+      raise
+    message = f"error: no space left on the device to write {error.filename}; free space and --run.resume"
+    raise SystemExit(message if distributed.rank() == 0 else 1) from None
   except KeyboardInterrupt as error:
     signum = signals.signum_of(error)
     if distributed.rank() == 0 and not isinstance(error, signals.Stopped):  # a Stopped run has said so

@@ -46,6 +46,7 @@ def run(config: Config) -> dict[str, float]:
   where = common.setup_torch(config.seed, config.device, config.run)
   directory = common.run_dir(config.run, "pretrain_low", config.seed)
   # Before the env is built.
+  rundir.check_allowed(config.run.allow_change, dataclasses.asdict(config))
   distributed.on_rank0(lambda: rundir.precheck(directory, config.run.resume, config.run.overwrite))
   env = wdodge.make("Direction-v0", config.num_worlds, where.device, where.seed, config=config.env)
   learner = common.flat_learner(env, config.sac)

@@ -79,8 +79,12 @@ class RunLock:
     self.fd: int | None = None
 
   def __enter__(self) -> "RunLock":
-    self.path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+      self.path.parent.mkdir(parents=True, exist_ok=True)
+      fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as error:  # a file at the path, or a folder this user cannot write
+      raise RunDirError(f"run directory {self.path.parent} cannot be used: {error.strerror} ({error.filename}); "
+                        "name a directory this user can write with --run.dir") from None  # fmt: skip
     try:
       fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -119,6 +123,11 @@ def prepare(directory: Path, resume: bool, overwrite: bool) -> bool:
     delete_run_files(directory, entries, "--run.resume: no checkpoint to continue yet, starting afresh;")
   elif resume and not resuming:
     print(f"--run.resume: {directory} holds no run yet; starting a fresh run", file=sys.stderr, flush=True)
+  elif leftovers := [name for name in entries if name.endswith(".tmp")]:  # saves cut short by a kill or a full disk
+    for name in leftovers:
+      (directory / name).unlink()
+    print(f"--run.resume: deleted {', '.join(leftovers)} (writes cut short) in {directory}", file=sys.stderr,
+          flush=True)  # fmt: skip
   return resuming
 
 
@@ -195,11 +204,7 @@ def config_changes(saved: dict, new: dict, allowed: tuple[str, ...], env_params:
   if (why := other_script(saved, new)) is not None:
     raise RunDirError(f"--run.resume: {why}; use another --run.dir")
   old_flat, new_flat = flatten(saved), flatten(new)
-  allowed = {name.replace("-", "_") for name in allowed}
-  unknown = sorted(allowed - set(new_flat))
-  if unknown:
-    raise RunDirError(f"run.allow_change names {', '.join(unknown)}, which is no field of this script's config "
-                      "(dotted names such as sac.actor_lr or env.ctrl_cost_weight)")  # fmt: skip
+  allowed = check_allowed(allowed, new)
   # Only the fields both configs hold: one the checkpoint lacks was added to the code since,
   # and its default keeps what that run did (one the code dropped no longer applies).
   names = old_flat.keys() & new_flat.keys()
@@ -218,6 +223,18 @@ def config_changes(saved: dict, new: dict, allowed: tuple[str, ...], env_params:
     lines.append("not changeable on a live run (start a new run to change them):")
     lines += [f"  {name}: {changes[name][0]!r} -> {changes[name][1]!r} ({why})" for name, why in fixed.items()]
   raise RunDirError("\n".join(lines))
+
+
+def check_allowed(allowed: tuple[str, ...], config: dict) -> set[str]:
+  """The --run.allow-change names as config fields (dashes as underscores); raises RunDirError
+  naming those that are no field of config: a typo is told at the start of any run, not on
+  the resume it was meant for."""
+  names = {name.replace("-", "_") for name in allowed}
+  unknown = sorted(names - set(flatten(config)))
+  if unknown:
+    raise RunDirError(f"--run.allow-change names {', '.join(unknown)}, which is no field of this script's config "
+                      "(dotted names such as sac.actor_lr or env.ctrl_cost_weight)")  # fmt: skip
+  return names
 
 
 def fixed_reason(name: str, env_params: set[str]) -> str | None:
