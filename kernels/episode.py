@@ -1,4 +1,5 @@
-"""Episode bookkeeping shared by every task: counters, NaN and overflow checks, done flags."""
+"""Episode bookkeeping shared by every task: counters, the fault checks (NaN, overflow, a world that
+leaves the scene), done flags."""
 
 import warp as wp
 
@@ -9,7 +10,14 @@ wp.set_module_options({"enable_backward": False})
 
 # Indices of fault_counts: why a world was reset as bad.
 FAULT_NAN_PHYSICS, FAULT_OVERFLOW, FAULT_BAD_ACTION = 0, 1, 2
-NUM_FAULTS = 3
+FAULT_OUT_OF_SCENE, FAULT_BAD_QUATERNION, FAULT_TOO_FAST = 3, 4, 5
+NUM_FAULTS = 6
+# The squared norms of the quaternions a step accepts. Before the physics: any finite one
+# that has a direction (the reset noise of Ant-v5 leaves them off unit; the physics
+# normalises them), not one of norm ~0, which MuJoCo would replace by the identity. After
+# it: unit, but for float32 rounding (~1e-7).
+QUATERNION_NORM2_BEFORE = (1e-6, float("inf"))
+QUATERNION_NORM2_AFTER = (1.0 - 1e-3, 1.0 + 1e-3)
 
 
 @wp.kernel
@@ -41,6 +49,94 @@ def check_overflow(naconmax: int, njmax: int, nacon: wp.array, ncollision: wp.ar
     inputs=[naconmax, njmax, nacon, ncollision, nefc],
     outputs=[overflow],
     device=overflow.device,
+  )
+
+
+@wp.kernel
+def _check_quaternions(
+  # Model:
+  quat_adr: wp.array(dtype=int),
+  norm2_range: wp.vec2,
+  # Data in:
+  qpos_in: wp.array2d(dtype=float),
+  # Out:
+  bad_quaternion_out: wp.array(dtype=wp.bool),
+):
+  worldid, quatid = wp.tid()
+  adr = quat_adr[quatid]
+  norm2 = float(0.0)
+  for i in range(4):
+    norm2 += qpos_in[worldid, adr + i] * qpos_in[worldid, adr + i]
+  # Written so that a NaN fails it too.
+  if not (norm2 >= norm2_range[0] and norm2 <= norm2_range[1]):
+    bad_quaternion_out[worldid] = True
+
+
+def check_quaternions(quat_adr: wp.array, norm2_range: tuple[float, float], qpos: wp.array, bad_quaternion: wp.array):
+  """Sets ``bad_quaternion`` (N,) where a quaternion of qpos (at the addresses ``quat_adr``:
+  every free and ball joint's) is non-finite or has a squared norm outside ``norm2_range``
+  (QUATERNION_NORM2_BEFORE, run before the physics, which would normalise a NaN or zero one
+  into a unit one and hide it; QUATERNION_NORM2_AFTER after it)."""
+  if quat_adr.shape[0] == 0:
+    return
+  wp.launch(
+    _check_quaternions,
+    dim=(qpos.shape[0], quat_adr.shape[0]),
+    inputs=[quat_adr, wp.vec2(*norm2_range), qpos],
+    outputs=[bad_quaternion],
+    device=qpos.device,
+  )
+
+
+@wp.kernel
+def _check_scene(
+  # Model:
+  nv: int,
+  root_qposadr: int,
+  # Scene bounds:
+  half_width: float,
+  z_range: wp.vec2,
+  max_qvel: float,
+  # Data in:
+  qpos_in: wp.array2d(dtype=float),
+  qvel_in: wp.array2d(dtype=float),
+  # Out:
+  out_of_scene_out: wp.array(dtype=wp.bool),
+  too_fast_out: wp.array(dtype=wp.bool),
+):
+  worldid = wp.tid()
+  x = qpos_in[worldid, root_qposadr]
+  y = qpos_in[worldid, root_qposadr + 1]
+  z = qpos_in[worldid, root_qposadr + 2]
+  # Comparisons with NaN are False: a non-finite state is nan_physics, not these.
+  out_of_scene_out[worldid] = wp.abs(x) > half_width or wp.abs(y) > half_width or z < z_range[0] or z > z_range[1]
+  too_fast = bool(False)
+  for i in range(nv):
+    if wp.abs(qvel_in[worldid, i]) > max_qvel:
+      too_fast = True
+  too_fast_out[worldid] = too_fast
+
+
+def check_scene(
+  nv: int,
+  root_qposadr: int,
+  half_width: float,
+  z_range: tuple[float, float],
+  max_qvel: float,
+  qpos: wp.array,
+  qvel: wp.array,
+  out_of_scene: wp.array,
+  too_fast: wp.array,
+):
+  """Sets ``out_of_scene`` (N,) where the robot's root (x, y, z at ``root_qposadr``) is past
+  ``half_width`` in x or y or outside ``z_range``, and ``too_fast`` (N,) where any qvel entry
+  is past ``max_qvel`` in magnitude; clears both elsewhere."""
+  wp.launch(
+    _check_scene,
+    dim=qpos.shape[0],
+    inputs=[nv, root_qposadr, half_width, wp.vec2(*z_range), max_qvel, qpos, qvel],
+    outputs=[out_of_scene, too_fast],
+    device=qpos.device,
   )
 
 
@@ -96,13 +192,17 @@ EPISODE_STATE = ("step_count", "episode_return")
 class Faults:
   """Why worlds are bad this step (N,) each, and counts over all worlds.
 
-  overflow, bad_action: set by the step's earlier kernels (in).
+  overflow, bad_action, out_of_scene, bad_quaternion, too_fast: set by the step's earlier
+  kernels (in).
   nan_physics: qpos, qvel or reward not finite; bad: any fault (out).
   bad_resets (1,), counts (NUM_FAULTS,): bad worlds, and each fault, summed (in/out).
   """
 
   overflow: wp.array(dtype=wp.bool)
   bad_action: wp.array(dtype=wp.bool)
+  out_of_scene: wp.array(dtype=wp.bool)
+  bad_quaternion: wp.array(dtype=wp.bool)
+  too_fast: wp.array(dtype=wp.bool)
   nan_physics: wp.array(dtype=wp.bool)
   bad: wp.array(dtype=wp.bool)
   bad_resets: wp.array(dtype=int)
@@ -137,7 +237,8 @@ def _finish_step(
       finite = False
   overflow = faults.overflow[worldid]
   bad_action = faults.bad_action[worldid]
-  bad = not finite or overflow or bad_action
+  left = faults.out_of_scene[worldid] or faults.bad_quaternion[worldid] or faults.too_fast[worldid]
+  bad = not finite or overflow or bad_action or left
 
   if bad:
     reward_inout[worldid] = 0.0
@@ -169,6 +270,12 @@ def _finish_step(
     wp.atomic_add(faults.counts, FAULT_OVERFLOW, 1)
   if bad_action:
     wp.atomic_add(faults.counts, FAULT_BAD_ACTION, 1)
+  if faults.out_of_scene[worldid]:
+    wp.atomic_add(faults.counts, FAULT_OUT_OF_SCENE, 1)
+  if faults.bad_quaternion[worldid]:
+    wp.atomic_add(faults.counts, FAULT_BAD_QUATERNION, 1)
+  if faults.too_fast[worldid]:
+    wp.atomic_add(faults.counts, FAULT_TOO_FAST, 1)
 
 
 def finish_step(
@@ -185,8 +292,9 @@ def finish_step(
   """Advances the episode counters and decides which worlds end this step.
 
   A world is bad when its qpos, qvel or reward is not finite (``faults.nan_physics``), when
-  its physics dropped contacts or constraint rows (``faults.overflow``) or when its action
-  was not finite (``faults.bad_action``): its reward is zeroed, it ends as truncated and
+  its physics dropped contacts or constraint rows (``faults.overflow``), when its action
+  was not finite (``faults.bad_action``) or when it left the scene (``faults.out_of_scene``,
+  ``bad_quaternion``, ``too_fast``): its reward is zeroed, it ends as truncated and
   ``faults.bad_resets`` and ``faults.counts`` count it. Grouped in structs, the arrays of
   one role cannot be passed in the place of another's.
   """

@@ -5,6 +5,7 @@ import pytest
 import torch
 
 import wdodge
+from wdodge.envs.base import FAULTS
 
 NWORLD = 4
 BALL = slice(15, 18)  # ball position in qpos; its linear velocity is qvel[14:17]
@@ -193,7 +194,7 @@ def test_nan_world_is_reset_and_counted():
   assert truncated.tolist() == [False, True, False]
   assert not terminated.any()
   assert reward[1] == 0.0
-  assert int(env.counters["bad_resets"][0]) == 1 and env.faults() == {"nan_physics": 1, "overflow": 0, "bad_action": 0}
+  assert int(env.counters["bad_resets"][0]) == 1 and env.faults() == {**dict.fromkeys(FAULTS, 0), "nan_physics": 1}
   assert torch.isfinite(obs).all() and torch.isfinite(env.state["qpos"]).all()
   # No successor obs to bootstrap from: zeros, not the NaN state's (the README's recipe reads it).
   assert (info["final_obs"][1] == 0).all() and torch.equal(info["final_obs"][[0, 2]], obs[[0, 2]])

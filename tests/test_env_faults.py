@@ -10,6 +10,7 @@ import pytest
 import torch
 
 import wdodge
+from wdodge.envs.base import FAULTS
 
 _N = 3
 
@@ -65,7 +66,7 @@ def test_constraint_overflow_flags_only_its_world():
   _bury(env, [0])
   _, _, _, _, info = env.step(torch.zeros(_N, 8))
   assert info["overflow"].tolist() == [True, False, False]
-  assert env.faults() == {"nan_physics": 0, "overflow": 1, "bad_action": 0}
+  assert env.faults() == {**dict.fromkeys(FAULTS, 0), "overflow": 1}
 
 
 def test_overflow_in_an_early_substep_is_caught():
@@ -98,7 +99,7 @@ def test_nan_action_unchecked_is_flagged_and_isolated():
   assert info["bad_action"].tolist() == [False, True, False] and info["bad_reset"].tolist() == [False, True, False]
   assert truncated[1] and not terminated[1] and reward[1] == 0.0
   np.testing.assert_array_equal(obs[[0, 2]], ref_obs[[0, 2]])
-  assert env.faults() == {"nan_physics": 0, "overflow": 0, "bad_action": 1}
+  assert env.faults() == {**dict.fromkeys(FAULTS, 0), "bad_action": 1}
   assert int(env.counters["bad_resets"][0]) == 1 and all(v.shape[0] == _N for v in info.values())
 
 

@@ -15,6 +15,7 @@ from gymnasium.utils.env_checker import check_env
 
 import wdodge  # registers the ids
 import wdodge.gym
+from wdodge.envs.base import FAULTS
 from wdodge.gym import SingleWorldEnv
 
 
@@ -141,7 +142,7 @@ def test_vector_env_info_is_per_world_with_masks_and_no_done(vec):
     *_, truncated, info = vec.step(torch.zeros(4, 8))
   assert truncated.all()
   assert "done" not in info and "bad_resets" not in info
-  assert vec.counters == {"bad_resets": 0, "nan_physics": 0, "overflow": 0, "bad_action": 0}
+  assert vec.counters == {"bad_resets": 0, **dict.fromkeys(FAULTS, 0)}
   final = info.pop("final_info")
   for key, value in info.items():
     assert value.shape[0] == 4, key

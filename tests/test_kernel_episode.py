@@ -14,7 +14,8 @@ _NQ, _NV = 22, 20  # the dodge-ball layout
 _ANT_NQ, _ANT_NV = 15, 14
 _TORSO_Z_ADR = 2
 _BAD_RESETS0 = 5
-_FAULTS0 = np.array([3, 1, 4], np.int32)
+_FAULTS0 = np.array([3, 1, 4, 1, 5, 9], np.int32)
+_LEFT_SCENE = ("out_of_scene", "bad_quaternion", "too_fast")  # flags set before finish_step, as overflow is
 
 
 def _i(x) -> wp.array:
@@ -88,7 +89,11 @@ def _step_inputs(nworld: int, seed: int) -> dict:
   overflow[8:15] = bad_action[8:15] = False
   overflow[15], bad_action[16] = True, True
   overflow[17] = bad_action[17] = True
+  left = r.random((len(_LEFT_SCENE), nworld)) < 0.05  # out_of_scene, bad_quaternion, too_fast
+  left[:, 8:15] = False
+  left[[0, 1, 2], [20, 21, 22]] = True
   return {
+    **dict(zip(_LEFT_SCENE, left)),
     "qpos": qpos,
     "qvel": qvel,
     "max_episode_steps": max_steps,
@@ -126,8 +131,8 @@ def _finish(inputs: dict, bool_fill: bool) -> dict:
   ep = _struct(episode.Episode, any_done=arrays["any_done"], **{name: arrays[name] for name in names})
   faults = _struct(
     episode.Faults, overflow=_b(inputs["overflow"]), bad_action=_b(inputs["bad_action"]),
-    nan_physics=arrays["nan_physics"], bad=arrays["bad"], bad_resets=arrays["bad_resets"],
-    counts=arrays["fault_counts"],
+    **{name: _b(inputs[name]) for name in _LEFT_SCENE}, nan_physics=arrays["nan_physics"], bad=arrays["bad"],
+    bad_resets=arrays["bad_resets"], counts=arrays["fault_counts"],
   )  # fmt: skip
   qpos, qvel = _f(inputs["qpos"]), _f(inputs["qvel"])
   episode.finish_step(_NQ, _NV, _TORSO_Z_ADR, rule, qpos, qvel, arrays["reward"], ep, faults)
@@ -151,7 +156,8 @@ def _unit_quaternions(qpos: np.ndarray) -> None:
 def _finish_reference(inputs: dict) -> dict:
   finite = np.isfinite(inputs["qpos"]).all(axis=1) & np.isfinite(inputs["qvel"]).all(axis=1)
   finite &= np.isfinite(inputs["reward"])
-  bad = ~finite | inputs["overflow"] | inputs["bad_action"]
+  left = [inputs[name] for name in _LEFT_SCENE]
+  bad = ~finite | inputs["overflow"] | inputs["bad_action"] | np.any(left, axis=0)
   reward = np.where(bad, np.float32(0.0), inputs["reward"])
   step = inputs["step_count"] + 1
   ret = inputs["episode_return"] + reward
@@ -169,7 +175,8 @@ def _finish_reference(inputs: dict) -> dict:
     "done": done,
     "any_done": np.array([int(done.any())]),
     "bad_resets": np.array([_BAD_RESETS0 + bad.sum()]),
-    "fault_counts": _FAULTS0 + np.array([(~finite).sum(), inputs["overflow"].sum(), inputs["bad_action"].sum()]),
+    "fault_counts": _FAULTS0
+    + np.array([(~finite).sum(), inputs["overflow"].sum(), inputs["bad_action"].sum(), *(f.sum() for f in left)]),
     "final_return": np.where(done, ret, np.float32(np.nan)),
     "final_length": np.where(done, step, _SENTINEL),
   }
@@ -214,6 +221,7 @@ def test_finish_step_without_ends():
     "terminate_when_unhealthy": np.ones(nworld, bool),
     "overflow": np.zeros(nworld, bool),
     "bad_action": np.zeros(nworld, bool),
+    **{name: np.zeros(nworld, bool) for name in _LEFT_SCENE},
     "reward": r.normal(size=nworld).astype(np.float32),
     "step_count": r.integers(0, 900, nworld).astype(np.int32),
     "episode_return": r.normal(size=nworld).astype(np.float32),

@@ -107,3 +107,10 @@ def constraint_bound(mjm: mujoco.MjModel, geom_pairs) -> int:
   rows += int(mjm.jnt_limited.sum()) + int(mjm.tendon_limited.sum()) + int((mjm.dof_frictionloss > 0).sum())
   rows += sum(equality_rows.get(t, 1) for t in mjm.eq_type)
   return max(1, rows)
+
+
+def quaternion_addresses(mjm: mujoco.MjModel) -> list[int]:
+  """qpos addresses of every quaternion: each free joint's (after its position) and ball joint's."""
+  free, ball = int(mujoco.mjtJoint.mjJNT_FREE), int(mujoco.mjtJoint.mjJNT_BALL)
+  return [int(adr) + (3 if kind == free else 0) for kind, adr in zip(mjm.jnt_type, mjm.jnt_qposadr)
+          if kind in (free, ball)]  # fmt: skip

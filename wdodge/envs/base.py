@@ -28,7 +28,8 @@ from wdodge.envs.config import MAX_RESET_NOISE, SimConfig
 from wdodge.kernels import action as action_kernels
 from wdodge.kernels import episode, rng
 
-FAULTS = ("nan_physics", "overflow", "bad_action")  # info flags of a bad world, in fault_counts order
+# info flags of a bad world, in fault_counts order
+FAULTS = ("nan_physics", "overflow", "bad_action", "out_of_scene", "bad_quaternion", "too_fast")
 # mujoco-warp Data fields a step reads that the next step does not rewrite first.
 PHYSICS_STATE = ("qpos", "qvel", "act", "ctrl", "time", "qacc_warmstart")
 _RUNTIME_FIELDS = ("check_actions", "graph")  # config fields that do not change what a state means
@@ -141,10 +142,11 @@ class BatchedEnv:
       them every step; ``set_params`` writes them, checked, to randomise a task per world.
     step_count: view (N,) int32 of the env steps taken in each world's current episode
       (0 right after a reset); read-only for callers.
-    fault_counts: view (3,) int32 of the bad worlds reset since the last reset(), by fault
-      (FAULTS order: NaN physics, contact/constraint overflow, non-finite action).
+    fault_counts: view (6,) int32 of the bad worlds reset since the last reset(), by fault
+      (FAULTS order: NaN physics, contact/constraint overflow, non-finite action, root out of
+      the scene box, non-finite or non-unit quaternion, qvel past max_qvel).
     counters: the views that count over all worlds (``bad_resets`` (1,), ``fault_counts``
-      (3,)); ``info`` holds per-world values only, shaped (N, ...).
+      (6,)); ``info`` holds per-world values only, shaped (N, ...).
     physics: the solver and collision options the simulator runs (wdodge.envs.physics.describe).
   """
 
@@ -232,6 +234,10 @@ class BatchedEnv:
     self._nan_physics = wp.zeros(n, dtype=wp.bool)
     self._overflow = wp.zeros(n, dtype=wp.bool)
     self._bad_action = wp.zeros(n, dtype=wp.bool)
+    self._out_of_scene = wp.zeros(n, dtype=wp.bool)
+    self._bad_quaternion = wp.zeros(n, dtype=wp.bool)
+    self._too_fast = wp.zeros(n, dtype=wp.bool)
+    self._quat_adr = wp.array(models.quaternion_addresses(self.mjm), dtype=int)
     self._done = wp.zeros(n, dtype=wp.bool)
     self._any_done = wp.zeros(1, dtype=int)
     self._bad_resets = wp.zeros(1, dtype=int)
@@ -248,7 +254,8 @@ class BatchedEnv:
       final_return=self._final_return, final_length=self._final_length, any_done=self._any_done,
     )  # fmt: skip
     self._faults = struct(
-      episode.Faults, overflow=self._overflow, bad_action=self._bad_action, nan_physics=self._nan_physics,
+      episode.Faults, overflow=self._overflow, bad_action=self._bad_action, out_of_scene=self._out_of_scene,
+      bad_quaternion=self._bad_quaternion, too_fast=self._too_fast, nan_physics=self._nan_physics,
       bad=self._bad, bad_resets=self._bad_resets, counts=self._fault_counts,
     )  # fmt: skip
     # Two obs buffers, written in turn, so the obs a learner holds survives the next step.
@@ -275,6 +282,9 @@ class BatchedEnv:
       "nan_physics": t(self._nan_physics),
       "overflow": t(self._overflow),
       "bad_action": t(self._bad_action),
+      "out_of_scene": t(self._out_of_scene),
+      "bad_quaternion": t(self._bad_quaternion),
+      "too_fast": t(self._too_fast),
       **self._task_info(),
     }
 
@@ -332,6 +342,8 @@ class BatchedEnv:
     self._any_done.zero_()
     self._overflow.zero_()
     self._bad_action.zero_()
+    self._bad_quaternion.zero_()
+    episode.check_quaternions(self._quat_adr, episode.QUATERNION_NORM2_BEFORE, d.qpos, self._bad_quaternion)
     action_kernels.apply_action(
       m.actuator_ctrllimited, m.actuator_ctrlrange, self._action_offset, self._action_scale, self._action, d.ctrl,
       self._bad_action,
@@ -343,6 +355,10 @@ class BatchedEnv:
       episode.check_overflow(d.naconmax, d.njmax, d.nacon, d.ncollision, d.nefc, self._overflow)
       self._after_substep()
     self._task_reward()
+    c = self.config
+    episode.check_quaternions(self._quat_adr, episode.QUATERNION_NORM2_AFTER, d.qpos, self._bad_quaternion)
+    episode.check_scene(m.nv, self._root_qposadr, c.scene_half_width, c.scene_z_range, c.max_qvel, d.qpos, d.qvel,
+                        self._out_of_scene, self._too_fast)  # fmt: skip
     episode.finish_step(
       m.nq, m.nv, self._root_qposadr + 2, self._rule, d.qpos, d.qvel, self._reward, self._episode, self._faults
     )
@@ -432,8 +448,9 @@ class BatchedEnv:
     has none); elsewhere ``final_obs`` equals ``obs``, so it is every world's successor obs
     (to bootstrap from). Where an episode ended,
     ``info["episode_<m>"]`` for each m of ``episode_metrics`` holds its total (``return``
-    float32, ``length`` int32 env steps; the task's counts); ``done``, ``bad_reset``,
-    ``nan_physics``, ``overflow`` and ``bad_action`` are (N,) bools. A world is terminated
+    float32, ``length`` int32 env steps; the task's counts); ``done``, ``bad_reset`` and
+    the faults (FAULTS: ``nan_physics``, ``overflow``, ``bad_action``, ``out_of_scene``,
+    ``bad_quaternion``, ``too_fast``) are (N,) bools. A world is terminated
     or truncated, never both: a world unhealthy on the last step is terminated. The tensors
     alias env buffers, read-only (some of ``info`` is the task's state): ``obs`` stays valid
     until the step after next, the rest until the next step. ``info`` is a new dict each

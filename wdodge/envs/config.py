@@ -16,6 +16,7 @@ from wdodge.checks import (
   check_counts,
   check_finite,
   check_range,
+  is_finite,
   is_int,
   plain_fields,
   warn_user,
@@ -35,6 +36,7 @@ MAX_LENGTH = 1e4
 MAX_SPEED = 1e4
 MAX_ACCELERATION = 1e4
 MAX_REWARD = 1e6
+MAX_SCENE = 1e6  # scene bounds (m, m/s): float32 keeps positions to 0.1 m out there
 MAX_RESET_NOISE = 10.0  # the start noise's scale (rad, m; qvel per s): 1e12 made every world NaN at once
 
 
@@ -74,6 +76,15 @@ class SimConfig:
   """Solver and collision options (wdodge.envs.physics): a preset ("paper", the asset's own,
   or "fast") and the options that override it; a preset's name or a dict of the fields is
   taken for the PhysicsConfig they make."""
+  scene_half_width: float = 1000.0
+  """Largest |x| or |y| (m) of the robot's root: a world whose robot goes further (flung
+  away by an unlimited actuator, say) is reset as bad (info["out_of_scene"])."""
+  scene_z_range: tuple[float, float] = (-10.0, 1000.0)
+  """Heights (m) the robot's root may take: below (through or off the floor) or above, its
+  world is reset as bad (info["out_of_scene"])."""
+  max_qvel: float = 1000.0
+  """Largest |qvel| entry (m/s, rad/s): a world past it is reset as bad (info["too_fast"]),
+  before its speeds overflow. A robot's fastest joints move at a few tens of rad/s."""
   check_actions: bool = True
   """Refuse actions with NaN/inf with an error (one device-to-host sync a step on CUDA).
   Off, such a world's non-finite entries become 0 and the world is reset as bad
@@ -104,6 +115,12 @@ class SimConfig:
     if self.healthy_z_range is not None:
       check_range("healthy_z_range", self.healthy_z_range)
     check_finite(self, "healthy_min_up")
+    for name in ("scene_half_width", "max_qvel"):
+      value = getattr(self, name)
+      check(is_finite(value) and 0.0 < value <= MAX_SCENE, name, f"a number in (0, {MAX_SCENE:g}]", value)
+    check_range("scene_z_range", self.scene_z_range)
+    check(max(map(abs, self.scene_z_range)) <= MAX_SCENE, "scene_z_range", f"within [-{MAX_SCENE:g}, {MAX_SCENE:g}]",
+          self.scene_z_range)  # fmt: skip
     check(-1.0 <= self.healthy_min_up <= 1.0, "healthy_min_up", "in [-1, 1]", self.healthy_min_up)
     object.__setattr__(self, "physics", as_physics(self.physics))
     cone = self.cone
