@@ -145,6 +145,10 @@ def test_action_that_requires_grad_leaves_no_graph_in_the_env(dodge):
     ("hit_reward", -3e38, r"params\['hit_reward'\] must be a finite number, at most 1e\+06 in magnitude"),
     ("ball_gravity", -1.0, r"params\['ball_gravity'\] must be a finite number >= 0"),
     ("terminate_when_unhealthy", 1, r"must be True or False, got 1 \(dtype torch.int64\)"),
+    # True is no reward weight or speed: make refuses it, set_params too.
+    ("hit_reward", True, r"params\['hit_reward'\] must be a finite number, .*got True \(dtype torch.bool\)"),
+    ("ball_speed", torch.tensor([True, False, True]), r"params\['ball_speed'\] must be .*got dtype torch.bool"),
+    ("spawn_height", (True, True), r"params\['spawn_height'\] must be a pair"),
     ("ball_speed", torch.ones(5), r"must be a scalar or broadcast to shape \(3,\), got \(5,\)"),
     ("ball_colour", 1.0, r"set_params: name must be one of \["),
     (
@@ -267,11 +271,12 @@ def test_set_state_checks_everything_before_writing(dodge):
     (_corrupt(saved, "qpos", nan_qpos), r"state\['qpos'\] must be finite"),
     (_corrupt(saved, "ball_speed", saved["ball_speed"] * 0), r"state\['ball_speed'\] must be a finite number > 0"),
     (_corrupt(saved, "identity", None), r"state must come from an env of the same task, size and config"),
+    (_corrupt(saved, "ball_sped", saved["ball_speed"]), r"must hold only the fields .*; got unknown \['ball_sped"),
   ]
-  names = list(saved)
   for state, match in bad:
     # The bad field comes last: every field before it would have been written by a naive copy.
-    ordered = {k: state[k] for k in sorted(names, key=lambda k: k in ("obs", "qvel", "qpos", "ball_speed", "identity"))}
+    last = ("obs", "qvel", "qpos", "ball_speed", "identity", "ball_sped")
+    ordered = {k: state[k] for k in sorted(state, key=lambda k: k in last)}
     with pytest.raises(ValueError, match=match):
       dodge.set_state(ordered)
     after = dodge.get_state()

@@ -1,7 +1,10 @@
 """Videos: the recorded trajectory is the env's, and frames survive the round trip to disk."""
 
+import ctypes.util
 import os
 import pathlib
+import subprocess
+import sys
 
 import imageio.v3 as iio
 import mujoco
@@ -10,7 +13,7 @@ import pytest
 import torch
 
 import wdodge
-from wdodge import render
+from wdodge import gl, render
 
 
 def test_record_qpos_follows_the_world():
@@ -87,16 +90,76 @@ def test_a_wrong_argument_ends_the_command_with_its_message(tmp_path, monkeypatc
 
 
 def test_no_opengl_is_named_before_the_rollout(monkeypatch):
+  tries = []
+
   def no_context(*args):
+    tries.append(args)
     raise mujoco.FatalError("an OpenGL platform library has not been loaded")
 
+  monkeypatch.setattr(gl, "_outcome", None)  # this process's outcome, found afresh
+  monkeypatch.setenv("MUJOCO_GL", "osmesa")
   monkeypatch.setattr(mujoco, "Renderer", no_context)
-  with pytest.raises(render.NoOpenGL, match="rendering needs an OpenGL context: set MUJOCO_GL=egl .GPU. or osmesa"):
-    render.check_gl()
+  for _ in range(2):  # the same error again, the context never tried twice (the second try aborted)
+    with pytest.raises(
+      render.NoOpenGL,
+      match=r"rendering needs an OpenGL context: set MUJOCO_GL=egl .GPU. or osmesa "
+      r".*MUJOCO_GL takes egl, osmesa, glfw\); MUJOCO_GL=osmesa, and osmesa opened no context",
+    ):
+      render.check_gl()
+  assert len(tries) == 1
   monkeypatch.setattr("sys.argv", ["render"])  # the command: the message before any env is built, no traceback
   monkeypatch.setattr(render, "make", lambda *args, **kwargs: pytest.fail("built an env before checking OpenGL"))
   with pytest.raises(SystemExit, match=r"wdodge.render: error: rendering needs an OpenGL context"):
     render.main()
+
+
+def headless_python(code: str) -> subprocess.CompletedProcess:
+  """Runs code in a Python without MUJOCO_GL and without a display."""
+  env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY")}
+  return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_rendering_without_any_opengl_is_one_python_error_each_time_never_an_abort():
+  """No MUJOCO_GL, no display, no EGL or OSMesa: MuJoCo's GLFW context fails, and a second
+  renderer used to abort the process."""
+  code = """
+import ctypes.util
+ctypes.util.find_library = lambda name: None  # neither libEGL nor libOSMesa
+import gymnasium, wdodge
+from wdodge import gl
+env = gymnasium.make("wdodge/DodgeBall-v0", render_mode="rgb_array")
+env.reset(seed=0)
+for _ in range(2):
+  try:
+    env.render()
+  except gl.NoOpenGL as error:
+    print("NoOpenGL:", error)
+"""
+  done = headless_python(code)
+  lines = [line for line in done.stdout.splitlines() if line.startswith("NoOpenGL:")]
+  assert done.returncode == 0, done.stderr[-2000:]
+  assert len(lines) == 2 and lines[0] == lines[1]
+  assert "set MUJOCO_GL=egl (GPU) or osmesa" in lines[0] and "neither libEGL nor libOSMesa is installed" in lines[0]
+
+
+HEADLESS_GL = any(ctypes.util.find_library(library) for library in ("EGL", "OSMesa"))
+
+
+@pytest.mark.skipif(not HEADLESS_GL, reason="no libEGL or libOSMesa")
+def test_a_headless_backend_is_chosen_where_mujoco_gl_is_unset():
+  code = """
+import gymnasium, numpy, wdodge
+from wdodge import gl
+env = gymnasium.make("wdodge/DodgeBall-v0", render_mode="rgb_array")
+env.reset(seed=0)
+frame = env.render()
+print(gl.ensure(), frame.shape, float(numpy.std(frame)))
+env.close()
+"""
+  done = headless_python(code)
+  assert done.returncode == 0, done.stderr[-2000:]
+  backend, *shape, std = done.stdout.split()[-5:]
+  assert backend in ("egl", "osmesa") and " ".join(shape) == "(360, 480, 3)" and float(std) > 5  # a scene
 
 
 @pytest.mark.skipif(not os.environ.get("MUJOCO_GL"), reason="needs an OpenGL backend: set MUJOCO_GL (egl, osmesa)")

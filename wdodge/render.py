@@ -3,7 +3,8 @@
     MUJOCO_GL=egl python -m wdodge.render --policy still --out runs/still.mp4
 
 Rendering needs an OpenGL context: ``MUJOCO_GL=egl`` on a GPU machine, ``osmesa`` on a
-CPU one (Debian's libosmesa6). Videos are .mp4 when imageio-ffmpeg is installed, else .gif.
+CPU one (Debian's libosmesa6); unset, without a display, one of them is chosen (wdodge.gl).
+Videos are .mp4 when imageio-ffmpeg is installed, else .gif.
 """
 
 import dataclasses
@@ -17,6 +18,7 @@ import numpy as np
 import torch
 import tyro
 
+from wdodge import gl
 from wdodge.checks import check, check_counts, creatable, is_seed
 from wdodge.envs import BatchedEnv, ball_tasks, make, observation_fields, task_fields
 from wdodge.sac.checkpoint import blame
@@ -52,6 +54,7 @@ class FrameRenderer:
   makes a GL context (0.4 s a frame on osmesa, against 0.09 s reused). ``close()`` frees it."""
 
   def __init__(self, mjm: mujoco.MjModel, height: int = 360, width: int = 480, camera=None):
+    gl.ensure()  # a clear NoOpenGL, never MuJoCo's FatalError (or, the second time, an abort)
     self.mjm = mjm
     self.camera = view(mjm) if camera is None else camera
     self._data = mujoco.MjData(mjm)
@@ -188,18 +191,13 @@ def _policy_for(env: BatchedEnv, config: RenderConfig, name: str):
   return policy
 
 
-class NoOpenGL(RuntimeError):
-  """This machine cannot render: no OpenGL context (MUJOCO_GL unset or its library missing)."""
+NoOpenGL = gl.NoOpenGL
 
 
 def check_gl() -> None:
-  """Opens a renderer of an empty model before anything is built or rolled out, so that a
-  machine without OpenGL learns it at once."""
-  try:
-    mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8).close()
-  except Exception as error:  # mujoco raises FatalError or RuntimeError, by backend
-    hint = "set MUJOCO_GL=egl (GPU) or osmesa (CPU, libosmesa6)"
-    raise NoOpenGL(f"rendering needs an OpenGL context: {hint} ({error})") from error
+  """Opens (once a process) a renderer of an empty model before anything is built or
+  rolled out, so that a machine without OpenGL learns it at once (wdodge.gl)."""
+  gl.ensure()
 
 
 def main():

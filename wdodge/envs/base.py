@@ -535,6 +535,9 @@ class BatchedEnv:
     missing = sorted(set(views) - set(state))
     if missing:
       raise ValueError(f"state must hold every field of get_state(); missing {missing}")
+    unknown = sorted(set(state) - set(views) - {"identity"}, key=str)
+    if unknown:  # a field of another task or version, or a typo: none of it would be restored
+      raise ValueError(f"state must hold only the fields of get_state() ({sorted(views)}); got unknown {unknown}")
     staged = {}
     for name, view in views.items():
       value = state[name]

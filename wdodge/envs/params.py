@@ -89,7 +89,9 @@ def stage(label: str, rule: Rule, view: torch.Tensor, worlds, value) -> torch.Te
   except (TypeError, ValueError, RuntimeError):  # a str, None, a ragged list: no number tensor
     raise ValueError(f"{label} must be {rule.accepted}, a scalar or tensor of them, got {value!r}") from None
   wrong_int = rule.kind == "int" and (value.dtype.is_floating_point or value.dtype == torch.bool)
-  if value.dtype.is_complex or wrong_int or (rule.kind == "bool" and value.dtype != torch.bool):
+  # True is no speed or weight: make refuses it in a config, and so does this.
+  wrong_float = rule.kind in ("float", "pair") and value.dtype == torch.bool
+  if value.dtype.is_complex or wrong_int or wrong_float or (rule.kind == "bool" and value.dtype != torch.bool):
     shown = f"{value.item()!r} (dtype {value.dtype})" if value.numel() == 1 else f"dtype {value.dtype}"
     raise ValueError(f"{label} must be {rule.accepted}, got {shown}")
   wide = value.to(torch.int64 if rule.kind == "int" else torch.bool if rule.kind == "bool" else torch.float64)
