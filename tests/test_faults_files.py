@@ -5,6 +5,7 @@ run with one line."""
 import dataclasses
 import errno
 import os
+import pathlib
 import re
 
 import pytest
@@ -137,3 +138,16 @@ def test_a_typo_in_allow_change_is_refused_on_a_fresh_run_before_anything_is_wri
   with pytest.raises(rundir.RunDirError, match=r"--run.allow-change names sac.actr_lr, which is no field"):
     pendulum_run(tmp_path / "run", typo)
   assert not (tmp_path / "run").exists()
+
+
+def test_every_test_the_reliability_table_names_exists():
+  root = pathlib.Path(__file__).parent
+  table = (root.parent / "docs" / "faults.md").read_text()
+  named = 0
+  for row in (line for line in table.splitlines() if line.startswith("| ") and "::" in line):
+    file = None
+    for ref in re.findall(r"`([\w.]*)::(\w+)`", row):
+      file = ref[0] or file
+      assert f"def {ref[1]}(" in (root / file).read_text(), f"docs/faults.md names {file}::{ref[1]}, which is no test"
+      named += 1
+  assert named >= 20
