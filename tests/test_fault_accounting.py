@@ -56,7 +56,8 @@ def expected_faults(steps: range) -> dict[str, int]:
     "overflows": sum(t % 3 == 2 for t in steps),
     "bad_actions": sum(t % 7 == 0 for t in steps),
   }
-  return {"bad_resets": sum(counts.values()), **counts}  # never two faults in one world
+  left = {"out_of_scene": 0, "bad_quaternions": 0, "too_fast": 0}  # FaultyWorlds stays in its scene
+  return {"bad_resets": sum(counts.values()), **counts, **left}  # never two faults in one world
 
 
 def test_episode_stats_count_each_fault_and_leave_bad_worlds_out_of_the_means():
@@ -96,7 +97,7 @@ def test_faults_reach_the_csv_the_progress_lines_and_the_summary(faulty_run):
   assert [{name: float(r[name]) for name in logs.FAULT_SCALARS} for r in rows] == epochs
   for epoch, faults in enumerate(epochs):
     line = f"bad worlds {faults['bad_resets']} (NaN physics {faults['nan_physics']}, overflows {faults['overflows']}, "
-    line += f"non-finite actions {faults['bad_actions']})"
+    line += f"non-finite actions {faults['bad_actions']}, out of the scene 0, bad quaternions 0, too fast 0)"
     if epoch == 0:  # not checkpointed: the faulty epoch gets its own line
       assert f"epoch 1/2  faults: {line}\n" in out
     else:  # the progress line of the checkpoint

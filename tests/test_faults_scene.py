@@ -14,6 +14,7 @@ import wdodge
 from wdodge import robots
 from wdodge.envs.base import FAULTS
 from wdodge.kernels import episode
+from wdodge.sac.collect import EpisodeStats
 
 # World -> what set_state puts there (qpos entries of the root (0-6) and the ball (15-21)).
 CASES = {
@@ -49,6 +50,10 @@ def test_each_world_that_leaves_the_scene_is_flagged_counted_and_reset():
   assert not terminated.any() and (reward[1:] == 0).all()
   assert env.faults() == {**dict.fromkeys(FAULTS, 0), "out_of_scene": 3, "bad_quaternion": 2, "too_fast": 1}
   assert int(env.counters["bad_resets"]) == 6
+  stats = EpisodeStats.for_env(env)  # the learner's logs count them too
+  stats.add(info, terminated | truncated)
+  row = stats.read()
+  assert (row["bad_resets"], row["out_of_scene"], row["bad_quaternions"], row["too_fast"]) == (6, 3, 2, 1)
   # Reset where they ended: at home, the step count at 0, every quaternion unit again.
   qpos = env.state["qpos"]
   assert (env.step_count[1:] == 0).all() and (qpos[:, :2].abs() < 1.0).all() and torch.isfinite(qpos).all()

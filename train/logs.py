@@ -12,7 +12,11 @@ from wdodge.jsonfile import write_atomic
 from wdodge.sac.collect import FAULT_KEYS
 
 CSV_NAME = "progress.csv"
-FAULT_SCALARS = tuple(FAULT_KEYS)  # world-steps flagged: bad_resets, nan_physics, overflows, bad_actions
+FAULT_SCALARS = tuple(FAULT_KEYS)  # world-steps flagged: bad_resets, then each fault
+_FAULT_LABELS = {
+  "nan_physics": "NaN physics", "overflows": "overflows", "bad_actions": "non-finite actions",
+  "out_of_scene": "out of the scene", "bad_quaternions": "bad quaternions", "too_fast": "too fast",
+}  # fmt: skip
 TRAIN_SCALARS = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q")  # SAC.update's metrics
 
 
@@ -142,8 +146,8 @@ def summarize(rows: list[dict], metrics: tuple[str, ...], last: int = 10) -> dic
 
 def fault_line(counts: dict) -> str:
   """The faults of an epoch or a run in one line: worlds reset for a fault, and why."""
-  bad, nan, overflows, actions = (f"{float(counts[name]):,.0f}" for name in FAULT_SCALARS)
-  return f"bad worlds {bad} (NaN physics {nan}, overflows {overflows}, non-finite actions {actions})"
+  said = (f"{label} {float(counts.get(name, 0.0)):,.0f}" for name, label in _FAULT_LABELS.items())
+  return f"bad worlds {float(counts['bad_resets']):,.0f} ({', '.join(said)})"
 
 
 def summary_line(summary: dict[str, float], metrics: tuple[str, ...]) -> str:

@@ -6,7 +6,9 @@ statistics. Envs follow the wdodge batched API: step(action) returns
 holding the last obs of every episode that ended and per-world (N,) bool flags of the
 faults seen this step: info["bad_reset"] (the world was reset for any fault),
 info["nan_physics"], info["overflow"] (contacts or constraint rows
-past their buffers) and info["bad_action"] (a non-finite action). Absent flags count zero.
+past their buffers), info["bad_action"] (a non-finite action) and those of a world that left
+the scene (info["out_of_scene"], info["bad_quaternion"], info["too_fast"]: docs/faults.md).
+Absent flags count zero.
 """
 
 from typing import Protocol
@@ -22,6 +24,7 @@ BASE_METRICS = ("return", "length")  # what every env's episodes report, as info
 # Fault counts of an epoch (world-steps flagged) and the info flag each one sums.
 FAULT_KEYS = {
   "bad_resets": "bad_reset", "nan_physics": "nan_physics", "overflows": "overflow", "bad_actions": "bad_action",
+  "out_of_scene": "out_of_scene", "bad_quaternions": "bad_quaternion", "too_fast": "too_fast",
 }  # fmt: skip
 
 
