@@ -85,8 +85,10 @@ def two_rank_worker(rank: int, out: str, runs: list[list[str]]) -> None:
 def epoch_row(rank: int) -> dict:
   """common.run_epoch's row over a stand-in learner whose every update reports rank + 1 as each loss."""
   metrics = {name: torch.tensor(rank + 1.0) for name in common.METRICS}
+  metrics["nonfinite"] = torch.tensor([0.0, 0.0, float(rank)])  # rank 1's parameters, in each of its 3 updates
   collector = SimpleNamespace(step=lambda random_actions: None, stats=SimpleNamespace(read=dict))
-  agent = SimpleNamespace(config=SimpleNamespace(learning_starts=0), device=torch.device("cpu"))
+  agent = SimpleNamespace(config=SimpleNamespace(learning_starts=0), device=torch.device("cpu"),
+                          parameters_max_abs=lambda: torch.tensor(1.0))  # fmt: skip
   learner = SimpleNamespace(agent=agent, collector=collector, num_worlds=1, update=lambda: metrics)
   return common.run_epoch(learner, UpdateSchedule(1.0, 0), common.Counters(), steps=3)
 
@@ -125,6 +127,9 @@ def test_logged_losses_are_the_ranks_mean(two_ranks):
   for name in common.METRICS:  # rank 0 saw 1.0 and rank 1 2.0 in each of their 3 updates
     assert rows[0][name] == rows[1][name] == pytest.approx(1.5)
   assert rows[0]["ups"] > 0 and rows[0]["env_sps"] > 0
+  # One rank's non-finite update is every rank's: all stop at the same epoch, none saves.
+  assert rows[0]["nonfinite_parameters"] == rows[1]["nonfinite_parameters"] == 3
+  assert rows[0]["nonfinite_losses"] == rows[1]["nonfinite_at_end"] == 0
 
 
 def tensors(state) -> dict[str, torch.Tensor]:
