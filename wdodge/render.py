@@ -7,6 +7,7 @@ CPU one (Debian's libosmesa6); unset, without a display, one of them is chosen (
 Videos are .mp4 when imageio-ffmpeg is installed, else .gif.
 """
 
+import atexit
 import dataclasses
 import pathlib
 import weakref
@@ -60,8 +61,12 @@ class FrameRenderer:
     self._data = mujoco.MjData(mjm)
     self._renderer = mujoco.Renderer(mjm, height, width)
     # An owner that never calls close() (an env left open) would free the GL context during
-    # interpreter teardown, after the GL library is gone (osmesa prints tracebacks): free it at exit.
+    # interpreter teardown, after the GL library is gone (osmesa prints tracebacks): free it at
+    # exit, before the EGL display is terminated (an atexit hook of mujoco.egl's, registered
+    # earlier: atexit runs the latest first; weakref.finalize's own hook may be older).
     self._close = weakref.finalize(self, self._renderer.close)
+    self._close.atexit = False
+    atexit.register(self._close)
 
   def __call__(self, qpos: np.ndarray) -> list[np.ndarray]:
     """One RGB frame (height, width, 3) per row of ``qpos``."""
@@ -75,6 +80,7 @@ class FrameRenderer:
 
   def close(self) -> None:
     self._close()  # once: a later call does nothing
+    atexit.unregister(self._close)
 
   def __enter__(self):
     return self
