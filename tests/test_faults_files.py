@@ -31,6 +31,18 @@ def test_a_flipped_bit_in_a_saved_tensor_is_refused_naming_the_file(tmp_path):
     ckpt.load(path)
 
 
+def test_a_damaged_policy_is_refused_naming_its_good_previous_copy(tmp_path):
+  pendulum_run(tmp_path)
+  policy = tmp_path / common.POLICY
+  data = bytearray(policy.read_bytes())
+  data[len(data) // 2] ^= 0x10  # a flipped bit in the middle of the file
+  policy.write_bytes(bytes(data))
+  with pytest.raises(ckpt.CheckpointError, match=rf"{re.escape(str(policy))} .*; its previous copy "
+                     rf"{re.escape(str(tmp_path / 'policy.prev.pt'))} \(epoch 1\) reads: name that one"):  # fmt: skip
+    FrozenPolicy.from_checkpoint(policy, "cpu")
+  assert FrozenPolicy.from_checkpoint(tmp_path / "policy.prev.pt", "cpu").obs_size == 3
+
+
 def test_a_file_of_non_finite_weights_is_refused_naming_the_tensors(tmp_path):
   path = tmp_path / "policy.pt"
   actor = {"w": torch.tensor([1.0, float("nan")]), "b": torch.tensor([float("inf")]), "steps": torch.tensor([3])}

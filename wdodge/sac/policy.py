@@ -37,8 +37,9 @@ class FrozenPolicy(nn.Module):
 
   @classmethod
   def from_checkpoint(cls, path: str | os.PathLike, device: torch.device | str, deterministic: bool = True):
-    """Loads the actor (and normaliser) of a training run's policy.pt or checkpoint.pt."""
-    loaded = ckpt.load(path)
+    """Loads the actor (and normaliser) of a training run's policy.pt or checkpoint.pt; a
+    damaged one is refused, naming its previous copy where that one reads."""
+    loaded = _load_or_name_previous(path)
     state = loaded.get("agent") if isinstance(loaded, dict) else None
     if not isinstance(state, dict) or not _POLICY_KEYS <= state.keys():
       raise ckpt.CheckpointError(
@@ -92,3 +93,15 @@ class FrozenPolicy(nn.Module):
   def forward(self, obs: torch.Tensor) -> torch.Tensor:
     x = obs if self.obs_norm is None else self.obs_norm(obs)
     return self.actor.mode(x) if self.deterministic else self.actor.sample(x)[0]
+
+
+def _load_or_name_previous(path: str | os.PathLike) -> dict:
+  try:
+    return ckpt.load(path)
+  except ckpt.CheckpointError as error:
+    prev = ckpt.previous(path)
+    try:
+      epoch = ckpt.load(prev).get("counters", {}).get("epoch", "?")
+    except (ckpt.CheckpointError, FileNotFoundError):
+      raise error from None
+    raise ckpt.CheckpointError(f"{error}; its previous copy {prev} (epoch {epoch}) reads: name that one") from None
