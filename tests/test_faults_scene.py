@@ -140,3 +140,16 @@ def test_huge_actions_to_an_unlimited_actuator_reset_the_world_as_bad(unlimited_
   assert info["bad_reset"].tolist() == [False, True] and truncated.tolist() == [False, True]
   assert bool(info["too_fast"][1] | info["nan_physics"][1]) and float(reward[1]) == 0.0
   assert torch.isfinite(env.state["qpos"]).all() and int(env.step_count[1]) == 0
+
+
+def test_a_state_taken_before_the_scene_bounds_existed_restores_at_their_defaults():
+  env = wdodge.make("Direction-v0", num_worlds=2, seed=0)
+  env.reset()
+  state = env.get_state()
+  older = {**state["identity"]["config"]}
+  for name in ("scene_half_width", "scene_z_range", "max_qvel"):
+    del older[name]
+  env.set_state({**state, "identity": {**state["identity"], "config": older}})
+  other = {**older, "max_qvel": 5.0}  # a value the state did record is still compared
+  with pytest.raises(ValueError, match=r"max_qvel: 5.0 in the state, 1000.0 here"):
+    env.set_state({**state, "identity": {**state["identity"], "config": other}})

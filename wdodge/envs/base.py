@@ -493,12 +493,21 @@ class BatchedEnv:
       **self._task_state(),
     }
 
-  def _identity(self) -> dict:
-    """What a state must match to mean the same in this env: the task and every config
-    field that is not a per-world parameter (those travel in the state itself)."""
-    fields = dataclasses.asdict(self.config)
+  def _identity(self, config: SimConfig | None = None) -> dict:
+    """What a state must match to mean the same in this env (or one of ``config``): the task
+    and every config field that is not a per-world parameter (those travel in the state)."""
+    fields = dataclasses.asdict(self.config if config is None else config)
     kept = {k: v for k, v in fields.items() if k not in self._params and k not in _RUNTIME_FIELDS}
     return {"task": self.task_id, "num_worlds": self.num_worlds, "config": kept}
+
+  def _with_added_fields(self, identity):
+    """A state's identity with the config fields added to the code since it was taken (the
+    scene bounds, say) at their defaults, as a resume takes a run's config (rundir)."""
+    if not isinstance(identity, dict) or not isinstance(identity.get("config"), dict):
+      return identity
+    defaults = self._identity(self.config_type())["config"]
+    added = {name: value for name, value in defaults.items() if name not in identity["config"]}
+    return {**identity, "config": {**added, **identity["config"]}}
 
   def __reduce_ex__(self, protocol):
     # pickle and copy.deepcopy would otherwise fail deep inside Warp's ctypes handles.
@@ -527,8 +536,8 @@ class BatchedEnv:
         "set_state: this state has no identity (written before states carried one): its task and config "
         "are not checked, only its fields", stacklevel=3,
       )  # fmt: skip
-    elif identity != self._identity():
-      differences = _diff(identity, self._identity())
+    elif self._with_added_fields(identity) != self._identity():
+      differences = _diff(self._with_added_fields(identity), self._identity())
       raise ValueError(f"state must come from an env of the same task, size and config: {differences}")
     views = {name: wp.to_torch(array) for name, array in self._state_arrays().items()}
     views["obs"] = self._obs_t[0]
