@@ -91,8 +91,7 @@ def check_quaternions(quat_adr: wp.array, norm2_range: tuple[float, float], qpos
 @wp.kernel
 def _check_scene(
   # Model:
-  nv: int,
-  root_qposadr: int,
+  robot: RobotLayout,
   # Scene bounds:
   half_width: float,
   z_range: wp.vec2,
@@ -105,21 +104,20 @@ def _check_scene(
   too_fast_out: wp.array(dtype=wp.bool),
 ):
   worldid = wp.tid()
-  x = qpos_in[worldid, root_qposadr]
-  y = qpos_in[worldid, root_qposadr + 1]
-  z = qpos_in[worldid, root_qposadr + 2]
+  x = qpos_in[worldid, robot.root_qposadr]
+  y = qpos_in[worldid, robot.root_qposadr + 1]
+  z = qpos_in[worldid, robot.root_qposadr + 2]
   # Comparisons with NaN are False: a non-finite state is nan_physics, not these.
   out_of_scene_out[worldid] = wp.abs(x) > half_width or wp.abs(y) > half_width or z < z_range[0] or z > z_range[1]
   too_fast = bool(False)
-  for i in range(nv):
-    if wp.abs(qvel_in[worldid, i]) > max_qvel:
+  for i in range(robot.nv):
+    if wp.abs(qvel_in[worldid, robot.root_dofadr + i]) > max_qvel:
       too_fast = True
   too_fast_out[worldid] = too_fast
 
 
 def check_scene(
-  nv: int,
-  root_qposadr: int,
+  robot: RobotLayout,
   half_width: float,
   z_range: tuple[float, float],
   max_qvel: float,
@@ -128,13 +126,13 @@ def check_scene(
   out_of_scene: wp.array,
   too_fast: wp.array,
 ):
-  """Sets ``out_of_scene`` (N,) where the robot's root (x, y, z at ``root_qposadr``) is past
-  ``half_width`` in x or y or outside ``z_range``, and ``too_fast`` (N,) where any qvel entry
-  is past ``max_qvel`` in magnitude; clears both elsewhere."""
+  """Sets ``out_of_scene`` (N,) where the robot's root (x, y, z) is past ``half_width`` in x
+  or y or outside ``z_range``, and ``too_fast`` (N,) where any of the robot's qvel entries is
+  past ``max_qvel`` in magnitude (a ball shot faster is no fault); clears both elsewhere."""
   wp.launch(
     _check_scene,
     dim=qpos.shape[0],
-    inputs=[nv, root_qposadr, half_width, wp.vec2(*z_range), max_qvel, qpos, qvel],
+    inputs=[robot, half_width, wp.vec2(*z_range), max_qvel, qpos, qvel],
     outputs=[out_of_scene, too_fast],
     device=qpos.device,
   )

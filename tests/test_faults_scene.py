@@ -14,6 +14,7 @@ import wdodge
 from wdodge import robots
 from wdodge.envs.base import FAULTS
 from wdodge.kernels import episode
+from wdodge.kernels.robot import make_layout
 from wdodge.sac.collect import EpisodeStats
 
 # World -> what set_state puts there (qpos entries of the root (0-6) and the ball (15-21)).
@@ -64,19 +65,21 @@ def test_each_world_that_leaves_the_scene_is_flagged_counted_and_reset():
 
 def test_check_scene_and_check_quaternions_match_numpy():
   r = np.random.default_rng(5)
-  nworld, nv, root = 64, 14, 0
-  qpos = r.uniform(-3.0, 3.0, (nworld, 15)).astype(np.float32)
-  qvel = r.normal(scale=4.0, size=(nworld, nv)).astype(np.float32)
+  nworld, nv = 64, 14  # the robot's: a ball's 6 dofs follow, its qpos at 15
+  qpos = r.uniform(-3.0, 3.0, (nworld, 22)).astype(np.float32)
+  qvel = r.normal(scale=4.0, size=(nworld, nv + 6)).astype(np.float32)
   qpos[::7, 2] = np.nan
   qvel[::9, 3] = np.inf
+  qpos[:, 15:18] = qvel[:, nv:] = 1e4  # a ball far and fast is no fault
   half_width, z_range, max_qvel = 2.0, (-1.0, 2.5), 9.0
   out_of_scene, too_fast = wp.full(nworld, True, dtype=wp.bool), wp.full(nworld, True, dtype=wp.bool)
-  episode.check_scene(nv, root, half_width, z_range, max_qvel, wp.array(qpos), wp.array(qvel), out_of_scene, too_fast)
+  robot = make_layout(root_qposadr=0, root_dofadr=0, nq=15, nv=nv)
+  episode.check_scene(robot, half_width, z_range, max_qvel, wp.array(qpos), wp.array(qvel), out_of_scene, too_fast)
   with np.errstate(invalid="ignore"):
     x, y, z = qpos[:, 0], qpos[:, 1], qpos[:, 2]
     expected = (np.abs(x) > half_width) | (np.abs(y) > half_width) | (z < z_range[0]) | (z > z_range[1])
   np.testing.assert_array_equal(out_of_scene.numpy(), expected)
-  np.testing.assert_array_equal(too_fast.numpy(), (np.abs(qvel) > max_qvel).any(axis=1))
+  np.testing.assert_array_equal(too_fast.numpy(), (np.abs(qvel[:, :nv]) > max_qvel).any(axis=1))
   assert 0 < expected.sum() < nworld and (z < z_range[0]).any()
 
   quat_adr = [3, 8]

@@ -230,7 +230,7 @@ def check_allowed(allowed: tuple[str, ...], config: dict) -> set[str]:
   naming those that are no field of config: a typo is told at the start of any run, not on
   the resume it was meant for."""
   names = {name.replace("-", "_") for name in allowed}
-  unknown = sorted(names - set(flatten(config)))
+  unknown = sorted(names - set(flatten(config)) - set(FIXED))  # FIXED: the fingerprints too, refused with why
   if unknown:
     raise RunDirError(f"--run.allow-change names {', '.join(unknown)}, which is no field of this script's config "
                       "(dotted names such as sac.actor_lr or env.ctrl_cost_weight)")  # fmt: skip

@@ -357,7 +357,7 @@ class BatchedEnv:
     self._task_reward()
     c = self.config
     episode.check_quaternions(self._quat_adr, episode.QUATERNION_NORM2_AFTER, d.qpos, self._bad_quaternion)
-    episode.check_scene(m.nv, self._root_qposadr, c.scene_half_width, c.scene_z_range, c.max_qvel, d.qpos, d.qvel,
+    episode.check_scene(self._layout, c.scene_half_width, c.scene_z_range, c.max_qvel, d.qpos, d.qvel,
                         self._out_of_scene, self._too_fast)  # fmt: skip
     episode.finish_step(
       m.nq, m.nv, self._root_qposadr + 2, self._rule, d.qpos, d.qvel, self._reward, self._episode, self._faults

@@ -83,8 +83,9 @@ class SimConfig:
   """Heights (m) the robot's root may take: below (through or off the floor) or above, its
   world is reset as bad (info["out_of_scene"])."""
   max_qvel: float = 1000.0
-  """Largest |qvel| entry (m/s, rad/s): a world past it is reset as bad (info["too_fast"]),
-  before its speeds overflow. A robot's fastest joints move at a few tens of rad/s."""
+  """Largest |qvel| entry of the robot (m/s, rad/s): a world past it is reset as bad
+  (info["too_fast"]), before its speeds overflow. A robot's fastest joints move at a few
+  tens of rad/s; a ball may fly faster."""
   check_actions: bool = True
   """Refuse actions with NaN/inf with an error (one device-to-host sync a step on CUDA).
   Off, such a world's non-finite entries become 0 and the world is reset as bad
