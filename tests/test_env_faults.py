@@ -10,6 +10,7 @@ import pytest
 import torch
 
 import wdodge
+from wdodge.envs.base import FAULTS
 
 _N = 3
 
@@ -65,7 +66,7 @@ def test_constraint_overflow_flags_only_its_world():
   _bury(env, [0])
   _, _, _, _, info = env.step(torch.zeros(_N, 8))
   assert info["overflow"].tolist() == [True, False, False]
-  assert env.faults() == {"nan_physics": 0, "overflow": 1, "bad_action": 0}
+  assert env.faults() == {**dict.fromkeys(FAULTS, 0), "overflow": 1}
 
 
 def test_overflow_in_an_early_substep_is_caught():
@@ -98,7 +99,7 @@ def test_nan_action_unchecked_is_flagged_and_isolated():
   assert info["bad_action"].tolist() == [False, True, False] and info["bad_reset"].tolist() == [False, True, False]
   assert truncated[1] and not terminated[1] and reward[1] == 0.0
   np.testing.assert_array_equal(obs[[0, 2]], ref_obs[[0, 2]])
-  assert env.faults() == {"nan_physics": 0, "overflow": 0, "bad_action": 1}
+  assert env.faults() == {**dict.fromkeys(FAULTS, 0), "bad_action": 1}
   assert int(env.counters["bad_resets"][0]) == 1 and all(v.shape[0] == _N for v in info.values())
 
 
@@ -144,6 +145,10 @@ def test_action_that_requires_grad_leaves_no_graph_in_the_env(dodge):
     ("hit_reward", -3e38, r"params\['hit_reward'\] must be a finite number, at most 1e\+06 in magnitude"),
     ("ball_gravity", -1.0, r"params\['ball_gravity'\] must be a finite number >= 0"),
     ("terminate_when_unhealthy", 1, r"must be True or False, got 1 \(dtype torch.int64\)"),
+    # True is no reward weight or speed: make refuses it, set_params too.
+    ("hit_reward", True, r"params\['hit_reward'\] must be a finite number, .*got True \(dtype torch.bool\)"),
+    ("ball_speed", torch.tensor([True, False, True]), r"params\['ball_speed'\] must be .*got dtype torch.bool"),
+    ("spawn_height", (True, True), r"params\['spawn_height'\] must be a pair"),
     ("ball_speed", torch.ones(5), r"must be a scalar or broadcast to shape \(3,\), got \(5,\)"),
     ("ball_colour", 1.0, r"set_params: name must be one of \["),
     (
@@ -266,11 +271,12 @@ def test_set_state_checks_everything_before_writing(dodge):
     (_corrupt(saved, "qpos", nan_qpos), r"state\['qpos'\] must be finite"),
     (_corrupt(saved, "ball_speed", saved["ball_speed"] * 0), r"state\['ball_speed'\] must be a finite number > 0"),
     (_corrupt(saved, "identity", None), r"state must come from an env of the same task, size and config"),
+    (_corrupt(saved, "ball_sped", saved["ball_speed"]), r"must hold only the fields .*; got unknown \['ball_sped"),
   ]
-  names = list(saved)
   for state, match in bad:
     # The bad field comes last: every field before it would have been written by a naive copy.
-    ordered = {k: state[k] for k in sorted(names, key=lambda k: k in ("obs", "qvel", "qpos", "ball_speed", "identity"))}
+    last = ("obs", "qvel", "qpos", "ball_speed", "identity", "ball_sped")
+    ordered = {k: state[k] for k in sorted(state, key=lambda k: k in last)}
     with pytest.raises(ValueError, match=match):
       dodge.set_state(ordered)
     after = dodge.get_state()

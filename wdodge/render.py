@@ -3,9 +3,11 @@
     MUJOCO_GL=egl python -m wdodge.render --policy still --out runs/still.mp4
 
 Rendering needs an OpenGL context: ``MUJOCO_GL=egl`` on a GPU machine, ``osmesa`` on a
-CPU one (Debian's libosmesa6). Videos are .mp4 when imageio-ffmpeg is installed, else .gif.
+CPU one (Debian's libosmesa6); unset, without a display, one of them is chosen (wdodge.gl).
+Videos are .mp4 when imageio-ffmpeg is installed, else .gif.
 """
 
+import atexit
 import dataclasses
 import pathlib
 import weakref
@@ -17,6 +19,7 @@ import numpy as np
 import torch
 import tyro
 
+from wdodge import gl
 from wdodge.checks import check, check_counts, creatable, is_seed
 from wdodge.envs import BatchedEnv, ball_tasks, make, observation_fields, task_fields
 from wdodge.sac.checkpoint import blame
@@ -52,13 +55,18 @@ class FrameRenderer:
   makes a GL context (0.4 s a frame on osmesa, against 0.09 s reused). ``close()`` frees it."""
 
   def __init__(self, mjm: mujoco.MjModel, height: int = 360, width: int = 480, camera=None):
+    gl.ensure()  # a clear NoOpenGL, never MuJoCo's FatalError (or, the second time, an abort)
     self.mjm = mjm
     self.camera = view(mjm) if camera is None else camera
     self._data = mujoco.MjData(mjm)
     self._renderer = mujoco.Renderer(mjm, height, width)
     # An owner that never calls close() (an env left open) would free the GL context during
-    # interpreter teardown, after the GL library is gone (osmesa prints tracebacks): free it at exit.
+    # interpreter teardown, after the GL library is gone (osmesa prints tracebacks): free it at
+    # exit, before the EGL display is terminated (an atexit hook of mujoco.egl's, registered
+    # earlier: atexit runs the latest first; weakref.finalize's own hook may be older).
     self._close = weakref.finalize(self, self._renderer.close)
+    self._close.atexit = False
+    atexit.register(self._close)
 
   def __call__(self, qpos: np.ndarray) -> list[np.ndarray]:
     """One RGB frame (height, width, 3) per row of ``qpos``."""
@@ -72,6 +80,7 @@ class FrameRenderer:
 
   def close(self) -> None:
     self._close()  # once: a later call does nothing
+    atexit.unregister(self._close)
 
   def __enter__(self):
     return self
@@ -188,18 +197,13 @@ def _policy_for(env: BatchedEnv, config: RenderConfig, name: str):
   return policy
 
 
-class NoOpenGL(RuntimeError):
-  """This machine cannot render: no OpenGL context (MUJOCO_GL unset or its library missing)."""
+NoOpenGL = gl.NoOpenGL
 
 
 def check_gl() -> None:
-  """Opens a renderer of an empty model before anything is built or rolled out, so that a
-  machine without OpenGL learns it at once."""
-  try:
-    mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8).close()
-  except Exception as error:  # mujoco raises FatalError or RuntimeError, by backend
-    hint = "set MUJOCO_GL=egl (GPU) or osmesa (CPU, libosmesa6)"
-    raise NoOpenGL(f"rendering needs an OpenGL context: {hint} ({error})") from error
+  """Opens (once a process) a renderer of an empty model before anything is built or
+  rolled out, so that a machine without OpenGL learns it at once (wdodge.gl)."""
+  gl.ensure()
 
 
 def main():
