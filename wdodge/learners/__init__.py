@@ -16,11 +16,18 @@ env's checks unchanged, so bad ones get its errors.
 
 import importlib
 
+from wdodge.envs.base import FAULTS, warp_log
+
+# Per-world info flags of a world reset as bad: their union, then why (NaN physics, overflow, action).
+FAULT_FLAGS = ("bad_reset", *FAULTS)
+
 
 def require(module: str, extra: str):
-  """Imports ``module``, or raises an ImportError that names the extra which installs it."""
+  """Imports ``module``, or raises an ImportError that names the extra which installs it.
+  Warp's init lines stay silent: skrl inits Warp at import."""
   try:
-    return importlib.import_module(module)
+    with warp_log(verbose=False):
+      return importlib.import_module(module)
   except ImportError as error:
     raise ImportError(f"{module} is not installed: pip install 'wdodge[{extra}]'") from error
 
