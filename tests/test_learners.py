@@ -158,6 +158,18 @@ def rsl_rl_cfg() -> dict:
   }
 
 
+def episode_lengths(runner) -> list[float]:
+  logger = runner.logger  # rsl-rl-lib 6 renamed lenbuffer
+  return list(getattr(logger, "length_buffer", None) or getattr(logger, "lenbuffer", []))
+
+
+def logged_scalars(log_dir) -> set[str]:
+  """The tags of the scalars in the TensorBoard event files under ``log_dir``."""
+  from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+  return {tag for path in log_dir.glob("events.*") for tag in EventAccumulator(str(path)).Reload().Tags()["scalars"]}
+
+
 @pytest.mark.parametrize("task", ["DodgeBall-v0", "Direction-v0"])
 def test_rsl_rl_ppo_iterations(task, tmp_path):
   from rsl_rl.runners import OnPolicyRunner
@@ -168,8 +180,49 @@ def test_rsl_rl_ppo_iterations(task, tmp_path):
   runner = OnPolicyRunner(env, rsl_rl_cfg(), log_dir=str(tmp_path), device="cpu")
   runner.learn(num_learning_iterations=3, init_at_random_ep_len=True)
   assert runner.current_learning_iteration == 2
-  assert len(runner.logger.lenbuffer) > 0 and max(runner.logger.lenbuffer) <= EPISODE
+  assert len(episode_lengths(runner)) > 0 and max(episode_lengths(runner)) <= EPISODE
   assert list(tmp_path.glob("model_*.pt"))
+  runner.logger.writer.flush()
+  metric = "Episode/hits" if task == "DodgeBall-v0" else "Episode/return"
+  assert {metric, "Episode/length", "Episode/bad_reset"} <= logged_scalars(tmp_path)  # rsl_rl's own log
+
+
+def rsl_rl_sac_cfg() -> dict:
+  net = {"hidden_dims": [32, 32], "activation": "elu"}
+  sac = {"class_name": "SAC", "num_updates": 2, "batch_size": 16, "num_warmup_transitions": 32,
+         "replay_buffer_capacity": 256}  # fmt: skip
+  return {
+    "num_steps_per_env": 8,
+    "save_interval": 100,
+    "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
+    "algorithm": sac,
+    "actor": {"class_name": "MLPModel", **net, "distribution_cfg": {"class_name": "SquashedGaussianDistribution"}},
+    "critic": {"class_name": "QMLPModel", **net},
+  }
+
+
+@pytest.mark.parametrize("task", ["DodgeBall-v0", "Direction-v0"])
+def test_rsl_rl_sac_trains_and_stores_final_obs(task, tmp_path):
+  runners = pytest.importorskip("rsl_rl.runners")
+  if not hasattr(runners, "OffPolicyRunner"):
+    pytest.skip("rsl-rl-lib 5 has no SAC (no OffPolicyRunner): it is in 6")
+  from wdodge.learners.rsl_rl import RslRlVecEnv
+
+  env = RslRlVecEnv(task, num_envs=NUM_ENVS, max_episode_steps=EPISODE)
+  steps = []  # what the env returned, to check what SAC stored against
+  step = env.step
+  env.step = lambda actions: steps.append(step(actions)) or steps[-1]
+  runner = runners.OffPolicyRunner(env, rsl_rl_sac_cfg(), log_dir=str(tmp_path), device="cpu")
+  runner.learn(num_learning_iterations=3)
+  assert runner.current_learning_iteration == 2 and len(steps) == 24
+  storage = runner.alg.storage
+  stored_next = storage.next_observations["policy"][:24]  # (T, N, obs)
+  # Where the episode ended, its own last obs; elsewhere, the obs the step returned.
+  expected = torch.stack([torch.where(dones.bool()[:, None], extras["final_obs"]["policy"], obs["policy"])
+                          for obs, _, dones, extras in steps])  # fmt: skip
+  assert torch.equal(stored_next, expected)
+  ended = torch.stack([dones.bool() for _, _, dones, _ in steps])
+  assert ended.sum() >= 2 * NUM_ENVS and not storage.terminated[:24].any()  # truncations: bootstrapped
 
 
 def test_rsl_rl_extras_time_outs_log_and_episode_length_buf():
@@ -182,6 +235,10 @@ def test_rsl_rl_extras_time_outs_log_and_episode_length_buf():
     obs, reward, dones, extras = env.step(torch.zeros(NUM_ENVS, 8))
     first_end = torch.tensor([t + s == EPISODE for s in (0, 2, 4, 6)])
     assert torch.equal(dones.bool(), first_end) and torch.equal(extras["time_outs"], first_end)
+    # rsl-rl-lib 6's contract: final_obs as the observation groups, the ended worlds' last obs
+    final_obs = extras["final_obs"]["policy"]
+    assert final_obs.shape == (NUM_ENVS, 33) and final_obs.data_ptr() != env.env.info["final_obs"].data_ptr()
+    torch.testing.assert_close(final_obs, env.env.info["final_obs"], rtol=0, atol=0)
     if first_end.any():
       assert torch.equal(extras["log"]["Episode/length"], torch.full((int(first_end.sum()),), float(EPISODE)))
       assert set(extras["log"]) >= {"Episode/return", "Episode/length", "Episode/hits", "Episode/balls"}

@@ -4,20 +4,24 @@ device="cuda"), train_cfg, device="cuda").learn(...)``. Needs ``pip install wdod
 import torch
 
 from wdodge.envs import make
-from wdodge.learners import ended_metrics, require
+from wdodge.learners import FAULT_FLAGS, ended_metrics, require
 
 _rsl_env = require("rsl_rl.env", "rsl_rl")
 _tensordict = require("tensordict", "rsl_rl")
 
 
 class RslRlVecEnv(_rsl_env.VecEnv):
-  """All worlds of a wdodge task as an ``rsl_rl.env.VecEnv``.
+  """All worlds of a wdodge task as an ``rsl_rl.env.VecEnv`` (rsl-rl-lib 5 and 6).
 
   Observations are a TensorDict with one group, ``obs_group`` ("policy", which rsl_rl's
   default ``obs_groups`` resolve for actor and critic), (N, obs_size). ``step`` returns
   dones (N,) long = terminated | truncated, and extras with ``time_outs`` (N,) (truncated:
-  PPO bootstraps these), ``final_obs`` (N, obs_size), and ``log``: the episode metrics
-  (``Episode/return``, ``Episode/length``, task metrics) of the worlds that ended.
+  PPO and SAC bootstrap these), ``final_obs`` (the TensorDict of the episode's last obs
+  where it ended, SAC's next obs there), the fault flags (N,) bool of ``FAULT_FLAGS``, and
+  ``log``: the episode metrics (``Episode/return``, ``Episode/length``, task metrics,
+  ``Episode/bad_reset``) of the worlds that ended, which rsl_rl's logger averages. A bad
+  world (``bad_reset``) is done but not timed out: its last obs is all zeros, and neither
+  PPO nor SAC bootstraps from it.
 
   Attributes:
     env: the native batched env.
@@ -62,7 +66,13 @@ class RslRlVecEnv(_rsl_env.VecEnv):
   def step(self, actions: torch.Tensor):
     obs, reward, terminated, truncated, info = self.env.step(actions)
     self._obs = self._observations(obs)
-    ended = info["done"]
-    log = {f"Episode/{k}": v.float() for k, v in ended_metrics(info, ended).items()} if bool(ended.any()) else {}
-    extras = {"time_outs": truncated.clone(), "final_obs": info["final_obs"].clone(), "log": log}
+    ended, bad = info["done"], info["bad_reset"]
+    log = {}
+    if bool(ended.any()):
+      metrics = {**ended_metrics(info, ended), "bad_reset": bad[ended]}
+      log = {f"Episode/{k}": v.float() for k, v in metrics.items()}
+    extras = {
+      "time_outs": truncated & ~bad, "final_obs": self._observations(info["final_obs"]), "log": log,
+      **{flag: info[flag].clone() for flag in FAULT_FLAGS},
+    }  # fmt: skip
     return self._obs, reward.clone(), (terminated | truncated).long(), extras
