@@ -6,7 +6,7 @@ Needs ``pip install wdodge[skrl]``."""
 import torch
 
 from wdodge.gym import VectorEnv, spaces_of
-from wdodge.learners import require
+from wdodge.learners import FAULT_FLAGS, ended_metrics, require
 
 _base = require("skrl.envs.wrappers.torch.base", "skrl")
 
@@ -15,8 +15,12 @@ class SkrlEnv(_base.Wrapper):
   """All worlds of a wdodge task as an skrl env (``skrl.envs.wrappers.torch.base.Wrapper``).
 
   ``step`` returns obs (N, obs_size), reward, terminated and truncated (N, 1), and the
-  Gymnasium face's per-world info (``final_obs``, ``_final_obs``, ``episode_*``), all
-  copies. skrl's trainers step on from the returned obs, so an agent that ignores
+  Gymnasium face's per-world info (``final_obs``, ``_final_obs``, ``episode_*``, the fault
+  flags ``bad_reset``...), all copies, with ``info["episode"]``: each episode metric's mean
+  over the worlds that ended (``Episode / return``, ``Episode / hits``...; ``{}`` when none
+  did), which skrl's trainers log. A bad world (``bad_reset``) is terminated rather than
+  truncated: its last obs is all zeros, and no skrl agent bootstraps from it.
+  skrl's trainers step on from the returned obs, so an agent that ignores
   ``final_obs`` stores the next episode's first obs as a truncated transition's next
   obs: wrap its class in ``with_final_obs``.
 
@@ -49,6 +53,9 @@ class SkrlEnv(_base.Wrapper):
   def step(self, actions: torch.Tensor):
     obs, reward, terminated, truncated, info = self.vector.step(actions)
     self._obs = obs
+    bad = info["bad_reset"]
+    terminated, truncated = terminated | bad, truncated & ~bad
+    info["episode"] = {f"Episode / {k}": v.float().mean() for k, v in _ended(info).items()}
     return obs, reward.view(-1, 1), terminated.view(-1, 1), truncated.view(-1, 1), info
 
   def state(self) -> None:
@@ -59,6 +66,14 @@ class SkrlEnv(_base.Wrapper):
 
   def close(self):
     self.vector.close()
+
+
+def _ended(info: dict) -> dict:
+  """The VectorEnv's episode entries and fault flags at the worlds that ended."""
+  ended = info["_final_obs"]
+  if not bool(ended.any()):
+    return {}
+  return {**ended_metrics(info, ended), **{flag: info[flag][ended] for flag in FAULT_FLAGS}}
 
 
 def with_final_obs(agent_class: type) -> type:
