@@ -4,6 +4,9 @@ hundred env steps, their env checkers, recorded data against a reference steppin
 native env, and bad actions getting the native env's errors."""
 
 import atexit
+import os
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -141,6 +144,48 @@ def test_sb3_set_attr_writes_checked_values_in_the_indexed_worlds():
   ):
     env.set_attr("ball_speed", -3.0, indices=[1])
   assert env.get_attr("ball_speed")[1] == 2.0, "a refused value was written"
+
+
+def test_sb3_vec_monitor_takes_the_env_without_a_warning():
+  from stable_baselines3.common.monitor import Monitor
+  from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+  from wdodge.learners.sb3 import SB3VecEnv
+
+  base = SB3VecEnv("Direction-v0", num_envs=NUM_ENVS, max_episode_steps=EPISODE)
+  with warnings.catch_warnings():
+    warnings.simplefilter("error")  # no "already wrapped with a `Monitor`" warning
+    env = VecMonitor(base)
+    VecMonitor(VecNormalize(base))
+  assert base.env_is_wrapped(Monitor) == [True] * NUM_ENVS  # evaluate_policy's question still gets True
+  env.reset()
+  returns = np.zeros(NUM_ENVS)
+  for _ in range(EPISODE):
+    _, reward, done, infos = env.step(np.zeros((NUM_ENVS, 8), np.float32))
+    returns += reward
+  assert done.all() and [info["episode"]["l"] for info in infos] == [EPISODE] * NUM_ENVS
+  np.testing.assert_allclose([info["episode"]["r"] for info in infos], returns, rtol=1e-5)
+
+
+@pytest.mark.skipif(not os.environ.get("MUJOCO_GL"), reason="needs an OpenGL backend: set MUJOCO_GL (egl, osmesa)")
+def test_sb3_vec_video_recorder_records_the_tiled_worlds(tmp_path):
+  from stable_baselines3.common.vec_env import VecVideoRecorder
+
+  from wdodge.learners.sb3 import SB3VecEnv
+
+  base = SB3VecEnv("Direction-v0", num_envs=2, render_mode="rgb_array", max_episode_steps=EPISODE)
+  base.reset()
+  frames = base.get_images()
+  assert len(frames) == 2 and frames[0].shape == (360, 480, 3) and frames[0].dtype == np.uint8
+  assert base.render().shape == (720, 480, 3)  # SB3 tiles the 2 worlds' frames
+  pytest.importorskip("moviepy", reason="SB3's VecVideoRecorder writes through moviepy")
+  env = VecVideoRecorder(base, str(tmp_path), record_video_trigger=lambda step: step == 0, video_length=4)
+  env.reset()
+  for _ in range(5):
+    env.step(np.zeros((2, 8), np.float32))
+  env.close()
+  (video,) = tmp_path.glob("*.mp4")
+  assert video.stat().st_size > 0
 
 
 # ---- rsl_rl ----------------------------------------------------------------------------------
@@ -285,6 +330,10 @@ def test_skrl_sac_trainer_records_final_obs(task):
   # Where the episode ended, its own last obs; elsewhere, the obs the step returned.
   expected = torch.stack([torch.where(info["_final_obs"][:, None], info["final_obs"], obs) for obs, *_, info in steps])
   assert torch.equal(stored_next, expected)
+  # skrl's trainer logs infos["episode"]: each metric's mean over the worlds that ended at a step
+  returns = [info["episode_return"][info["_final_obs"]].mean().item() for *_, info in steps if info["_final_obs"].any()]
+  assert agent.tracking_data["Episode / return"] == pytest.approx(returns)
+  assert len(agent.tracking_data["Episode / length"]) == len(returns)
 
 
 # ---- Gymnasium's vector wrappers, SB3's checker, and bad actions through every adapter ---------
@@ -405,6 +454,13 @@ def test_readme_snippets_run(monkeypatch, tmp_path):
     exec(compile(snippet, "README.md", "exec"), {})
   for close in at_exit:
     close()
+
+
+@pytest.mark.parametrize("adapter", ["rsl_rl", "sb3", "torchrl", "skrl"])
+def test_importing_an_adapter_prints_no_warp_banner(adapter):
+  done = subprocess.run([sys.executable, "-c", f"import wdodge.learners.{adapter}"], capture_output=True, text=True)
+  assert done.returncode == 0, done.stderr
+  assert "initialized" not in done.stdout + done.stderr  # Warp's "Warp 1.19.0 initialized:" banner
 
 
 @pytest.mark.filterwarnings("ignore:To copy construct from a tensor:UserWarning")  # skrl's torch.tensor(tensor)
