@@ -362,6 +362,22 @@ def test_gymnasium_record_episode_statistics_through_array_conversion():
   assert len(env.return_queue) == 2 * NUM_ENVS
 
 
+@pytest.mark.parametrize("wrapper", ["RecordEpisodeStatistics", "NormalizeReward", "DictInfoToList"])
+def test_numpy_only_gymnasium_wrappers_on_torch_outputs_point_at_array_conversion(wrapper):
+  import gymnasium.wrappers.vector as vector_wrappers
+
+  from wdodge.gym import VectorEnv
+
+  base = VectorEnv("Direction-v0", num_envs=NUM_ENVS)
+  env = getattr(vector_wrappers, wrapper)(vector_wrappers.ClipAction(base))  # through a torch-safe wrapper too
+  match = rf"{wrapper} does NumPy arithmetic.*wrap the env in gymnasium's ArrayConversion first"
+  with pytest.raises(TypeError, match=match):
+    env.reset(seed=0)
+  base.reset(seed=0)  # reset beneath it: its first step is refused alike
+  with pytest.raises(TypeError, match=match):
+    env.step(torch.zeros(NUM_ENVS, 8))
+
+
 def test_final_info_reaches_each_env_through_dict_info_to_list():
   # SyncVectorEnv's final_info, after ArrayConversion to NumPy: each ended env's own.
   from gymnasium.wrappers.vector import DictInfoToList

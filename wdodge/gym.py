@@ -10,6 +10,7 @@ tensordicts) record what was returned, not what a later step wrote over it.
 """
 
 import dataclasses
+import sys
 
 import gymnasium
 import numpy as np
@@ -28,6 +29,27 @@ _NOT_PER_WORLD = ("done",)
 _ENDED_PREFIXES = ("final_", "episode_")
 # The single-world env's counts of the episode so far, and the totals of an ended episode.
 _ENDED_COUNTS = {"hits": "episode_hits", "balls_spawned": "episode_balls"}
+
+
+# Gymnasium's vector wrappers that do NumPy arithmetic on what the env returns.
+_NUMPY_ONLY_WRAPPERS = ("RecordEpisodeStatistics", "NormalizeReward", "DictInfoToList")
+
+
+def _refuse_numpy_only_wrappers() -> None:
+  """Raises where a NumPy-only Gymnasium wrapper calls the torch VectorEnv with no
+  ArrayConversion in between: its NumPy arithmetic on torch tensors fails cryptically."""
+  frame = sys._getframe(2)  # the caller of the VectorEnv method that asks
+  while frame is not None and isinstance(wrapper := frame.f_locals.get("self"), gymnasium.vector.VectorWrapper):
+    names = {cls.__name__ for cls in type(wrapper).__mro__}
+    if "ArrayConversion" in names:
+      return
+    if names & set(_NUMPY_ONLY_WRAPPERS):
+      raise TypeError(
+        f"{type(wrapper).__name__} does NumPy arithmetic, and wdodge's VectorEnv returns torch tensors: wrap the env "
+        "in gymnasium's ArrayConversion first (pip install 'wdodge[gym-wrappers]'), "
+        f"{type(wrapper).__name__}(ArrayConversion(envs, env_xp=torch, target_xp=numpy))"
+      )
+    frame = frame.f_back
 
 
 def spaces_of(env: BatchedEnv) -> tuple[spaces.Box, spaces.Box]:
@@ -146,6 +168,7 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     ``options={"reset_mask": m}``: only the worlds where ``m`` (num_envs,) bool is set
     restart; the others keep their state and obs (``counters`` restart from 0).
     """
+    _refuse_numpy_only_wrappers()
     seeds = self._check_seed(seed)
     mask = self._check_reset_mask(options)
     kept = self.env.get_state() if mask is not None else None
@@ -161,6 +184,7 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     return obs.clone(), {}
 
   def step(self, actions):
+    _refuse_numpy_only_wrappers()
     obs, reward, terminated, truncated, info = self.env.step(as_action(actions, self.device))
     return obs.clone(), reward.clone(), terminated.clone(), truncated.clone(), self._per_world_info(info)
 
