@@ -90,7 +90,7 @@ def adapter_paths(c: BenchConfig) -> dict:
     "rsl_rl RslRlVecEnv": (RslRlVecEnv(c.task, num_envs=c.num_worlds).step, c.num_worlds),
     "Stable-Baselines3 SB3VecEnv": (lambda action: sb3.step(action.numpy()), c.num_worlds),
     "skrl SkrlEnv": (skrl.step, c.num_worlds),
-    "TorchRL GymWrapper(VectorEnv)": (torchrl_step, c.num_worlds),
+    "TorchRL make_env (WdodgeWrapper)": (torchrl_step, c.num_worlds),
   }
 
 
