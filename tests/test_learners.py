@@ -49,7 +49,7 @@ def test_torchrl_rollout_records_each_steps_next_obs(task):
   start = env.reset()
   # Staggered episodes: where every world ends in the same step, TorchRL resets them all
   # again (a fresh first obs, valid, but not the one the same-step reset gave).
-  native = env.base_env._env.env
+  native = env.vector_env.env
   state = native.get_state()
   state["step_count"] = torch.arange(NUM_ENVS, dtype=torch.int32) * 2
   native.set_state(state)

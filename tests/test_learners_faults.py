@@ -60,6 +60,23 @@ def test_rsl_rl_extras_flag_the_world_and_ppo_bootstraps_none(tmp_path):
   assert runner.alg.storage.rewards[0, 1, 0] == 0.0 and reward[1] == 0.0
 
 
+def test_rsl_rl_sac_stores_the_bad_world_as_terminal(tmp_path):
+  runners = pytest.importorskip("rsl_rl.runners")
+  if not hasattr(runners, "OffPolicyRunner"):
+    pytest.skip("rsl-rl-lib 5 has no SAC (no OffPolicyRunner): it is in 6")
+  from test_learners import rsl_rl_sac_cfg
+
+  from wdodge.learners.rsl_rl import RslRlVecEnv
+
+  env = RslRlVecEnv("DodgeBall-v0", num_envs=NUM_ENVS, check_actions=False)
+  runner = runners.OffPolicyRunner(env, rsl_rl_sac_cfg(), log_dir=str(tmp_path), device="cpu")
+  with torch.inference_mode():
+    runner.alg.act(env.get_observations())
+    runner.alg.process_env_step(*env.step(nan_in_world_1()))
+  # SAC's target bootstraps unless terminated
+  assert runner.alg.storage.terminated[0].tolist() == [False, True]
+
+
 def test_torchrl_keys_flag_the_world_through_vec_gym_env_transform():
   from wdodge.learners.torchrl import make_env
 
