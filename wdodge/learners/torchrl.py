@@ -68,11 +68,18 @@ class WdodgeWrapper(_gym.GymWrapper):
       ignore_private, info_dict_reader=_InfoReader(self._env, self.observation_spec)
     )
 
+  def read_obs(self, observations):
+    # The VectorEnv's obs is the spec's already (float32, (N, obs_size), on the device): no encode.
+    return {"observation": observations}
+
+  def read_reward(self, reward):
+    return reward.view(self.reward_spec.shape)
+
   def _output_transform(self, step_outputs):
     obs, reward, terminated, truncated, info = step_outputs
     bad = info["bad_reset"]
     terminated, truncated = terminated | bad, truncated & ~bad
-    return obs, reward.view(-1, 1), terminated, truncated, terminated | truncated, info
+    return obs, reward, terminated, truncated, terminated | truncated, info
 
 
 def make_env(task: str = "DodgeBall-v0", num_envs: int = 1, device: str = "cpu", seed: int = 0, **config):
