@@ -83,6 +83,8 @@ def test_sb3_sac_trains_on_all_worlds(task, tmp_path):
   assert model.num_timesteps == 224 and model.replay_buffer.pos == 56
   assert len(model.ep_info_buffer) == NUM_ENVS * (56 // EPISODE)
   assert all(info["l"] == EPISODE for info in model.ep_info_buffer)
+  task_metrics = {"hits", "balls"} if task == "DodgeBall-v0" else set()  # SB3 keeps the task's own metrics too
+  assert all({"r", "l", *task_metrics} <= set(info) for info in model.ep_info_buffer)
   # Truncated transitions (timeouts: SB3 bootstraps them) keep the episode's last obs as
   # next obs; every other transition's next obs is the obs of the step after.
   buffer = model.replay_buffer
