@@ -4,6 +4,9 @@ hundred env steps, their env checkers, recorded data against a reference steppin
 native env, and bad actions getting the native env's errors."""
 
 import atexit
+import os
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -46,7 +49,7 @@ def test_torchrl_rollout_records_each_steps_next_obs(task):
   start = env.reset()
   # Staggered episodes: where every world ends in the same step, TorchRL resets them all
   # again (a fresh first obs, valid, but not the one the same-step reset gave).
-  native = env.base_env._env.env
+  native = env.vector_env.env
   state = native.get_state()
   state["step_count"] = torch.arange(NUM_ENVS, dtype=torch.int32) * 2
   native.set_state(state)
@@ -80,6 +83,8 @@ def test_sb3_sac_trains_on_all_worlds(task, tmp_path):
   assert model.num_timesteps == 224 and model.replay_buffer.pos == 56
   assert len(model.ep_info_buffer) == NUM_ENVS * (56 // EPISODE)
   assert all(info["l"] == EPISODE for info in model.ep_info_buffer)
+  task_metrics = {"hits", "balls"} if task == "DodgeBall-v0" else set()  # SB3 keeps the task's own metrics too
+  assert all({"r", "l", *task_metrics} <= set(info) for info in model.ep_info_buffer)
   # Truncated transitions (timeouts: SB3 bootstraps them) keep the episode's last obs as
   # next obs; every other transition's next obs is the obs of the step after.
   buffer = model.replay_buffer
@@ -143,6 +148,48 @@ def test_sb3_set_attr_writes_checked_values_in_the_indexed_worlds():
   assert env.get_attr("ball_speed")[1] == 2.0, "a refused value was written"
 
 
+def test_sb3_vec_monitor_takes_the_env_without_a_warning():
+  from stable_baselines3.common.monitor import Monitor
+  from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+  from wdodge.learners.sb3 import SB3VecEnv
+
+  base = SB3VecEnv("Direction-v0", num_envs=NUM_ENVS, max_episode_steps=EPISODE)
+  with warnings.catch_warnings():
+    warnings.simplefilter("error")  # no "already wrapped with a `Monitor`" warning
+    env = VecMonitor(base)
+    VecMonitor(VecNormalize(base))
+  assert base.env_is_wrapped(Monitor) == [True] * NUM_ENVS  # evaluate_policy's question still gets True
+  env.reset()
+  returns = np.zeros(NUM_ENVS)
+  for _ in range(EPISODE):
+    _, reward, done, infos = env.step(np.zeros((NUM_ENVS, 8), np.float32))
+    returns += reward
+  assert done.all() and [info["episode"]["l"] for info in infos] == [EPISODE] * NUM_ENVS
+  np.testing.assert_allclose([info["episode"]["r"] for info in infos], returns, rtol=1e-5)
+
+
+@pytest.mark.skipif(not os.environ.get("MUJOCO_GL"), reason="needs an OpenGL backend: set MUJOCO_GL (egl, osmesa)")
+def test_sb3_vec_video_recorder_records_the_tiled_worlds(tmp_path):
+  from stable_baselines3.common.vec_env import VecVideoRecorder
+
+  from wdodge.learners.sb3 import SB3VecEnv
+
+  base = SB3VecEnv("Direction-v0", num_envs=2, render_mode="rgb_array", max_episode_steps=EPISODE)
+  base.reset()
+  frames = base.get_images()
+  assert len(frames) == 2 and frames[0].shape == (360, 480, 3) and frames[0].dtype == np.uint8
+  assert base.render().shape == (720, 480, 3)  # SB3 tiles the 2 worlds' frames
+  pytest.importorskip("moviepy", reason="SB3's VecVideoRecorder writes through moviepy")
+  env = VecVideoRecorder(base, str(tmp_path), record_video_trigger=lambda step: step == 0, video_length=4)
+  env.reset()
+  for _ in range(5):
+    env.step(np.zeros((2, 8), np.float32))
+  env.close()
+  (video,) = tmp_path.glob("*.mp4")
+  assert video.stat().st_size > 0
+
+
 # ---- rsl_rl ----------------------------------------------------------------------------------
 
 
@@ -158,6 +205,18 @@ def rsl_rl_cfg() -> dict:
   }
 
 
+def episode_lengths(runner) -> list[float]:
+  logger = runner.logger  # rsl-rl-lib 6 renamed lenbuffer
+  return list(getattr(logger, "length_buffer", None) or getattr(logger, "lenbuffer", []))
+
+
+def logged_scalars(log_dir) -> set[str]:
+  """The tags of the scalars in the TensorBoard event files under ``log_dir``."""
+  from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+  return {tag for path in log_dir.glob("events.*") for tag in EventAccumulator(str(path)).Reload().Tags()["scalars"]}
+
+
 @pytest.mark.parametrize("task", ["DodgeBall-v0", "Direction-v0"])
 def test_rsl_rl_ppo_iterations(task, tmp_path):
   from rsl_rl.runners import OnPolicyRunner
@@ -168,8 +227,49 @@ def test_rsl_rl_ppo_iterations(task, tmp_path):
   runner = OnPolicyRunner(env, rsl_rl_cfg(), log_dir=str(tmp_path), device="cpu")
   runner.learn(num_learning_iterations=3, init_at_random_ep_len=True)
   assert runner.current_learning_iteration == 2
-  assert len(runner.logger.lenbuffer) > 0 and max(runner.logger.lenbuffer) <= EPISODE
+  assert len(episode_lengths(runner)) > 0 and max(episode_lengths(runner)) <= EPISODE
   assert list(tmp_path.glob("model_*.pt"))
+  runner.logger.writer.flush()
+  metric = "Episode/hits" if task == "DodgeBall-v0" else "Episode/return"
+  assert {metric, "Episode/length", "Episode/bad_reset"} <= logged_scalars(tmp_path)  # rsl_rl's own log
+
+
+def rsl_rl_sac_cfg() -> dict:
+  net = {"hidden_dims": [32, 32], "activation": "elu"}
+  sac = {"class_name": "SAC", "num_updates": 2, "batch_size": 16, "num_warmup_transitions": 32,
+         "replay_buffer_capacity": 256}  # fmt: skip
+  return {
+    "num_steps_per_env": 8,
+    "save_interval": 100,
+    "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
+    "algorithm": sac,
+    "actor": {"class_name": "MLPModel", **net, "distribution_cfg": {"class_name": "SquashedGaussianDistribution"}},
+    "critic": {"class_name": "QMLPModel", **net},
+  }
+
+
+@pytest.mark.parametrize("task", ["DodgeBall-v0", "Direction-v0"])
+def test_rsl_rl_sac_trains_and_stores_final_obs(task, tmp_path):
+  runners = pytest.importorskip("rsl_rl.runners")
+  if not hasattr(runners, "OffPolicyRunner"):
+    pytest.skip("rsl-rl-lib 5 has no SAC (no OffPolicyRunner): it is in 6")
+  from wdodge.learners.rsl_rl import RslRlVecEnv
+
+  env = RslRlVecEnv(task, num_envs=NUM_ENVS, max_episode_steps=EPISODE)
+  steps = []  # what the env returned, to check what SAC stored against
+  step = env.step
+  env.step = lambda actions: steps.append(step(actions)) or steps[-1]
+  runner = runners.OffPolicyRunner(env, rsl_rl_sac_cfg(), log_dir=str(tmp_path), device="cpu")
+  runner.learn(num_learning_iterations=3)
+  assert runner.current_learning_iteration == 2 and len(steps) == 24
+  storage = runner.alg.storage
+  stored_next = storage.next_observations["policy"][:24]  # (T, N, obs)
+  # Where the episode ended, its own last obs; elsewhere, the obs the step returned.
+  expected = torch.stack([torch.where(dones.bool()[:, None], extras["final_obs"]["policy"], obs["policy"])
+                          for obs, _, dones, extras in steps])  # fmt: skip
+  assert torch.equal(stored_next, expected)
+  ended = torch.stack([dones.bool() for _, _, dones, _ in steps])
+  assert ended.sum() >= 2 * NUM_ENVS and not storage.terminated[:24].any()  # truncations: bootstrapped
 
 
 def test_rsl_rl_extras_time_outs_log_and_episode_length_buf():
@@ -182,6 +282,10 @@ def test_rsl_rl_extras_time_outs_log_and_episode_length_buf():
     obs, reward, dones, extras = env.step(torch.zeros(NUM_ENVS, 8))
     first_end = torch.tensor([t + s == EPISODE for s in (0, 2, 4, 6)])
     assert torch.equal(dones.bool(), first_end) and torch.equal(extras["time_outs"], first_end)
+    # rsl-rl-lib 6's contract: final_obs as the observation groups, the ended worlds' last obs
+    final_obs = extras["final_obs"]["policy"]
+    assert final_obs.shape == (NUM_ENVS, 33) and final_obs.data_ptr() != env.env.info["final_obs"].data_ptr()
+    torch.testing.assert_close(final_obs, env.env.info["final_obs"], rtol=0, atol=0)
     if first_end.any():
       assert torch.equal(extras["log"]["Episode/length"], torch.full((int(first_end.sum()),), float(EPISODE)))
       assert set(extras["log"]) >= {"Episode/return", "Episode/length", "Episode/hits", "Episode/balls"}
@@ -228,6 +332,10 @@ def test_skrl_sac_trainer_records_final_obs(task):
   # Where the episode ended, its own last obs; elsewhere, the obs the step returned.
   expected = torch.stack([torch.where(info["_final_obs"][:, None], info["final_obs"], obs) for obs, *_, info in steps])
   assert torch.equal(stored_next, expected)
+  # skrl's trainer logs infos["episode"]: each metric's mean over the worlds that ended at a step
+  returns = [info["episode_return"][info["_final_obs"]].mean().item() for *_, info in steps if info["_final_obs"].any()]
+  assert agent.tracking_data["Episode / return"] == pytest.approx(returns)
+  assert len(agent.tracking_data["Episode / length"]) == len(returns)
 
 
 # ---- Gymnasium's vector wrappers, SB3's checker, and bad actions through every adapter ---------
@@ -254,6 +362,22 @@ def test_gymnasium_record_episode_statistics_through_array_conversion():
       np.testing.assert_allclose(info["episode_return"], returns, rtol=1e-5, atol=1e-4)
       returns[:] = 0.0
   assert len(env.return_queue) == 2 * NUM_ENVS
+
+
+@pytest.mark.parametrize("wrapper", ["RecordEpisodeStatistics", "NormalizeReward", "DictInfoToList"])
+def test_numpy_only_gymnasium_wrappers_on_torch_outputs_point_at_array_conversion(wrapper):
+  import gymnasium.wrappers.vector as vector_wrappers
+
+  from wdodge.gym import VectorEnv
+
+  base = VectorEnv("Direction-v0", num_envs=NUM_ENVS)
+  env = getattr(vector_wrappers, wrapper)(vector_wrappers.ClipAction(base))  # through a torch-safe wrapper too
+  match = rf"{wrapper} does NumPy arithmetic.*wrap the env in gymnasium's ArrayConversion first"
+  with pytest.raises(TypeError, match=match):
+    env.reset(seed=0)
+  base.reset(seed=0)  # reset beneath it: its first step is refused alike
+  with pytest.raises(TypeError, match=match):
+    env.step(torch.zeros(NUM_ENVS, 8))
 
 
 def test_final_info_reaches_each_env_through_dict_info_to_list():
@@ -348,6 +472,13 @@ def test_learner_guide_snippets_run(monkeypatch, tmp_path):
     exec(compile(snippet, "docs/learners.md", "exec"), {})
   for close in at_exit:
     close()
+
+
+@pytest.mark.parametrize("adapter", ["rsl_rl", "sb3", "torchrl", "skrl"])
+def test_importing_an_adapter_prints_no_warp_banner(adapter):
+  done = subprocess.run([sys.executable, "-c", f"import wdodge.learners.{adapter}"], capture_output=True, text=True)
+  assert done.returncode == 0, done.stderr
+  assert "initialized" not in done.stdout + done.stderr  # Warp's "Warp 1.19.0 initialized:" banner
 
 
 @pytest.mark.filterwarnings("ignore:To copy construct from a tensor:UserWarning")  # skrl's torch.tensor(tensor)
