@@ -138,7 +138,8 @@ def test_numpy_seed_resets_as_its_int(env):
 
 
 def test_unknown_task_and_field():
-  with pytest.raises(ValueError, match=r"task must be one of \['Direction-v0', 'DodgeBall-v0', 'DodgeBallReact-v0'\]"):
+  tasks = r"\['Direction-v0', 'DodgeBall-v0', 'DodgeBallReact-v0', 'Velocity-v0'\]"
+  with pytest.raises(ValueError, match=rf"task must be one of {tasks}"):
     wdodge.make("Dodge-v9")
   with pytest.raises(TypeError, match="ball_colour"):
     wdodge.make("DodgeBall-v0", ball_colour="red")

@@ -15,9 +15,9 @@ from wdodge.sac import SAC, SACConfig
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.policy import FrozenPolicy
 
-COMMITTED = pathlib.Path(__file__).parents[1] / "bench"
-ANT_LOW = COMMITTED / "training-cpu" / "low_policy.pt"  # a direction low level
-GO1_LOW = COMMITTED / "training-h100-go1" / "low_policy.pt"
+COMMITTED = pathlib.Path(__file__).parents[1] / "results"
+ANT_LOW = COMMITTED / "training" / "cpu" / "low_policy.pt"  # a direction low level
+GO1_LOW = COMMITTED / "training-go1" / "h100" / "low_policy.pt"
 
 
 def _policy(path, obs_size, action_size, config=None, seed=0):
