@@ -11,7 +11,7 @@ from wdodge.learners import FAULT_FLAGS
 pytestmark = [pytest.mark.learners, pytest.mark.filterwarnings("ignore::DeprecationWarning")]
 
 NUM_ENVS = 2
-FLAGS = {"bad_reset": True, "nan_physics": False, "overflow": False, "bad_action": True}  # world 1's
+FLAGS = {flag: flag in ("bad_reset", "bad_action") for flag in FAULT_FLAGS}  # world 1's: a non-finite action alone
 
 
 def nan_in_world_1() -> torch.Tensor:
