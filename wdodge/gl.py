@@ -45,8 +45,11 @@ def _choose() -> str:
   if asked or display or not sys.platform.startswith("linux"):
     _probe(asked or "glfw", f"MUJOCO_GL={asked}" if asked else "MUJOCO_GL is unset")
     return asked or "glfw"
+  # PyOpenGL keeps the platform of PYOPENGL_PLATFORM (a parent that imported mujoco with
+  # MUJOCO_GL=osmesa leaves it set): the other backend cannot load beside it.
+  platform = os.environ.get("PYOPENGL_PLATFORM", "").strip().lower()
   for name, library in _HEADLESS:
-    if ctypes.util.find_library(library) is not None:
+    if platform in (name, "") and ctypes.util.find_library(library) is not None:
       # One try only: PyOpenGL keeps the platform it was first imported with.
       _use(name)
       _probe(name, f"MUJOCO_GL is unset and there is no display; {name} was chosen, as lib{library} is installed")
