@@ -49,10 +49,16 @@ def scene(
   ball_radius: float | None = None,
   num_balls: int = 1,
   ball_collisions: bool = False,
+  camera: bool = False,
 ) -> mujoco.MjModel:
   """``robot`` on its floor, with ``num_balls`` balls where ``ball_radius`` is given
-  (``add_ball``), compiled. ``cone`` None keeps the asset's friction cone."""
+  (``add_ball``), compiled. ``cone`` None keeps the asset's friction cone. ``camera`` mounts
+  the robot's depth camera (robots.camera.CAMERA_NAME)."""
   spec = robot.spec()
+  if camera:
+    if robot.camera is None:
+      raise ValueError(f"obs_mode 'depth' needs a robot with a camera; robot {robot.name!r} has camera=None")
+    robot.camera.mount(spec, robot.root_body)
   if ball_radius is not None:
     add_ball(spec, ball_radius, num_balls, ball_collisions)
   if cone is not None:

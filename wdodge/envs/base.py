@@ -10,6 +10,7 @@ a step never waits on the host. Tensors handed out are ``wp.to_torch`` views.
 import contextlib
 import dataclasses
 import os
+import re
 import warnings
 from collections.abc import Callable, Mapping
 from types import MappingProxyType
@@ -264,6 +265,7 @@ class BatchedEnv:
     self._obs = [wp.zeros((n, self.obs_size), dtype=float) for _ in range(2)]
     self._final_obs = wp.zeros((n, self.obs_size), dtype=float)
     self._allocate_task()
+    self._camera = self._make_camera() if self.config.obs_mode == "depth" else None
 
     t = wp.to_torch
     self.params = {name: t(array) for name, array in self._params.items()}
@@ -272,11 +274,12 @@ class BatchedEnv:
     self.fault_counts = t(self._fault_counts)
     self.counters = {"bad_resets": t(self._bad_resets), "fault_counts": self.fault_counts}
     self._obs_t = [t(o) for o in self._obs]
+    self._obs_out = [self._obs_view(self._obs_t[parity], parity) for parity in (0, 1)]
     self._reward_t = t(self._reward)
     self._terminated_t = t(self._terminated)
     self._truncated_t = t(self._truncated)
     self.info = {
-      "final_obs": t(self._final_obs),
+      "final_obs": self._obs_view(t(self._final_obs), None),
       "done": t(self._done),
       "episode_return": t(self._final_return),
       "episode_length": t(self._final_length),
@@ -289,6 +292,20 @@ class BatchedEnv:
       "too_fast": t(self._too_fast),
       **self._task_info(),
     }
+
+  def _make_camera(self):
+    from wdodge.envs.camera import DepthRenderer  # noqa: PLC0415  (the renderer's compile only where asked)
+
+    balls = np.array([re.fullmatch(r"ball\d*_geom", self.mjm.geom(i).name) is not None for i in range(self.mjm.ngeom)])
+    return DepthRenderer(self.mjm, self.model, self.data, self.robot, self.config.depth, balls)
+
+  def _obs_view(self, obs: torch.Tensor, parity: int | None):
+    """What step() hands out for ``obs`` (N, obs_size): itself, or with obs_mode "depth" the dict
+    of its s_o and the camera's obs ``parity`` (None: the final one)."""
+    if self._camera is None:
+      return obs
+    depth = self._camera.final if parity is None else self._camera.depth[parity]
+    return {"state": obs[:, : self.state_size], "depth": depth}
 
   # ---- task hooks ----------------------------------------------------------------------
 
@@ -364,15 +381,20 @@ class BatchedEnv:
     episode.finish_step(
       m.nq, m.nv, self._root_qposadr + 2, self._rule, d.qpos, d.qvel, self._reward, self._episode, self._faults
     )
-    wp.capture_if(self._any_done, on_true=self._end_episodes)
+    wp.capture_if(self._any_done, on_true=lambda: self._end_episodes(parity))
     self._begin_segments()
     self._observe(self._obs[parity])
     # Where no episode ended, the successor obs is the one returned: one copy rather than a
     # second observation of every world on each step.
     episode.carry_obs(self._done, self._bad, self._obs[parity], self._final_obs)
+    if self._camera is not None:
+      self._camera.observe(parity, self._rng, self._done)
+      self._camera.carry(parity, self._done, self._bad)
 
-  def _end_episodes(self):
+  def _end_episodes(self, parity: int):
     self._observe(self._final_obs)  # the ended episodes' last obs, before their reset
+    if self._camera is not None:
+      self._camera.observe_final(parity, self._rng)
     self._reset_done()
 
   def _reset_done(self):
@@ -420,6 +442,8 @@ class BatchedEnv:
     self._reset_done()
     self._begin_segments()
     self._observe(self._obs[0])
+    if self._camera is not None:
+      self._camera.observe(0, self._rng, self._done, reset=True)
     self._parity = 0
 
   # ---- public API ----------------------------------------------------------------------
@@ -439,7 +463,7 @@ class BatchedEnv:
         rng.seed_worlds(self._rng, self.seed)
       self._reset_all()
     self._needs_reset = False
-    return self._obs_t[0]
+    return self._obs_out[0]
 
   def step(self, action: torch.Tensor):
     """Steps every world once with ``action`` (N, action_size) float32 on ``device``.
@@ -469,7 +493,7 @@ class BatchedEnv:
         self._step_body(self._parity)
     else:
       wp.capture_launch(self._graphs[self._parity], stream=self._stream())
-    return self._obs_t[self._parity], self._reward_t, self._terminated_t, self._truncated_t, dict(self.info)
+    return self._obs_out[self._parity], self._reward_t, self._terminated_t, self._truncated_t, dict(self.info)
 
   def _check_action(self, action):
     shape = (self.num_worlds, self.action_size)
@@ -573,7 +597,10 @@ class BatchedEnv:
     self._parity = 0
     self._obs_t[0].copy_(obs)
     self._needs_reset = False
-    return self._obs_t[0]
+    if self._camera is not None:  # the restored state's frame, its history restarted
+      with wp.ScopedDevice(self._wp_device), wp.ScopedStream(self._stream()):
+        self._camera.observe(0, self._rng, wp.full(self.num_worlds, True, dtype=wp.bool), reset=True)
+    return self._obs_out[0]
 
   @property
   def max_episode_steps(self) -> int:

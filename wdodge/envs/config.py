@@ -21,6 +21,7 @@ from wdodge.checks import (
   plain_fields,
   warn_user,
 )
+from wdodge.envs.depth import OBS_MODES, DepthConfig, as_depth
 from wdodge.envs.physics import PhysicsConfig, as_physics
 
 MIN_BALL_RADIUS = 1e-3  # below ~1e-5 m the ball's mass and inertia fall under mjMINVAL and MuJoCo refuses the model
@@ -92,6 +93,11 @@ class SimConfig:
   (info["bad_action"]), inside the graph."""
   graph: bool = True
   """Replay the step as a captured graph (CUDA graph, or Warp's CPU graph)."""
+  obs_mode: Literal["state", "depth"] = "state"
+  """"state": the task's obs tensor. "depth": a dict of "state" (s_o, the robot's own state)
+  and "depth" (N, C, H, W), the robot's head camera (wdodge.envs.camera; ball tasks only)."""
+  depth: DepthConfig = DepthConfig()
+  """The depth image's options (wdodge.envs.depth), read where obs_mode is "depth"."""
 
   def __post_init__(self):
     from wdodge import robots  # noqa: PLC0415  (robots import the kernels; configs stay light to import)
@@ -124,6 +130,8 @@ class SimConfig:
           self.scene_z_range)  # fmt: skip
     check(-1.0 <= self.healthy_min_up <= 1.0, "healthy_min_up", "in [-1, 1]", self.healthy_min_up)
     object.__setattr__(self, "physics", as_physics(self.physics))
+    check(self.obs_mode in OBS_MODES, "obs_mode", f"one of {list(OBS_MODES)}", self.obs_mode)
+    object.__setattr__(self, "depth", as_depth(self.depth))
     cone = self.cone
     check(cone in ("pyramidal", "elliptic", None), "cone", "'pyramidal', 'elliptic' or None (the asset's)", cone)
 

@@ -49,7 +49,8 @@ class DodgeBallEnv(BatchedEnv):
 
   def _model(self, config: DodgeBallConfig) -> mujoco.MjModel:
     robot = robots.get(config.robot)
-    mjm = models.scene(robot, config.cone, config.ball_radius, config.num_balls, config.ball_collisions)
+    mjm = models.scene(robot, config.cone, config.ball_radius, config.num_balls, config.ball_collisions,
+                       camera=config.obs_mode == "depth")  # fmt: skip
     names = models.ball_names(config.num_balls)
     first = mjm.body(names[0])
     self.num_balls = config.num_balls

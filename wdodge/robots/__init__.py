@@ -16,6 +16,7 @@ import importlib.metadata
 
 from wdodge.robots.ant import ANT
 from wdodge.robots.base import Robot as Robot
+from wdodge.robots.camera import DepthCamera as DepthCamera
 from wdodge.robots.go1 import GO1
 
 ROBOTS: dict[str, Robot] = {robot.name: robot for robot in (ANT, GO1)}

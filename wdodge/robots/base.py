@@ -13,6 +13,7 @@ import numpy as np
 
 from wdodge.checks import check, check_count, check_range, is_finite, warn_user
 from wdodge.kernels.robot import RobotLayout, make_layout
+from wdodge.robots.camera import DepthCamera
 
 ENV_STEP_S = 0.05
 """The tasks' env step (s): their shot period (100 steps, 5 s) and episodes (1000 steps) count in it."""
@@ -43,6 +44,8 @@ class Robot:
   home_key: str | None = None
   """Keyframe whose qpos episodes start from (and position servos centre on); None: qpos0.
   A task adding bodies keeps it valid: MuJoCo fills their part of a keyframe from qpos0."""
+  camera: DepthCamera | None = None
+  """The head-mounted depth camera of ``obs_mode="depth"``; None: the robot has none."""
 
   def __post_init__(self):
     check(isinstance(self.asset, (str, os.PathLike)), "asset", "a str or os.PathLike path", self.asset)
@@ -58,6 +61,8 @@ class Robot:
     scale = self.action_scale
     check(scale is None or (is_finite(scale) and scale > 0.0), "action_scale", "a finite number > 0 or None", scale)
     check(self.home_key is None or isinstance(self.home_key, str), "home_key", "a keyframe name or None", self.home_key)
+    camera = self.camera
+    check(camera is None or isinstance(camera, DepthCamera), "camera", "a wdodge.robots.DepthCamera or None", camera)
 
   def check_asset(self) -> mujoco.MjModel:
     """The asset compiled, once its root, joints, actuators, home pose and names read as a
@@ -88,7 +93,8 @@ class Robot:
   def fingerprint(self) -> str:
     """sha256 of the asset file's bytes and the other fields: a run records it so that a
     resume over an edited robot is refused (files the asset includes are not read)."""
-    fields = {name: value for name, value in dataclasses.asdict(self).items() if name != "asset"}
+    # The camera is left out: it changes what a depth obs shows, not the robot a run trained.
+    fields = {name: value for name, value in dataclasses.asdict(self).items() if name not in ("asset", "camera")}
     digest = hashlib.sha256(json.dumps(fields, sort_keys=True).encode())
     with importlib.resources.as_file(importlib.resources.files("wdodge.mjcf")) as folder:
       digest.update((folder / self.asset).read_bytes())  # as spec() reads it: an absolute path stays one

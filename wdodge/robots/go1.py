@@ -2,6 +2,7 @@
 around the standing pose."""
 
 from wdodge.robots.base import Robot
+from wdodge.robots.camera import DepthCamera
 
 GO1 = Robot(
   name="go1",
@@ -13,4 +14,6 @@ GO1 = Robot(
   noise_root=False,
   action_scale=0.25,  # about forcerange / kp (23.7 / 100): the targets a servo can reach
   home_key="home",
+  # At the head (the asset's "head" site is at x 0.3), looking forward, level.
+  camera=DepthCamera(pos=(0.31, 0.0, 0.0), xyaxes=(0.0, -1.0, 0.0, 0.0, 0.0, 1.0)),
 )

@@ -1,0 +1,104 @@
+"""The robot's depth camera inside the env step: mujoco-warp's ray-traced renderer.
+
+Each frame is the current state's: kinematics (poses of geoms and the camera after the
+step's physics, resets and shots), a refit of the renderer's BVH, the render, then the
+compose kernel (kernels/camera.py). All of it is Warp launches (the CPU's BVH refit is
+recorded by a CPU graph too), so it is captured with the rest of the step.
+"""
+
+import mujoco
+import mujoco_warp as mjw
+import numpy as np
+import warp as wp
+
+from wdodge.checks import check
+from wdodge.envs.depth import DepthConfig
+from wdodge.kernels import camera as kernels
+from wdodge.kernels import episode
+from wdodge.robots import Robot
+from wdodge.robots.camera import CAMERA_NAME
+
+GEOM_GROUPS = (0, 1, 2)
+"""Geom groups the camera sees: MuJoCo's visible-by-default ones (the Go1's collision
+geoms, group 3, are hidden behind its visual meshes, group 2)."""
+
+
+class DepthRenderer:
+  """Renders the robot's camera in every world into double-buffered obs, as the state obs is.
+
+  Attributes:
+    shape: (C, H, W) of one world's depth obs.
+    depth: two views (N, C, H, W) float32 (m), written in turn; ``final`` (N, C, H, W) the
+      ended episodes' last, else the step's.
+  """
+
+  def __init__(self, mjm: mujoco.MjModel, model, data, robot: Robot, config: DepthConfig, ball_geoms: np.ndarray):
+    camera = robot.camera
+    width, height = config.resolution or camera.resolution
+    n = data.nworld
+    _check_sees_balls(mjm, ball_geoms)
+    self._model, self._data = model, data
+    self._every = config.render_every
+    # The renderer clips at mjm.vis.map.zfar * extent, read once here: set it to the camera's far.
+    mjm.vis.map.zfar = camera.far / mjm.stat.extent
+    camera_id = mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME)
+    self.context = mjw.create_render_context(
+      mjm, nworld=n, cam_res=(width, height), render_rgb=False, render_depth=True, render_seg=False,
+      use_textures=False, use_shadows=False, enabled_geom_groups=list(GEOM_GROUPS), cam_active=[camera_id],
+    )  # fmt: skip
+    self.options = kernels.DepthOptions()
+    self.options.near, self.options.far = camera.near, camera.far
+    self.options.noise, self.options.dropout = config.noise, config.dropout
+    self.options.frames, self.options.motion = config.frames, config.motion
+    self.shape = (config.channels, height, width)
+    self._depth = [wp.zeros((n, *self.shape), dtype=float) for _ in range(2)]
+    self._final = wp.zeros((n, *self.shape), dtype=float)
+    self._frame_count = wp.zeros(1, dtype=int)
+    self._due = wp.zeros(1, dtype=int)
+    self._no_restart = wp.zeros(n, dtype=wp.bool)
+    self.depth = [wp.to_torch(d) for d in self._depth]
+    self.final = wp.to_torch(self._final)
+
+  def _render(self, rng: wp.array, restart: wp.array, previous: wp.array, out: wp.array):
+    m, d, rc = self._model, self._data, self.context
+    mjw.kinematics(m, d)
+    mjw.camlight(m, d)
+    mjw.refit_bvh(m, d, rc)
+    mjw.render(m, d, rc)
+    kernels.compose(self.options, rc.depth_data, rng, self._frame_count, restart, previous, out)
+
+  def observe(self, parity: int, rng: wp.array, restart: wp.array, reset: bool = False):
+    """The obs ``parity``'s frame, over the other buffer's history; ``restart`` (N,) marks the
+    worlds whose episode began. ``reset``: every world began (the frame count restarts)."""
+    previous, out = self._depth[1 - parity], self._depth[parity]
+    if reset or self._every == 1:
+      if reset:
+        self._frame_count.zero_()
+      self._render(rng, restart, previous, out)
+      return
+    kernels.advance(self._every, self._frame_count, self._due)
+    wp.capture_if(
+      self._due, on_true=lambda: self._render(rng, restart, previous, out), on_false=lambda: wp.copy(out, previous)
+    )
+
+  def observe_final(self, parity: int, rng: wp.array):
+    """Every world's frame before the resets of this step, into ``final``; the held frame
+    where frames are not rendered every step."""
+    previous = self._depth[1 - parity]
+    if self._every == 1:
+      self._render(rng, self._no_restart, previous, self._final)
+    else:
+      wp.copy(self._final, previous)
+
+  def carry(self, parity: int, done: wp.array, bad: wp.array):
+    """``final`` takes the obs's frame where no episode ended, zeros in bad worlds (as the
+    state's final_obs)."""
+    n = self._final.shape[0]
+    episode.carry_obs(done, bad, self._depth[parity].reshape((n, -1)), self._final.reshape((n, -1)))
+
+
+def _check_sees_balls(mjm: mujoco.MjModel, ball_geoms: np.ndarray) -> None:
+  groups = sorted({int(g) for g in mjm.geom_group[ball_geoms]})
+  check(len(groups) > 0, "obs_mode", "'state' on a task without balls ('depth' shows the balls)", "depth")
+  seen = [g for g in groups if g in GEOM_GROUPS]
+  check(seen == groups, "ball geom group", f"one the camera renders ({list(GEOM_GROUPS)})", groups)
