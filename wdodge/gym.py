@@ -52,11 +52,25 @@ def _refuse_numpy_only_wrappers() -> None:
     frame = frame.f_back
 
 
-def spaces_of(env: BatchedEnv) -> tuple[spaces.Box, spaces.Box]:
-  """The single-world observation and action spaces of ``env``."""
+def spaces_of(env: BatchedEnv) -> tuple[spaces.Space, spaces.Box]:
+  """The single-world observation and action spaces of ``env``: a Box, or with obs_mode
+  "depth" a Dict of "state" (s_o) and "depth" (C, H, W) in metres."""
   obs = spaces.Box(-np.inf, np.inf, shape=(env.obs_size,), dtype=np.float32)
   act = spaces.Box(-1.0, 1.0, shape=(env.action_size,), dtype=np.float32)
+  if env.config.obs_mode == "depth":
+    state = spaces.Box(-np.inf, np.inf, shape=(env.state_size,), dtype=np.float32)
+    far, shape = env.robot.camera.far, env.depth_shape
+    low = np.zeros(shape, np.float32)
+    if env.config.depth.motion:
+      low[-1] = -far  # the motion channel is a difference
+    obs = spaces.Dict({"state": state, "depth": spaces.Box(low, np.float32(far), shape=shape, dtype=np.float32)})
   return obs, act
+
+
+def _check_state_obs(env: BatchedEnv) -> None:
+  """These wrappers hand out NumPy arrays of the state obs; the dict obs is wdodge.make's."""
+  check(env.config.obs_mode == "state", "obs_mode", "'state' in wdodge.gym's envs (obs_mode 'depth' is "
+        "wdodge.make's, and spaces_of(env) gives its Dict space)", env.config.obs_mode)  # fmt: skip
 
 
 def _env_fps(env: BatchedEnv) -> int:
@@ -122,6 +136,7 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     num_envs = plain(num_envs)  # a NumPy int, as make takes it
     check_count("num_envs", num_envs)  # before make, whose error would name num_worlds
     self.env = make(task, num_worlds=num_envs, device=device, seed=seed, **config)
+    _check_state_obs(self.env)
     self.num_envs = num_envs
     self.device = self.env.device
     self.render_mode = render_mode
@@ -327,6 +342,7 @@ class SingleWorldEnv(gymnasium.Env):
     self._spec = None
     self._seeded = seed is not None
     self.env = make(task, num_worlds=1, device=device, seed=0 if seed is None else seed, **config)
+    _check_state_obs(self.env)
     self.render_mode = render_mode
     self.metadata = {"render_modes": ["rgb_array"], "render_fps": _env_fps(self.env)}
     self._renderer = None

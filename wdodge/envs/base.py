@@ -299,6 +299,11 @@ class BatchedEnv:
     balls = np.array([re.fullmatch(r"ball\d*_geom", self.mjm.geom(i).name) is not None for i in range(self.mjm.ngeom)])
     return DepthRenderer(self.mjm, self.model, self.data, self.robot, self.config.depth, balls)
 
+  @property
+  def depth_shape(self) -> tuple[int, int, int] | None:
+    """(C, H, W) of a world's depth obs; None where obs_mode is "state"."""
+    return None if self._camera is None else self._camera.shape
+
   def _obs_view(self, obs: torch.Tensor, parity: int | None):
     """What step() hands out for ``obs`` (N, obs_size): itself, or with obs_mode "depth" the dict
     of its s_o and the camera's obs ``parity`` (None: the final one)."""

@@ -71,15 +71,16 @@ class DepthRenderer:
     """The obs ``parity``'s frame, over the other buffer's history; ``restart`` (N,) marks the
     worlds whose episode began. ``reset``: every world began (the frame count restarts)."""
     previous, out = self._depth[1 - parity], self._depth[parity]
-    if reset or self._every == 1:
-      if reset:
-        self._frame_count.zero_()
+    if reset:
+      self._frame_count.zero_()
       self._render(rng, restart, previous, out)
       return
-    kernels.advance(self._every, self._frame_count, self._due)
-    wp.capture_if(
-      self._due, on_true=lambda: self._render(rng, restart, previous, out), on_false=lambda: wp.copy(out, previous)
-    )
+    kernels.advance(self._every, self._frame_count, self._due)  # the noise's streams move on each step
+    if self._every == 1:
+      self._render(rng, restart, previous, out)
+    else:
+      render = lambda: self._render(rng, restart, previous, out)
+      wp.capture_if(self._due, on_true=render, on_false=lambda: wp.copy(out, previous))
 
   def observe_final(self, parity: int, rng: wp.array):
     """Every world's frame before the resets of this step, into ``final``; the held frame

@@ -1,0 +1,197 @@
+"""The depth camera and the dict obs, against MuJoCo C's ray caster (mj_ray) on the CPU device."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+import wdodge
+from wdodge.gym import spaces_of
+from wdodge.robots import DepthCamera
+from wdodge.robots.camera import CAMERA_NAME
+
+N, SIZE = 2, 16
+DEPTH = {"resolution": (SIZE, SIZE)}
+
+
+def make(**fields):
+  return wdodge.make("DodgeBall-v0", N, "cpu", seed=3, obs_mode="depth", **{"depth": DEPTH, **fields})
+
+
+@pytest.fixture(scope="module")
+def env():
+  return make()
+
+
+def reference_depth(env, qpos: np.ndarray) -> np.ndarray:
+  """(H, W) planar depth of one world's state by mj_ray from the camera through each pixel's
+  centre, over the geom groups the camera renders; no hit, or past far, reads far."""
+  mjm = env.mjm
+  mjd = mujoco.MjData(mjm)
+  mjd.qpos[:] = qpos
+  mujoco.mj_forward(mjm, mjd)
+  cam = mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME)
+  camera = env.robot.camera
+  (_, height, width), tan = env.depth_shape, math.tan(math.radians(mjm.cam_fovy[cam]) / 2)
+  groups = np.array([1, 1, 1, 0, 0, 0], np.uint8)
+  depth = np.full((height, width), camera.far)
+  geom = np.zeros(1, np.int32)
+  for py in range(height):
+    for px in range(width):
+      local = np.array([(2 * (px + 0.5) / width - 1) * tan * width / height, (1 - 2 * (py + 0.5) / height) * tan, -1.0])
+      direction = mjd.cam_xmat[cam].reshape(3, 3) @ (local / np.linalg.norm(local))
+      dist = mujoco.mj_ray(mjm, mjd, mjd.cam_xpos[cam], direction, groups, 1, -1, geom)
+      planar = dist / np.linalg.norm(local)  # along the optical axis: the local ray's z is -1
+      if 0.0 <= dist and planar <= camera.far:
+        depth[py, px] = max(planar, camera.near)
+  return depth
+
+
+def camera_frame(env, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+  """(position, optical axis) of the camera in the world for one world's qpos."""
+  mjd = mujoco.MjData(env.mjm)
+  mjd.qpos[:] = qpos
+  mujoco.mj_forward(env.mjm, mjd)
+  cam = mujoco.mj_name2id(env.mjm, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME)
+  return mjd.cam_xpos[cam].copy(), -mjd.cam_xmat[cam].reshape(3, 3)[:, 2]
+
+
+def assert_matches_reference(env, depth: torch.Tensor) -> None:
+  qpos = env.state["qpos"].numpy()
+  for world in range(N):
+    want = reference_depth(env, qpos[world])
+    got = depth[world, 0].numpy()
+    close = np.isclose(got, want, rtol=1e-3, atol=1e-3)
+    # A ray grazing a silhouette may hit on one side and miss on the other.
+    assert close.mean() >= 0.98, f"world {world}: {np.abs(got - want).max()} m off at {np.argwhere(~close)[:4]}"
+
+
+def test_depth_matches_mj_ray_after_reset_and_steps(env):
+  obs = env.reset()
+  assert_matches_reference(env, obs["depth"])
+  for _ in range(3):
+    obs, *_ = env.step(torch.rand(N, env.action_size) * 2 - 1)
+  assert_matches_reference(env, obs["depth"])
+
+
+def test_a_ball_in_front_reads_its_distance_at_the_centre(env):
+  env.reset()
+  state = env.get_state()
+  distance, radius = 1.0, env.config.ball_radius
+  position, axis = camera_frame(env, state["qpos"].numpy()[0])
+  adr = env._ball_qposadr
+  state["qpos"][0, adr : adr + 3] = torch.from_numpy(position + distance * axis)
+  depth = env.set_state(state)["depth"]
+  # The four centre pixels' rays leave the axis by theta, tan(theta) = tan(fovy / 2) / 16 * sqrt(2):
+  # ray-sphere distance D cos(theta) - sqrt(r^2 - D^2 sin^2(theta)), times cos(theta) for planar depth.
+  theta = math.atan(math.tan(math.radians(env.robot.camera.fovy) / 2) / SIZE * math.sqrt(2))
+  sin, cos = math.sin(theta), math.cos(theta)
+  want = (distance * cos - math.sqrt(radius**2 - (distance * sin) ** 2)) * cos
+  centre = depth[0, 0, SIZE // 2 - 1 : SIZE // 2 + 1, SIZE // 2 - 1 : SIZE // 2 + 1]
+  torch.testing.assert_close(centre, torch.full_like(centre, want), atol=1e-3, rtol=0.0)
+  assert_matches_reference(env, depth)
+  ball_pixels = (depth[0, 0] < distance + radius).sum()
+  assert ball_pixels >= 4 and (depth[1, 0] < distance + radius).sum() < ball_pixels  # world 1's ball is elsewhere
+
+
+def test_dict_layout_space_and_state_part(env):
+  state_env = wdodge.make("DodgeBall-v0", N, "cpu", seed=3)
+  obs, state_obs = env.reset(seed=5), state_env.reset(seed=5)
+  actions = [torch.rand(N, env.action_size) * 2 - 1 for _ in range(2)]
+  for action in actions:
+    (obs, _, _, _, info), (state_obs, *_) = env.step(action), state_env.step(action)
+  assert set(obs) == {"state", "depth"} and obs["depth"].shape == (N, 1, SIZE, SIZE)
+  torch.testing.assert_close(obs["state"], state_obs[:, : env.state_size])  # s_o: no ball entries
+  assert set(info["final_obs"]) == {"state", "depth"}
+  torch.testing.assert_close(info["final_obs"]["depth"], obs["depth"])  # no episode ended
+  space, _ = spaces_of(env)
+  assert space["state"].shape == (env.state_size,) and space["depth"].shape == (1, SIZE, SIZE)
+  assert space["depth"].high.max() == env.robot.camera.far
+  assert space.contains({k: v[0].numpy() for k, v in obs.items()})
+
+
+def test_frames_motion_and_episode_ends():
+  env = make(depth={**DEPTH, "frames": 2, "motion": True}, max_episode_steps=2)
+  first = env.reset()["depth"].clone()
+  assert env.depth_shape == (3, SIZE, SIZE)
+  torch.testing.assert_close(first[:, 1], first[:, 0])  # a new episode repeats its first frame
+  assert (first[:, 2] == 0).all()
+  obs, _, _, truncated, info = env.step(torch.zeros(N, env.action_size))
+  assert not truncated.any()
+  torch.testing.assert_close(obs["depth"][:, 1], first[:, 0])
+  torch.testing.assert_close(obs["depth"][:, 2], obs["depth"][:, 0] - first[:, 0])
+  before = obs["depth"].clone()
+  obs, _, _, truncated, info = env.step(torch.zeros(N, env.action_size))
+  assert truncated.all()
+  final = info["final_obs"]["depth"]
+  torch.testing.assert_close(final[:, 1], before[:, 0])  # the ended episode's history goes on
+  torch.testing.assert_close(obs["depth"][:, 1], obs["depth"][:, 0])  # the new one restarts
+  assert_matches_reference(env, obs["depth"])
+
+
+def test_render_every_holds_frames():
+  env = make(depth={**DEPTH, "render_every": 2})
+  first = env.reset()["depth"].clone()
+  obs, *_ = env.step(torch.rand(N, env.action_size) * 2 - 1)
+  torch.testing.assert_close(obs["depth"], first)  # held
+  obs, *_ = env.step(torch.rand(N, env.action_size) * 2 - 1)
+  assert_matches_reference(env, obs["depth"])  # rendered
+
+
+def test_noise_and_dropout():
+  env = make(depth={**DEPTH, "noise": 0.05, "dropout": 0.25}, graph=False)
+  depth = env.reset()["depth"][:, 0].numpy()
+  qpos = env.state["qpos"].numpy()
+  want = np.stack([reference_depth(env, qpos[w]) for w in range(N)])
+  dropped = depth == 0.0
+  assert abs(dropped.mean() - 0.25) < 0.07  # 512 pixels
+  inside = ~dropped & (want > env.robot.camera.near + 0.2) & (want < env.robot.camera.far - 0.2)
+  assert abs(np.std(depth[inside] - want[inside]) - 0.05) < 0.01
+  again, *_ = env.step(torch.zeros(N, env.action_size))
+  assert not np.array_equal(again["depth"][:, 0].numpy() == 0.0, dropped)  # each frame draws anew
+
+
+def test_go1_camera_sees_the_floor_ahead():
+  env = wdodge.make("DodgeBall-v0", 1, "cpu", robot="go1", obs_mode="depth", depth=DEPTH)
+  depth = env.reset()["depth"]
+  qpos = env.state["qpos"].numpy()[0]
+  close = np.isclose(depth[0, 0].numpy(), reference_depth(env, qpos), rtol=1e-3, atol=1e-3)
+  assert close.mean() >= 0.98
+  assert (depth[0, 0, -1] < env.robot.camera.far).all()  # the bottom row meets the floor
+
+
+@pytest.mark.parametrize(
+  ("fields", "name"),
+  [
+    ({"obs_mode": "rgb"}, "obs_mode"),
+    ({"obs_mode": "depth", "depth": {"resolution": (0, 16)}}, "depth.resolution"),
+    ({"obs_mode": "depth", "depth": {"frames": 0}}, "depth.frames"),
+    ({"obs_mode": "depth", "depth": {"dropout": 1.0}}, "depth.dropout"),
+    ({"obs_mode": "depth", "depth": {"render_every": 0}}, "depth.render_every"),
+    ({"obs_mode": "depth", "depth": {"colour": True}}, "depth"),
+  ],
+)
+def test_bad_config_is_refused_by_name(fields, name):
+  with pytest.raises(ValueError, match=f"^{name} must be"):
+    wdodge.DodgeBallConfig(**fields)
+
+
+@pytest.mark.parametrize(
+  ("fields", "name"),
+  [({"fovy": 180.0}, "camera.fovy"), ({"resolution": (16, 1024)}, "camera.resolution"), ({"far": 0.01}, "camera.far")],
+)
+def test_bad_camera_is_refused_by_name(fields, name):
+  with pytest.raises(ValueError, match=f"^{name} must be"):
+    DepthCamera(**{"pos": (0.3, 0.0, 0.0), "xyaxes": (0.0, -1.0, 0.0, 0.0, 0.0, 1.0), **fields})
+
+
+def test_depth_on_a_task_without_balls_is_refused():
+  with pytest.raises(ValueError, match="^obs_mode must be 'state' on a task without balls"):
+    wdodge.make("Direction-v0", 1, "cpu", obs_mode="depth", depth=DEPTH)
+
+
+def test_gym_wrappers_refuse_the_dict_obs():
+  with pytest.raises(ValueError, match="^obs_mode must be 'state' in wdodge.gym"):
+    wdodge.gym.VectorEnv("DodgeBall-v0", N, obs_mode="depth", depth=DEPTH)
