@@ -1,6 +1,8 @@
 """The depth camera and the dict obs, against MuJoCo C's ray caster (mj_ray) on the CPU device."""
 
 import math
+import pathlib
+import re
 
 import mujoco
 import numpy as np
@@ -195,3 +197,12 @@ def test_depth_on_a_task_without_balls_is_refused():
 def test_gym_wrappers_refuse_the_dict_obs():
   with pytest.raises(ValueError, match="^obs_mode must be 'state' in wdodge.gym"):
     wdodge.gym.VectorEnv("DodgeBall-v0", N, obs_mode="depth", depth=DEPTH)
+
+
+def test_the_guide_example_runs(capsys):
+  guide = (pathlib.Path(__file__).parents[1] / "docs" / "depth.md").read_text()
+  example = re.search(r"```python\n(.+?)```", guide, flags=re.S).group(1)
+  exec(compile(example, "docs/depth.md", "exec"), {})
+  printed = capsys.readouterr().out.splitlines()
+  assert printed[0] == "torch.Size([4, 27]) torch.Size([4, 1, 32, 32])"
+  assert 0.05 <= float(printed[1].split()[0]) < 10.0  # the floor ahead, within near and far
