@@ -1,15 +1,18 @@
 """The depth camera and the dict obs, against MuJoCo C's ray caster (mj_ray) on the CPU device."""
 
+import copy
 import math
 import pathlib
 import re
 
+import gymnasium
 import mujoco
 import numpy as np
 import pytest
 import torch
 
 import wdodge
+from wdodge.envs import camera
 from wdodge.gym import spaces_of
 from wdodge.robots import DepthCamera
 from wdodge.robots.camera import CAMERA_NAME
@@ -194,9 +197,38 @@ def test_depth_on_a_task_without_balls_is_refused():
     wdodge.make("Direction-v0", 1, "cpu", obs_mode="depth", depth=DEPTH)
 
 
-def test_gym_wrappers_refuse_the_dict_obs():
-  with pytest.raises(ValueError, match="^obs_mode must be 'state' in wdodge.gym"):
-    wdodge.gym.VectorEnv("DodgeBall-v0", N, obs_mode="depth", depth=DEPTH)
+def test_a_ball_the_camera_cannot_see_is_refused(env):
+  balls = np.array(["ball" in env.mjm.geom(i).name for i in range(env.mjm.ngeom)])
+  mjm = copy.copy(env.mjm)
+  mjm.geom_group[balls] = 3
+  with pytest.raises(ValueError, match=r"^ball geom group must be one the camera renders \(\[0, 1, 2\]\), got \[3\]"):
+    camera.DepthRenderer(mjm, env.model, env.data, env.robot, env.config.depth, balls)
+
+
+def test_a_state_moves_between_obs_modes(env):
+  state_env = wdodge.make("DodgeBall-v0", N, "cpu", seed=3)
+  state_env.reset()
+  state_env.step(torch.rand(N, state_env.action_size))
+  obs = env.set_state(state_env.get_state())
+  torch.testing.assert_close(obs["state"], state_env.get_state()["obs"][:, : env.state_size])
+  assert_matches_reference(env, obs["depth"])
+
+
+def test_the_vector_env_carries_the_dict():
+  envs = gymnasium.make_vec("wdodge/DodgeBall-v0", num_envs=N, obs_mode="depth", depth=DEPTH, max_episode_steps=2)
+  obs, _ = envs.reset(seed=1)
+  assert envs.observation_space.contains({key: value.numpy() for key, value in obs.items()})
+  assert obs["depth"].shape == (N, 1, SIZE, SIZE)
+  for _ in range(2):
+    obs, _, _, truncated, info = envs.step(torch.zeros(N, envs.unwrapped.env.action_size))
+  assert truncated.all() and info["_final_obs"].all()
+  assert set(info["final_obs"]) == {"state", "depth"}
+  assert not torch.equal(info["final_obs"]["depth"], obs["depth"])  # the last frame before the reset
+
+
+def test_the_single_world_env_refuses_the_dict_obs():
+  with pytest.raises(ValueError, match="^obs_mode must be 'state' in wdodge.gym's single-world env"):
+    gymnasium.make("wdodge/DodgeBall-v0", obs_mode="depth", depth=DEPTH)
 
 
 def test_the_guide_example_runs(capsys):

@@ -68,9 +68,20 @@ def spaces_of(env: BatchedEnv) -> tuple[spaces.Space, spaces.Box]:
 
 
 def _check_state_obs(env: BatchedEnv) -> None:
-  """These wrappers hand out NumPy arrays of the state obs; the dict obs is wdodge.make's."""
-  check(env.config.obs_mode == "state", "obs_mode", "'state' in wdodge.gym's envs (obs_mode 'depth' is "
-        "wdodge.make's, and spaces_of(env) gives its Dict space)", env.config.obs_mode)  # fmt: skip
+  """The single-world env hands out NumPy arrays of the state obs; the dict obs is the VectorEnv's."""
+  check(env.config.obs_mode == "state", "obs_mode", "'state' in wdodge.gym's single-world env (obs_mode "
+        "'depth' is wdodge.make's and the VectorEnv's)", env.config.obs_mode)  # fmt: skip
+
+
+def _each(obs, fn):
+  """``fn`` of an obs tensor, or of each tensor of a dict obs."""
+  return {key: fn(value) for key, value in obs.items()} if isinstance(obs, dict) else fn(obs)
+
+
+def _where_ended(ended: torch.Tensor, value: torch.Tensor) -> torch.Tensor:
+  # zeros where no episode ended, as SyncVectorEnv fills an entry its env did not give:
+  # the native env's last values there would enter an unmasked mean
+  return torch.where(ended.view(-1, *(1,) * (value.ndim - 1)), value, torch.zeros_like(value))
 
 
 def _env_fps(env: BatchedEnv) -> int:
@@ -115,6 +126,9 @@ class VectorEnv(gymnasium.vector.VectorEnv):
   last info. Counters over all worlds
   (``bad_resets``) are ``counters``. All outputs are copies.
 
+  With ``obs_mode="depth"`` the obs (and ``final_obs``) is a dict of "state" and "depth"
+  tensors, as ``wdodge.make`` gives it (docs/depth.md), under a ``Dict`` space.
+
   Actions: (num_envs, action_size), a float32 torch tensor on ``device`` or a NumPy array
   of floats (cast to float32); anything else gets the native env's error.
 
@@ -136,7 +150,6 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     num_envs = plain(num_envs)  # a NumPy int, as make takes it
     check_count("num_envs", num_envs)  # before make, whose error would name num_worlds
     self.env = make(task, num_worlds=num_envs, device=device, seed=seed, **config)
-    _check_state_obs(self.env)
     self.num_envs = num_envs
     self.device = self.env.device
     self.render_mode = render_mode
@@ -196,12 +209,12 @@ class VectorEnv(gymnasium.vector.VectorEnv):
       obs = self._restore_unmasked(kept, mask)
     self._was_reset = True
     self._seed_np_random(seeds)
-    return obs.clone(), {}
+    return _each(obs, torch.clone), {}
 
   def step(self, actions):
     _refuse_numpy_only_wrappers()
     obs, reward, terminated, truncated, info = self.env.step(as_action(actions, self.device))
-    return obs.clone(), reward.clone(), terminated.clone(), truncated.clone(), self._per_world_info(info)
+    return _each(obs, torch.clone), reward.clone(), terminated.clone(), truncated.clone(), self._per_world_info(info)
 
   def _per_world_info(self, info: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     ended = info["done"].clone()
@@ -210,12 +223,9 @@ class VectorEnv(gymnasium.vector.VectorEnv):
       if key in _NOT_PER_WORLD:
         continue
       if key.startswith(_ENDED_PREFIXES):
-        # zeros where no episode ended, as SyncVectorEnv fills an entry its env did not give:
-        # the native env's last values there would enter an unmasked mean
-        where = ended.view(-1, *(1,) * (value.ndim - 1))
-        out[key], out[f"_{key}"] = torch.where(where, value, torch.zeros_like(value)), ended
+        out[key], out[f"_{key}"] = _each(value, lambda v: _where_ended(ended, v)), ended
       else:
-        out[key] = value.clone()
+        out[key] = _each(value, torch.clone)
     # SyncVectorEnv's same-step autoreset also gives each ended env's last info: here its
     # episode's entries, the same (copied) tensors, for code written against it.
     final = {key: value for key, value in out.items() if key.lstrip("_").startswith("episode_")}

@@ -33,7 +33,8 @@ from wdodge.kernels import episode, rng
 FAULTS = ("nan_physics", "overflow", "bad_action", "out_of_scene", "bad_quaternion", "too_fast")
 # mujoco-warp Data fields a step reads that the next step does not rewrite first.
 PHYSICS_STATE = ("qpos", "qvel", "act", "ctrl", "time", "qacc_warmstart")
-_RUNTIME_FIELDS = ("check_actions", "graph")  # config fields that do not change what a state means
+# Config fields that do not change what a state means: a state moves between obs modes too.
+_RUNTIME_FIELDS = ("check_actions", "graph", "obs_mode", "depth")
 _NO_IDENTITY = object()
 
 
@@ -149,6 +150,8 @@ class BatchedEnv:
     counters: the views that count over all worlds (``bad_resets`` (1,), ``fault_counts``
       (6,)); ``info`` holds per-world values only, shaped (N, ...).
     physics: the solver and collision options the simulator runs (wdodge.envs.physics.describe).
+    depth_shape: (C, H, W) of a world's depth obs with obs_mode "depth" (the robot's head
+      camera, wdodge.envs.camera), else None.
   """
 
   task_id: str
@@ -457,7 +460,8 @@ class BatchedEnv:
     """Resets every world; ``seed`` restarts the per-world random streams.
 
     Without a seed, the first reset uses the env's construction seed and later ones
-    continue the streams. Returns obs (N, obs_size).
+    continue the streams. Returns obs (N, obs_size), or with obs_mode "depth" the dict of
+    "state" (N, state_size) and "depth" (N, C, H, W) (docs/depth.md).
     """
     if seed is not None:
       seed = plain(seed)
@@ -473,7 +477,8 @@ class BatchedEnv:
   def step(self, action: torch.Tensor):
     """Steps every world once with ``action`` (N, action_size) float32 on ``device``.
 
-    Returns (obs, reward, terminated, truncated, info). Worlds whose episode ended are
+    Returns (obs, reward, terminated, truncated, info); obs (and final_obs) is a dict with
+    obs_mode "depth", as reset() returns it. Worlds whose episode ended are
     reset inside the step: their ``obs`` is the next episode's first, and
     ``info["final_obs"]`` their ended episode's last (zeros in a ``bad_reset`` world, which
     has none); elsewhere ``final_obs`` equals ``obs``, so it is every world's successor obs

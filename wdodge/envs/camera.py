@@ -6,6 +6,8 @@ compose kernel (kernels/camera.py). All of it is Warp launches (the CPU's BVH re
 recorded by a CPU graph too), so it is captured with the rest of the step.
 """
 
+import copy
+
 import mujoco
 import mujoco_warp as mjw
 import numpy as np
@@ -39,7 +41,9 @@ class DepthRenderer:
     _check_sees_balls(mjm, ball_geoms)
     self._model, self._data = model, data
     self._every = config.render_every
-    # The renderer clips at mjm.vis.map.zfar * extent, read once here: set it to the camera's far.
+    # The renderer clips at mjm.vis.map.zfar * extent, read once here: the camera's far, on a
+    # copy (the env's model keeps its own for the video renderer).
+    mjm = copy.copy(mjm)
     mjm.vis.map.zfar = camera.far / mjm.stat.extent
     camera_id = mujoco.mj_name2id(mjm, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME)
     self.context = mjw.create_render_context(
