@@ -21,6 +21,7 @@ class DepthOptions:
 def _compose(
   # Params:
   options: DepthOptions,
+  stream: int,
   # In:
   frame_in: wp.array2d(dtype=float),
   rng_in: wp.array(dtype=wp.uint32),
@@ -39,8 +40,8 @@ def _compose(
     depth = options.far
   depth = wp.max(depth, options.near)
   if options.noise > 0.0 or options.dropout > 0.0:
-    # A stream per world, frame and pixel: the world's seed state, shifted by the frame count.
-    seed = wp.int32(rng_in[worldid]) ^ (frame_count_in[0] * 1000003)
+    # A stream per world, frame, pixel and ``stream`` (the obs's or final_obs's frame of a step).
+    seed = wp.int32(rng_in[worldid]) ^ (frame_count_in[0] * 1000003 + stream * 7919)
     state = wp.rand_init(seed, pixelid)
     depth = wp.clamp(depth + options.noise * wp.randn(state), options.near, options.far)
     if wp.randf(state) < options.dropout:
@@ -56,6 +57,7 @@ def _compose(
 
 def compose(
   options: DepthOptions,
+  stream: int,
   frame: wp.array,
   rng: wp.array,
   frame_count: wp.array,
@@ -66,9 +68,10 @@ def compose(
   """Writes ``depth`` (N, C, H, W) from the renderer's ``frame`` (N, H * W) (metres, 0 for no
   hit): clipped to [near, far] (no hit reads far), noised, dropped out (0), then stacked after
   the newest frames of ``previous`` (N, C, H, W), and their difference where ``motion``.
-  A ``restart`` world (N,) (just reset) takes its new frame in place of its history."""
-  wp.launch(_compose, dim=frame.shape, inputs=[options, frame, rng, frame_count, restart, previous], outputs=[depth],
-            device=depth.device)  # fmt: skip
+  A ``restart`` world (N,) (just reset) takes its new frame in place of its history.
+  ``stream`` tells apart the noise of two frames rendered in one step."""
+  inputs = [options, stream, frame, rng, frame_count, restart, previous]
+  wp.launch(_compose, dim=frame.shape, inputs=inputs, outputs=[depth], device=depth.device)
 
 
 @wp.kernel

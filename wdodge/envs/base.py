@@ -10,7 +10,6 @@ a step never waits on the host. Tensors handed out are ``wp.to_torch`` views.
 import contextlib
 import dataclasses
 import os
-import re
 import warnings
 from collections.abc import Callable, Mapping
 from types import MappingProxyType
@@ -299,8 +298,7 @@ class BatchedEnv:
   def _make_camera(self):
     from wdodge.envs.camera import DepthRenderer  # noqa: PLC0415  (the renderer's compile only where asked)
 
-    balls = np.array([re.fullmatch(r"ball\d*_geom", self.mjm.geom(i).name) is not None for i in range(self.mjm.ngeom)])
-    return DepthRenderer(self.mjm, self.model, self.data, self.robot, self.config.depth, balls)
+    return DepthRenderer(self.mjm, self.model, self.data, self.robot, self.config.depth, models.ball_geoms(self.mjm))
 
   @property
   def depth_shape(self) -> tuple[int, int, int] | None:

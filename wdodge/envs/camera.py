@@ -63,13 +63,13 @@ class DepthRenderer:
     self.depth = [wp.to_torch(d) for d in self._depth]
     self.final = wp.to_torch(self._final)
 
-  def _render(self, rng: wp.array, restart: wp.array, previous: wp.array, out: wp.array):
+  def _render(self, rng: wp.array, restart: wp.array, previous: wp.array, out: wp.array, stream: int = 0):
     m, d, rc = self._model, self._data, self.context
     mjw.kinematics(m, d)
     mjw.camlight(m, d)
     mjw.refit_bvh(m, d, rc)
     mjw.render(m, d, rc)
-    kernels.compose(self.options, rc.depth_data, rng, self._frame_count, restart, previous, out)
+    kernels.compose(self.options, stream, rc.depth_data, rng, self._frame_count, restart, previous, out)
 
   def observe(self, parity: int, rng: wp.array, restart: wp.array, reset: bool = False):
     """The obs ``parity``'s frame, over the other buffer's history; ``restart`` (N,) marks the
@@ -91,7 +91,7 @@ class DepthRenderer:
     where frames are not rendered every step."""
     previous = self._depth[1 - parity]
     if self._every == 1:
-      self._render(rng, self._no_restart, previous, self._final)
+      self._render(rng, self._no_restart, previous, self._final, stream=1)
     else:
       wp.copy(self._final, previous)
 
