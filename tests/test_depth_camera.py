@@ -118,6 +118,34 @@ def test_dict_layout_space_and_state_part(env):
   assert space.contains({k: v[0].numpy() for k, v in obs.items()})
 
 
+def test_final_obs_is_the_frame_before_the_reset(env):
+  actions = [torch.rand(N, env.action_size) * 2 - 1 for _ in range(2)]
+  env.reset(seed=7)
+  for action in actions:
+    obs, *_ = env.step(action)
+  last = obs["depth"].clone()  # the frame of step 2 in an episode that goes on
+  env.set_params(max_episode_steps=2)
+  env.reset(seed=7)
+  for action in actions:
+    obs, _, _, truncated, info = env.step(action)
+  env.set_params(max_episode_steps=env.config.max_episode_steps)
+  assert truncated.all()
+  torch.testing.assert_close(info["final_obs"]["depth"], last, rtol=0.0, atol=0.0)
+  assert_matches_reference(env, obs["depth"])  # the new episodes' first frame
+
+
+def test_a_bad_world_has_a_zero_final_frame():
+  env = make(check_actions=False)
+  env.reset()
+  action = torch.zeros(N, env.action_size)
+  action[0] = float("nan")
+  obs, _, _, _, info = env.step(action)
+  assert info["bad_reset"].tolist() == [True, False]
+  assert (info["final_obs"]["depth"][0] == 0).all()
+  torch.testing.assert_close(info["final_obs"]["depth"][1], obs["depth"][1])
+  assert_matches_reference(env, obs["depth"])
+
+
 def test_frames_motion_and_episode_ends():
   env = make(depth={**DEPTH, "frames": 2, "motion": True}, max_episode_steps=2)
   first = env.reset()["depth"].clone()
