@@ -52,11 +52,36 @@ def _refuse_numpy_only_wrappers() -> None:
     frame = frame.f_back
 
 
-def spaces_of(env: BatchedEnv) -> tuple[spaces.Box, spaces.Box]:
-  """The single-world observation and action spaces of ``env``."""
+def spaces_of(env: BatchedEnv) -> tuple[spaces.Space, spaces.Box]:
+  """The single-world observation and action spaces of ``env``: a Box, or with obs_mode
+  "depth" a Dict of "state" (s_o) and "depth" (C, H, W) in metres."""
   obs = spaces.Box(-np.inf, np.inf, shape=(env.obs_size,), dtype=np.float32)
   act = spaces.Box(-1.0, 1.0, shape=(env.action_size,), dtype=np.float32)
+  if env.config.obs_mode == "depth":
+    state = spaces.Box(-np.inf, np.inf, shape=(env.state_size,), dtype=np.float32)
+    far, shape = env.robot.camera.far, env.depth_shape
+    low = np.zeros(shape, np.float32)
+    if env.config.depth.motion:
+      low[-1] = -far  # the motion channel is a difference
+    obs = spaces.Dict({"state": state, "depth": spaces.Box(low, np.float32(far), shape=shape, dtype=np.float32)})
   return obs, act
+
+
+def _check_state_obs(env: BatchedEnv) -> None:
+  """The single-world env hands out NumPy arrays of the state obs; the dict obs is the VectorEnv's."""
+  check(env.config.obs_mode == "state", "obs_mode", "'state' in wdodge.gym's single-world env (obs_mode "
+        "'depth' is wdodge.make's and the VectorEnv's)", env.config.obs_mode)  # fmt: skip
+
+
+def _each(obs, fn):
+  """``fn`` of an obs tensor, or of each tensor of a dict obs."""
+  return {key: fn(value) for key, value in obs.items()} if isinstance(obs, dict) else fn(obs)
+
+
+def _where_ended(ended: torch.Tensor, value: torch.Tensor) -> torch.Tensor:
+  # zeros where no episode ended, as SyncVectorEnv fills an entry its env did not give:
+  # the native env's last values there would enter an unmasked mean
+  return torch.where(ended.view(-1, *(1,) * (value.ndim - 1)), value, torch.zeros_like(value))
 
 
 def _env_fps(env: BatchedEnv) -> int:
@@ -100,6 +125,9 @@ class VectorEnv(gymnasium.vector.VectorEnv):
   ``_final_info``) holds those ``episode_*`` entries again, as SyncVectorEnv's ended envs'
   last info. Counters over all worlds
   (``bad_resets``) are ``counters``. All outputs are copies.
+
+  With ``obs_mode="depth"`` the obs (and ``final_obs``) is a dict of "state" and "depth"
+  tensors, as ``wdodge.make`` gives it (docs/depth.md), under a ``Dict`` space.
 
   Actions: (num_envs, action_size), a float32 torch tensor on ``device`` or a NumPy array
   of floats (cast to float32); anything else gets the native env's error.
@@ -181,12 +209,12 @@ class VectorEnv(gymnasium.vector.VectorEnv):
       obs = self._restore_unmasked(kept, mask)
     self._was_reset = True
     self._seed_np_random(seeds)
-    return obs.clone(), {}
+    return _each(obs, torch.clone), {}
 
   def step(self, actions):
     _refuse_numpy_only_wrappers()
     obs, reward, terminated, truncated, info = self.env.step(as_action(actions, self.device))
-    return obs.clone(), reward.clone(), terminated.clone(), truncated.clone(), self._per_world_info(info)
+    return _each(obs, torch.clone), reward.clone(), terminated.clone(), truncated.clone(), self._per_world_info(info)
 
   def _per_world_info(self, info: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     ended = info["done"].clone()
@@ -195,12 +223,9 @@ class VectorEnv(gymnasium.vector.VectorEnv):
       if key in _NOT_PER_WORLD:
         continue
       if key.startswith(_ENDED_PREFIXES):
-        # zeros where no episode ended, as SyncVectorEnv fills an entry its env did not give:
-        # the native env's last values there would enter an unmasked mean
-        where = ended.view(-1, *(1,) * (value.ndim - 1))
-        out[key], out[f"_{key}"] = torch.where(where, value, torch.zeros_like(value)), ended
+        out[key], out[f"_{key}"] = _each(value, lambda v: _where_ended(ended, v)), ended
       else:
-        out[key] = value.clone()
+        out[key] = _each(value, torch.clone)
     # SyncVectorEnv's same-step autoreset also gives each ended env's last info: here its
     # episode's entries, the same (copied) tensors, for code written against it.
     final = {key: value for key, value in out.items() if key.lstrip("_").startswith("episode_")}
@@ -327,6 +352,7 @@ class SingleWorldEnv(gymnasium.Env):
     self._spec = None
     self._seeded = seed is not None
     self.env = make(task, num_worlds=1, device=device, seed=0 if seed is None else seed, **config)
+    _check_state_obs(self.env)
     self.render_mode = render_mode
     self.metadata = {"render_modes": ["rgb_array"], "render_fps": _env_fps(self.env)}
     self._renderer = None

@@ -3,7 +3,10 @@
 Assets load through ``importlib.resources``, so an installed wheel finds them anywhere.
 """
 
+import re
+
 import mujoco
+import numpy as np
 
 from wdodge.robots import Robot
 
@@ -15,6 +18,11 @@ def ball_names(num_balls: int) -> list[str]:
   """Body names of the balls: "ball" alone, else "ball0" .. "ball{B-1}". Each body's free
   joint is "<name>_root" and its geom "<name>_geom"."""
   return ["ball"] if num_balls == 1 else [f"ball{b}" for b in range(num_balls)]
+
+
+def ball_geoms(mjm: mujoco.MjModel) -> np.ndarray:
+  """Mask (ngeom,) of the balls' geoms, by the names add_ball gives them."""
+  return np.array([re.fullmatch(r"ball\d*_geom", mjm.geom(i).name) is not None for i in range(mjm.ngeom)], bool)
 
 
 def add_ball(spec: mujoco.MjSpec, radius: float, num_balls: int = 1, collide: bool = False) -> None:
@@ -49,10 +57,16 @@ def scene(
   ball_radius: float | None = None,
   num_balls: int = 1,
   ball_collisions: bool = False,
+  camera: bool = False,
 ) -> mujoco.MjModel:
   """``robot`` on its floor, with ``num_balls`` balls where ``ball_radius`` is given
-  (``add_ball``), compiled. ``cone`` None keeps the asset's friction cone."""
+  (``add_ball``), compiled. ``cone`` None keeps the asset's friction cone. ``camera`` mounts
+  the robot's depth camera (robots.camera.CAMERA_NAME)."""
   spec = robot.spec()
+  if camera:
+    if robot.camera is None:
+      raise ValueError(f"obs_mode 'depth' needs a robot with a camera; robot {robot.name!r} has camera=None")
+    robot.camera.mount(spec, robot.root_body)
   if ball_radius is not None:
     add_ball(spec, ball_radius, num_balls, ball_collisions)
   if cone is not None:
