@@ -54,16 +54,20 @@ def test_good_action_after_bad_ones_still_steps(env):
     ({"ball_radius": 0.0}, r"ball_radius must be a finite number > 0, got 0.0"),
     ({"ball_radius": -1.0}, r"ball_radius must be a finite number > 0"),
     ({"ball_radius": 1e-9}, r"ball_radius must be a radius >= 0.001 m"),
-    ({"ball_speed": 0.0}, r"ball_speed must be a finite number > 0, got 0.0"),
+    ({"ball_speed": 0.0}, r"ball_speed must be a finite number > 0, at most 10000 .*, got 0.0"),
     ({"ball_speed": float("nan")}, r"ball_speed must be a finite number > 0"),
-    ({"spawn_distance": -5.0}, r"spawn_distance must be a finite number > 0"),
-    ({"visibility_radius": 0.0}, r"visibility_radius must be a finite number > 0"),
+    ({"spawn_distance": -5.0}, r"spawn_distance must be a finite number > ball_radius \(0.15\)"),
+    ({"visibility_radius": 0.0}, r"visibility_radius must be a number > 0 \(inf: everywhere\)"),
     ({"spawn_height": (1.0, 0.5)}, r"spawn_height must be a pair \(lo, hi\)"),
-    ({"spawn_height": (-1.0, -0.5)}, r"spawn_height must be a pair \(lo, hi\) with lo >= ball_radius \(0.15\)"),
-    ({"ball_speed": 1e39}, r"ball_speed must be at most 3.403e\+38 in magnitude \(stored as float32\), got 1e\+39"),
-    ({"ball_speed": True}, r"ball_speed must be a finite number > 0, got True"),
-    ({"hit_reward": -1e40}, r"hit_reward must be at most 3.403e\+38 in magnitude"),
-    ({"respawn_phase": 5000}, r"respawn_phase must be < max_episode_steps \(1000\) for every ball.*got 5000"),
+    ({"spawn_height": (-1.0, -0.5)}, r"spawn_height must be a pair \(lo, hi\) .*with ball_radius \(0.15\) <= lo"),
+    ({"ball_speed": 1e39}, r"ball_speed must be a finite number > 0, at most 10000 in magnitude.*got 1e\+39"),
+    (
+      {"healthy_z_range": (0.2, 1e39)},
+      r"healthy_z_range must be at most 3.403e\+38 in magnitude \(stored as float32\)",
+    ),
+    ({"ball_speed": True}, r"ball_speed must be a finite number > 0, .*got True"),
+    ({"hit_reward": -1e40}, r"hit_reward must be a finite number, at most 1e\+06 in magnitude"),
+    ({"respawn_phase": 5000}, r"respawn_phase must be < max_episode_steps for every ball.*at step 5000 of 1000"),
     ({"respawn_period": 0}, r"respawn_period must be an int >= 1"),
     ({"max_episode_steps": 0}, r"max_episode_steps must be an int >= 1"),
     ({"frame_skip": 0}, r"frame_skip must be an int in \[1, 1000\] or None"),
@@ -138,7 +142,8 @@ def test_numpy_seed_resets_as_its_int(env):
 
 
 def test_unknown_task_and_field():
-  with pytest.raises(ValueError, match=r"task must be one of \['Direction-v0', 'DodgeBall-v0', 'DodgeBallReact-v0'\]"):
+  known = r"\['Direction-v0', 'DodgeBall-v0', 'DodgeBallReact-v0', 'Velocity-v0'\]"
+  with pytest.raises(ValueError, match=rf"task must be one of {known}"):
     wdodge.make("Dodge-v9")
   with pytest.raises(TypeError, match="ball_colour"):
     wdodge.make("DodgeBall-v0", ball_colour="red")

@@ -63,5 +63,5 @@ def test_goal_directions_cover_the_circle():
 
 def test_a_reward_weight_whose_episode_return_overflows_float32_is_refused():
   """3e38 a step is a finite float32, yet its return is inf after 2 steps."""
-  with pytest.raises(ValueError, match=r"healthy_reward must be at most 1e\+06 in magnitude, got 3e\+38"):
+  with pytest.raises(ValueError, match=r"healthy_reward must be a finite number, at most 1e\+06 .*, got 3e\+38"):
     wdodge.DirectionConfig(healthy_reward=3e38)

@@ -226,7 +226,7 @@ def test_raw_nan_weight_gives_a_flagged_world_not_a_nan_return():
 @pytest.mark.parametrize(
   "kwargs, match",
   [
-    ({"max_episode_steps": 2**31}, r"max_episode_steps must be an int >= 1 and <= 2147483647 \(stored as int32\)"),
+    ({"max_episode_steps": 2**31}, r"max_episode_steps must be an int >= 1 and <= 2147483647, got 2147483648"),
     ({"respawn_period": 2**40}, r"respawn_period must be an int >= 1 and <= 2147483647"),
     ({"num_worlds": True}, r"num_worlds must be an int >= 1, got True"),
     ({"seed": True}, r"seed must be an int in \[0, 2\*\*32\), got True"),
@@ -235,7 +235,7 @@ def test_raw_nan_weight_gives_a_flagged_world_not_a_nan_return():
     ({"partial": "no"}, r"partial must be True or False, got 'no'"),
     ({"graph": 1}, r"graph must be True or False, got 1"),
     ({"spawn_height": (0.3, float("inf"))}, r"spawn_height must be a pair \(lo, hi\) of finite numbers"),
-    ({"spawn_distance": 0.1}, r"spawn_distance must be > ball_radius \(0.15\)"),
+    ({"spawn_distance": 0.1}, r"spawn_distance must be a finite number > ball_radius \(0.15\)"),
     ({"nconmax": 0}, r"nconmax must be an int in \[1, 1,048,576\] or None"),
     ({"njmax": 2**31 - 1}, r"njmax must be an int in \[1, 1,048,576\] or None"),  # before an 8 GiB allocation
     ({"num_worlds": 10**8}, r"num_worlds must be at most [\d,]+ on cpu \(\d+ KiB of physics data a world"),

@@ -89,10 +89,10 @@ def test_set_params_stops_every_command(env):
   ("field", "value", "message"),
   [
     ("partial", True, r"partial must be False on Velocity-v0"),
-    ("command_period", (0, 5), r"command_period must be an int in \[1, "),
+    ("command_period", (0, 5), r"command_period must be an int >= 1 and <= 2147483647, or a pair"),
     ("command_period", (6, 5), r"with lo <= hi"),
-    ("command_speed", -1.0, r"command_speed must be a speed >= 0"),
-    ("stop_probability", 1.5, r"stop_probability must be in \[0, 1\]"),
+    ("command_speed", -1.0, r"command_speed must be a finite number >= 0"),
+    ("stop_probability", 1.5, r"stop_probability must be a finite number in \[0.0, 1.0\]"),
   ],
 )
 def test_bad_config_is_refused_by_name(field, value, message):

@@ -24,7 +24,7 @@ from wdodge import models, robots
 from wdodge.checks import check, check_count, is_seed, plain
 from wdodge.envs import params as rules
 from wdodge.envs import physics
-from wdodge.envs.config import MAX_RESET_NOISE, SimConfig
+from wdodge.envs.config import SimConfig
 from wdodge.kernels import action as action_kernels
 from wdodge.kernels import episode, rng
 
@@ -119,11 +119,22 @@ def struct(struct_type, **arrays):
   return value
 
 
-def per_world(value, num_worlds: int, dtype) -> wp.array:
-  """A per-world parameter array filled with ``value`` (a scalar, or a pair for wp.vec2)."""
-  if dtype is wp.vec2:
-    return wp.array(np.tile(np.asarray(value, dtype=np.float32), (num_worlds, 1)), dtype=wp.vec2)
-  return wp.array(np.full(num_worlds, value), dtype=dtype)
+_NUMPY_DTYPES = {"float32": np.float32, "int32": np.int32, "bool": np.bool_}
+_WARP_DTYPES = {"float32": float, "int32": int, "bool": wp.bool}
+
+
+def per_world(value, num_worlds: int, param: rules.Param) -> wp.array:
+  """A parameter's array, every world holding ``value``: (N,), (N, B), or (N,) wp.vec2 for a pair."""
+  array = np.asarray(value, dtype=_NUMPY_DTYPES[param.dtype])
+  tiled = np.ascontiguousarray(np.broadcast_to(array, (num_worlds, *array.shape)))
+  return wp.array(tiled, dtype=wp.vec2 if param.shape == (2,) else _WARP_DTYPES[param.dtype])
+
+
+def param_arrays(config: SimConfig, num_worlds: int) -> dict[str, wp.array]:
+  """Every per-world parameter of ``config``'s table, seeded from its fields."""
+  return {
+    name: per_world(value, num_worlds, param) for param in config.params for name, value in param.seeds(config).items()
+  }
 
 
 class BatchedEnv:
@@ -138,8 +149,9 @@ class BatchedEnv:
     device: torch device of every tensor in and out.
     max_episode_steps: env steps per episode, the longest of the worlds' (each world's is
       params["max_episode_steps"], which set_params changes).
-    params: per-world task parameters, name -> torch view (N, ...); the captured graph reads
-      them every step; ``set_params`` writes them, checked, to randomise a task per world.
+    params: per-world task parameters, name -> torch view (N, ...), as the config's table
+      declares them (``config_type.params``, wdodge.envs.params.Param); the captured graph
+      reads them every step; ``set_params`` writes them, checked, to randomise a task per world.
     step_count: view (N,) int32 of the env steps taken in each world's current episode
       (0 right after a reset); read-only for callers.
     fault_counts: view (6,) int32 of the bad worlds reset since the last reset(), by fault
@@ -213,17 +225,8 @@ class BatchedEnv:
   # ---- allocation --------------------------------------------------------------------
 
   def _allocate(self):
-    n, c, robot = self.num_worlds, self.config, self.robot
-    z_range = c.healthy_z_range if c.healthy_z_range is not None else robot.healthy_z_range
-    noise = c.reset_noise_scale if c.reset_noise_scale is not None else robot.reset_noise_scale
-    self._params = {
-      "max_episode_steps": per_world(c.max_episode_steps, n, int),
-      "healthy_z_range": per_world(z_range, n, wp.vec2),
-      "healthy_min_up": per_world(c.healthy_min_up, n, float),
-      "terminate_when_unhealthy": per_world(c.terminate_when_unhealthy, n, wp.bool),
-      "reset_noise_scale": per_world(noise, n, float),
-      **self._task_params(),
-    }
+    n, robot = self.num_worlds, self.robot
+    self._params = param_arrays(self.config, n)
     self._home_qpos = wp.array(robot.home(self.mjm), dtype=float)
     offset, scale = robot.action_map(self.mjm)
     self._action_offset, self._action_scale = wp.array(offset, dtype=float), wp.array(scale, dtype=float)
@@ -295,19 +298,6 @@ class BatchedEnv:
   def _model(self, config: SimConfig) -> mujoco.MjModel:
     """The task's compiled scene (and what the task reads of it before allocation)."""
     raise NotImplementedError
-
-  def _task_params(self) -> dict[str, wp.array]:
-    return {}
-
-  def _param_rules(self) -> dict[str, rules.Rule]:
-    """What each name of ``params`` accepts; tasks add theirs."""
-    return {
-      "max_episode_steps": rules.COUNT,
-      "healthy_z_range": rules.PAIR,
-      "healthy_min_up": rules.within(-1.0, 1.0),
-      "terminate_when_unhealthy": rules.FLAG,
-      "reset_noise_scale": rules.within(0.0, MAX_RESET_NOISE),
-    }
 
   def _allocate_task(self):
     pass
@@ -602,13 +592,13 @@ class BatchedEnv:
       else:
         after[name] = view.clone()
         after[name][worlds] = staged
-    self._check_params({**self.params, **after}, set(after))
+    rules.check_relations(self.config.relations, {**self.params, **after}, set(after))
     for name, value in after.items():
       self.params[name].copy_(value)
 
-  def _check_params(self, params: dict[str, torch.Tensor], changed: set[str]) -> None:
-    """Rules between parameters, on the values set_params would leave (changed: the names
-    it writes); tasks add theirs."""
+  def _param_rules(self) -> dict[str, rules.Rule]:
+    """What each name of ``params`` accepts, from the config's table."""
+    return {name: rule for param in self.config.params for name, rule in param.rules(self.config).items()}
 
   def _check_worlds(self, worlds):
     """``worlds`` as an index of the env's worlds, or a ValueError that says what indexes them."""

@@ -1,26 +1,19 @@
 """Task configs. Frozen dataclasses: one instance describes an env and is never mutated.
 
-Each value here seeds a per-world parameter array of the env (``env.params``), so a
-learner can randomise any of them per world without rebuilding or recapturing the env.
-The robot is apart from the task: ``robot`` names it, and fields left None take its values.
+The fields a config's ``params`` table names seed the env's per-world parameter arrays
+(``env.params``), so a learner can randomise any of them per world without rebuilding or
+recapturing the env; the table's rules check them here and in ``set_params``. The others
+(``_check_settings``) are baked into the model or the step. The robot is apart from the
+task: ``robot`` names it, and fields left None take its values.
 """
 
 import dataclasses
 import math
-from typing import Literal
+from typing import ClassVar, Literal
 
-from wdodge.checks import (
-  INT32_MAX,
-  check,
-  check_bools,
-  check_counts,
-  check_finite,
-  check_range,
-  is_finite,
-  is_int,
-  plain_fields,
-  warn_user,
-)
+from wdodge.checks import check, check_bools, check_finite, check_range, is_finite, is_int, plain_fields, warn_user
+from wdodge.envs import params as rules
+from wdodge.envs.params import Param, Relation
 from wdodge.envs.physics import PhysicsConfig, as_physics
 
 MIN_BALL_RADIUS = 1e-3  # below ~1e-5 m the ball's mass and inertia fall under mjMINVAL and MuJoCo refuses the model
@@ -38,6 +31,74 @@ MAX_ACCELERATION = 1e4
 MAX_REWARD = 1e6
 MAX_SCENE = 1e6  # scene bounds (m, m/s): float32 keeps positions to 0.1 m out there
 MAX_RESET_NOISE = 10.0  # the start noise's scale (rad, m; qvel per s): 1e12 made every world NaN at once
+
+
+def _or_robots(name: str):
+  """A Param's value: the config field, or where it is None the robot's."""
+
+  def value(config):
+    from wdodge import robots  # noqa: PLC0415  (as SimConfig's check)
+
+    own = getattr(config, name)
+    return own if own is not None else getattr(robots.get(config.robot), name)
+
+  return value
+
+
+def _weight(name: str) -> Param:
+  """A reward weight: finite, and bounded so that an episode's return stays finite in float32."""
+  return Param(name, "float32", (), rules.at_most(rules.FINITE, MAX_REWARD))
+
+
+def _clear_of_the_torso(config) -> rules.Rule:  # the ball spawns clear of the torso
+  return rules.at_most(rules.above(config.ball_radius, "ball_radius"), MAX_LENGTH)
+
+
+def _above_the_floor(config) -> rules.Rule:  # the ball starts above the floor
+  return rules.at_most(rules.pair_from(config.ball_radius, "ball_radius"), MAX_LENGTH)
+
+
+def _seen_within(config) -> float:  # the full observation sees every ball: an infinite radius
+  return config.visibility_radius if config.partial else math.inf
+
+
+LENGTH = rules.at_most(rules.NON_NEGATIVE, MAX_LENGTH)
+SPEED = rules.at_most(rules.NON_NEGATIVE, MAX_SPEED)
+# The tables: one Param a parameter (name, dtype, shape per world, rule; a range's spread rule).
+# fmt: off
+EPISODE_STEPS = Param("max_episode_steps", "int32", (), rules.COUNT)
+HEALTH_PARAMS = (
+  Param("healthy_z_range", "float32", (2,), rules.PAIR, value=_or_robots("healthy_z_range")),
+  Param("healthy_min_up", "float32", (), rules.within(-1.0, 1.0)),
+  Param("terminate_when_unhealthy", "bool", (), rules.FLAG),
+  Param("reset_noise_scale", "float32", (), rules.within(0.0, MAX_RESET_NOISE), value=_or_robots("reset_noise_scale")),
+)
+BALL_PARAMS = (
+  Param("respawn_period", "int32", ("B",), rules.COUNT),
+  Param("respawn_phase", "int32", ("B",), rules.STEP),
+  Param("spawn_distance", "float32", (), _clear_of_the_torso, spread=LENGTH),
+  Param("spawn_height", "float32", (2,), _above_the_floor),
+  Param("spawn_arc", "float32", (2,), rules.ARC),
+  Param("ball_speed", "float32", (), rules.at_most(rules.POSITIVE, MAX_SPEED), spread=SPEED),
+  Param("lead_aim", "bool", (), rules.FLAG),
+  Param("aim_noise", "float32", (), LENGTH),
+  Param("ball_gravity", "float32", (), rules.at_most(rules.NON_NEGATIVE, MAX_ACCELERATION)),
+  _weight("hit_reward"),
+  Param("visibility_radius", "float32", (), rules.radius_or_inf(), value=_seen_within),
+)
+# fmt: on
+
+
+def _first_shot(values, w: int) -> str:
+  return f"would shoot first at step {int(values['respawn_phase'][w].max())} of {int(values['max_episode_steps'][w])}"
+
+
+FIRST_SHOTS = Relation(
+  ("respawn_phase", "max_episode_steps"),
+  "< {1} for every ball: a later first shot never comes",
+  broken=lambda values: values["respawn_phase"].amax(dim=-1) >= values["max_episode_steps"],
+  shown=_first_shot,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,6 +154,12 @@ class SimConfig:
   graph: bool = True
   """Replay the step as a captured graph (CUDA graph, or Warp's CPU graph)."""
 
+  params: ClassVar[tuple[Param, ...]] = HEALTH_PARAMS
+  """The per-world parameters the fields seed (wdodge.envs.params.Param): name, dtype, shape
+  and rule, the one place each is declared."""
+  relations: ClassVar[tuple[Relation, ...]] = ()
+  """Rules between parameters, checked here and by set_params."""
+
   def __post_init__(self):
     from wdodge import robots  # noqa: PLC0415  (robots import the kernels; configs stay light to import)
 
@@ -101,6 +168,11 @@ class SimConfig:
       robots.register(self.robot)
       object.__setattr__(self, "robot", self.robot.name)
     robots.get(self.robot)
+    self._check_settings()
+    rules.check_fields(self)
+
+  def _check_settings(self):
+    """The fields that seed no per-world parameter (the table checks the others); tasks add theirs."""
     skip = self.frame_skip
     check(skip is None or (is_int(skip) and 1 <= skip <= MAX_FRAME_SKIP), "frame_skip",
           f"an int in [1, {MAX_FRAME_SKIP}] or None (the robot's)", skip)  # fmt: skip
@@ -108,21 +180,13 @@ class SimConfig:
       value = getattr(self, name)
       ok = value is None or (is_int(value) and 1 <= value <= MAX_BUFFER_ROWS)
       check(ok, name, f"an int in [1, {MAX_BUFFER_ROWS:,}] or None (from the model)", value)
-    check_bools(self, "terminate_when_unhealthy", "check_actions", "graph")
-    if self.reset_noise_scale is not None:
-      check_finite(self, "reset_noise_scale")
-      check(0.0 <= self.reset_noise_scale <= MAX_RESET_NOISE, "reset_noise_scale", f"in [0, {MAX_RESET_NOISE}]",
-            self.reset_noise_scale)  # fmt: skip
-    if self.healthy_z_range is not None:
-      check_range("healthy_z_range", self.healthy_z_range)
-    check_finite(self, "healthy_min_up")
+    check_bools(self, "check_actions", "graph")
     for name in ("scene_half_width", "max_qvel"):
       value = getattr(self, name)
       check(is_finite(value) and 0.0 < value <= MAX_SCENE, name, f"a number in (0, {MAX_SCENE:g}]", value)
     check_range("scene_z_range", self.scene_z_range)
     check(max(map(abs, self.scene_z_range)) <= MAX_SCENE, "scene_z_range", f"within [-{MAX_SCENE:g}, {MAX_SCENE:g}]",
           self.scene_z_range)  # fmt: skip
-    check(-1.0 <= self.healthy_min_up <= 1.0, "healthy_min_up", "in [-1, 1]", self.healthy_min_up)
     object.__setattr__(self, "physics", as_physics(self.physics))
     cone = self.cone
     check(cone in ("pyramidal", "elliptic", None), "cone", "'pyramidal', 'elliptic' or None (the asset's)", cone)
@@ -173,13 +237,15 @@ class DodgeBallConfig(SimConfig):
   visibility_radius: float = 4.0
   """Distance (m) within which a ball is seen when partial."""
 
-  def __post_init__(self):
-    super().__post_init__()
-    check_counts(self, "max_episode_steps", int32=True)
+  params: ClassVar[tuple[Param, ...]] = (EPISODE_STEPS, *HEALTH_PARAMS, *BALL_PARAMS)
+  relations: ClassVar[tuple[Relation, ...]] = (FIRST_SHOTS,)
+
+  def _check_settings(self):
+    super()._check_settings()
     check(is_int(self.num_balls) and 1 <= self.num_balls <= MAX_BALLS, "num_balls", f"an int in [1, {MAX_BALLS}]",
           self.num_balls)  # fmt: skip
-    check_bools(self, "partial", "lead_aim", "ball_collisions")
-    check_finite(self, "ball_radius", "visibility_radius", positive=True)
+    check_bools(self, "partial", "ball_collisions")
+    check_finite(self, "ball_radius", positive=True)
     if not self.partial and self.visibility_radius != DodgeBallConfig.visibility_radius:
       # A warning, not an error: one config toggled between partial and full is a common use.
       warn_user(f"visibility_radius={self.visibility_radius} has no effect without partial=True: the full "
@@ -187,35 +253,6 @@ class DodgeBallConfig(SimConfig):
     check(self.ball_radius >= MIN_BALL_RADIUS, "ball_radius",
           f"a radius >= {MIN_BALL_RADIUS} m: MuJoCo refuses a smaller ball's mass and inertia",
           self.ball_radius)  # fmt: skip
-    check_finite(self, "hit_reward", "aim_noise", "ball_gravity")
-    check_at_most(self, MAX_REWARD, "hit_reward")
-    check(0.0 <= self.aim_noise <= MAX_LENGTH, "aim_noise", f"a finite number in [0, {MAX_LENGTH:g}] (m)",
-          self.aim_noise)  # fmt: skip
-    check(0.0 <= self.ball_gravity <= MAX_ACCELERATION, "ball_gravity",
-          f"a finite number in [0, {MAX_ACCELERATION:g}] (m/s^2)", self.ball_gravity)  # fmt: skip
-    check_range("spawn_height", self.spawn_height)
-    check_at_most(self, MAX_LENGTH, "spawn_height")
-    check(self.spawn_height[0] >= self.ball_radius, "spawn_height",
-          f"a pair (lo, hi) with lo >= ball_radius ({self.ball_radius}): the ball starts above the floor "
-          "(or a smaller ball_radius)",
-          self.spawn_height)  # fmt: skip
-    check_per_ball(self, "respawn_period", lowest=1)
-    if self.respawn_phase is not None:
-      check_per_ball(self, "respawn_phase", lowest=0)
-    phases = self.per_ball("respawn_phase")  # None: the default stagger, checked as well
-    check(max(phases) < self.max_episode_steps, "respawn_phase",
-          f"< max_episode_steps ({self.max_episode_steps}) for every ball: a later first shot never comes",
-          phases if self.respawn_phase is None else self.respawn_phase)  # fmt: skip
-    check_number_or_range(self, "ball_speed", positive=True)
-    check_number_or_range(self, "spawn_distance", positive=True)
-    check_at_most(self, MAX_SPEED, "ball_speed")
-    check_at_most(self, MAX_LENGTH, "spawn_distance")
-    radius = self.ball_radius
-    check(span(self.spawn_distance)[0] > radius, "spawn_distance",
-          f"> ball_radius ({radius}): the ball spawns clear of the torso", self.spawn_distance)  # fmt: skip
-    arc = self.spawn_arc
-    check_range("spawn_arc", arc)
-    check(arc[0] < arc[1] <= arc[0] + 2.0 * math.pi, "spawn_arc", "a pair (lo, hi) with lo < hi <= lo + 2 pi", arc)
 
   def per_ball(self, name: str) -> tuple[int, ...]:
     """``respawn_period`` or ``respawn_phase`` as one int per ball (B)."""
@@ -224,38 +261,6 @@ class DodgeBallConfig(SimConfig):
       first = self.per_ball("respawn_period")[0]
       return tuple(b * first // self.num_balls for b in range(self.num_balls))
     return tuple(value) if isinstance(value, (tuple, list)) else (value,) * self.num_balls
-
-
-def span(value) -> tuple[float, float]:
-  """A number or a range as (lo, hi)."""
-  return tuple(value) if isinstance(value, (tuple, list)) else (value, value)
-
-
-def check_at_most(config, bound: float, *names: str) -> None:
-  """Each named field (a number, or each end of a range) is at most ``bound`` in magnitude."""
-  for name in names:
-    value = getattr(config, name)
-    ends = value if isinstance(value, (tuple, list)) else (value,)
-    check(all(abs(v) <= bound for v in ends), name, f"at most {bound:g} in magnitude", value)
-
-
-def check_number_or_range(config, name: str, positive: bool = False) -> None:
-  """The field is a finite number (> 0 if ``positive``) or a range (lo, hi) of them with lo <= hi."""
-  value = getattr(config, name)
-  if isinstance(value, (tuple, list)):
-    check_range(name, value)
-    check(not positive or value[0] > 0.0, name, "a pair (lo, hi) with 0 < lo <= hi", value)
-  else:
-    check_finite(config, name, positive=positive)
-
-
-def check_per_ball(config, name: str, lowest: int) -> None:
-  """The field is an int >= ``lowest`` (<= INT32_MAX), or a tuple of num_balls of them."""
-  value = getattr(config, name)
-  accepted = f"an int >= {lowest} and <= {INT32_MAX}, or a tuple of num_balls ({config.num_balls}) of them"
-  values = value if isinstance(value, (tuple, list)) else (value,)
-  ok = all(is_int(v) and lowest <= v <= INT32_MAX for v in values)
-  check(ok and (values is not value or len(values) == config.num_balls), name, accepted, value)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -281,11 +286,10 @@ class DirectionConfig(SimConfig):
   ctrl_cost_weight: float = 0.0
   """Weight of the squared control cost (Ant-v5 uses 0.5)."""
 
-  def __post_init__(self):
-    super().__post_init__()
-    check_counts(self, "max_episode_steps", "goal_period", int32=True)
-    check_finite(self, "progress_weight", "healthy_reward", "ctrl_cost_weight")
-    check_at_most(self, MAX_REWARD, "progress_weight", "healthy_reward", "ctrl_cost_weight")
+  params: ClassVar[tuple[Param, ...]] = (
+    EPISODE_STEPS, *HEALTH_PARAMS, Param("goal_period", "int32", (), rules.COUNT),
+    *map(_weight, ("progress_weight", "healthy_reward", "ctrl_cost_weight")),
+  )  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -324,18 +328,14 @@ class VelocityConfig(DodgeBallConfig):
   ctrl_cost_weight: float = 0.0
   """Weight of the squared control cost."""
 
-  def __post_init__(self):
-    super().__post_init__()
+  params: ClassVar[tuple[Param, ...]] = (
+    *DodgeBallConfig.params,
+    Param("command_period", "int32", (), rules.COUNT, spread=rules.STEP),
+    Param("command_speed", "float32", (), SPEED, spread=SPEED),
+    Param("stop_probability", "float32", (), rules.within(0.0, 1.0)),
+    *map(_weight, ("tracking_weight", "healthy_reward", "ctrl_cost_weight")),
+  )  # fmt: skip
+
+  def _check_settings(self):
+    super()._check_settings()
     check(not self.partial, "partial", "False on Velocity-v0 (its obs holds no ball to hide)", self.partial)
-    period = self.command_period
-    ends = period if isinstance(period, (tuple, list)) else (period,)
-    ok = all(is_int(v) and 1 <= v <= INT32_MAX for v in ends) and (ends is not period or len(ends) == 2)
-    check(ok and ends[0] <= ends[-1], "command_period", f"an int in [1, {INT32_MAX}] or a pair (lo, hi) of them "
-          "with lo <= hi", period)  # fmt: skip
-    check_number_or_range(self, "command_speed")
-    check(span(self.command_speed)[0] >= 0.0, "command_speed", "a speed >= 0 (m/s) or a range of them",
-          self.command_speed)  # fmt: skip
-    check_at_most(self, MAX_SPEED, "command_speed")
-    check_finite(self, "stop_probability", "tracking_weight", "healthy_reward", "ctrl_cost_weight")
-    check(0.0 <= self.stop_probability <= 1.0, "stop_probability", "in [0, 1]", self.stop_probability)
-    check_at_most(self, MAX_REWARD, "tracking_weight", "healthy_reward", "ctrl_cost_weight")

@@ -4,9 +4,8 @@ import mujoco
 import warp as wp
 
 from wdodge import models, robots
-from wdodge.envs import params as rules
-from wdodge.envs.base import BatchedEnv, per_world
-from wdodge.envs.config import MAX_REWARD, DirectionConfig
+from wdodge.envs.base import BatchedEnv
+from wdodge.envs.config import DirectionConfig
 from wdodge.kernels.direction import goals, observe, reward
 
 
@@ -28,24 +27,6 @@ class DirectionEnv(BatchedEnv):
 
   def _model(self, config: DirectionConfig) -> mujoco.MjModel:
     return models.scene(robots.get(config.robot), config.cone)
-
-  def _task_params(self):
-    n, c = self.num_worlds, self.config
-    return {
-      "goal_period": per_world(c.goal_period, n, int),
-      "progress_weight": per_world(c.progress_weight, n, float),
-      "healthy_reward": per_world(c.healthy_reward, n, float),
-      "ctrl_cost_weight": per_world(c.ctrl_cost_weight, n, float),
-    }
-
-  def _param_rules(self):
-    return {
-      **super()._param_rules(),
-      "goal_period": rules.COUNT,
-      "progress_weight": rules.at_most(rules.FINITE, MAX_REWARD),
-      "healthy_reward": rules.at_most(rules.FINITE, MAX_REWARD),
-      "ctrl_cost_weight": rules.at_most(rules.FINITE, MAX_REWARD),
-    }
 
   def _allocate_task(self):
     # The env step's length, per world as the kernel reads it; not a parameter: the physics

@@ -8,17 +8,11 @@ import torch
 import warp as wp
 
 from wdodge import models, robots
-from wdodge.envs import params as rules
-from wdodge.envs.base import BatchedEnv, per_world
-from wdodge.envs.config import MAX_ACCELERATION, MAX_LENGTH, MAX_REWARD, MAX_SPEED, DodgeBallConfig, span
+from wdodge.envs.base import BatchedEnv
+from wdodge.envs.config import DodgeBallConfig
 from wdodge.kernels.dodgeball import hits, observe, respawn
 
 BALL_OBS = 6  # per ball: position relative to the root (3), velocity (3)
-
-
-def _per_ball(values: tuple[int, ...], num_worlds: int) -> wp.array:
-  """A per-world, per-ball int parameter (N, B), every world holding ``values``."""
-  return wp.array(np.tile(np.asarray(values, np.int32), (num_worlds, 1)), dtype=int)
 
 
 class DodgeBallEnv(BatchedEnv):
@@ -70,54 +64,6 @@ class DodgeBallEnv(BatchedEnv):
     self._launch_dt = 0.0 if mjm.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4 else float(mjm.opt.timestep)
     self.task_obs_size = BALL_OBS * config.num_balls
     return mjm
-
-  def _task_params(self):
-    n, c = self.num_worlds, self.config
-    distance, speed = span(c.spawn_distance), span(c.ball_speed)
-    return {
-      "respawn_period": _per_ball(c.per_ball("respawn_period"), n),
-      "respawn_phase": _per_ball(c.per_ball("respawn_phase"), n),
-      "spawn_distance": per_world(distance[0], n, float),
-      "spawn_distance_spread": per_world(distance[1] - distance[0], n, float),
-      "spawn_height": per_world(c.spawn_height, n, wp.vec2),
-      "spawn_arc": per_world(c.spawn_arc, n, wp.vec2),
-      "ball_speed": per_world(speed[0], n, float),
-      "ball_speed_spread": per_world(speed[1] - speed[0], n, float),
-      "lead_aim": per_world(c.lead_aim, n, wp.bool),
-      "aim_noise": per_world(c.aim_noise, n, float),
-      "ball_gravity": per_world(c.ball_gravity, n, float),
-      "hit_reward": per_world(c.hit_reward, n, float),
-      "visibility_radius": per_world(c.visibility_radius if c.partial else float("inf"), n, float),
-    }
-
-  def _param_rules(self):
-    return {
-      **super()._param_rules(),
-      "respawn_period": rules.COUNT,
-      "respawn_phase": rules.STEP,
-      "spawn_distance": rules.at_most(rules.above(self.config.ball_radius, "ball_radius"), MAX_LENGTH),
-      "spawn_distance_spread": rules.at_most(rules.NON_NEGATIVE, MAX_LENGTH),
-      "spawn_height": rules.at_most(rules.pair_from(self.config.ball_radius, "ball_radius"), MAX_LENGTH),
-      "spawn_arc": rules.ARC,
-      "ball_speed": rules.at_most(rules.POSITIVE, MAX_SPEED),
-      "ball_speed_spread": rules.at_most(rules.NON_NEGATIVE, MAX_SPEED),
-      "lead_aim": rules.FLAG,
-      "aim_noise": rules.at_most(rules.NON_NEGATIVE, MAX_LENGTH),
-      "ball_gravity": rules.at_most(rules.NON_NEGATIVE, MAX_ACCELERATION),
-      "hit_reward": rules.at_most(rules.FINITE, MAX_REWARD),
-      "visibility_radius": rules.radius_or_inf(),
-    }
-
-  def _check_params(self, params, changed):
-    super()._check_params(params, changed)
-    if changed & {"respawn_phase", "max_episode_steps"}:  # as the config's check
-      first_shot, steps = params["respawn_phase"].amax(dim=-1), params["max_episode_steps"]
-      late = torch.nonzero(first_shot >= steps)
-      if len(late):
-        w = int(late[0])
-        raise ValueError(f"params['respawn_phase'] must be < params['max_episode_steps'] for every ball: a later "
-                         f"first shot never comes; world {w} would shoot first at step {int(first_shot[w])} of "
-                         f"{int(steps[w])}")  # fmt: skip
 
   def _allocate_task(self):
     n, b = self.num_worlds, self.num_balls

@@ -1,9 +1,9 @@
-"""What each per-world parameter accepts, checked before a value reaches the graph.
+"""Per-world parameters: each declared once, as a ``Param`` of its task config's table.
 
-``env.params`` are the arrays the captured step reads; ``env.set_params`` checks values
-against these rules and writes them, all or nothing. The kernels also survive raw writes
-(a period of 0 never divides, a NaN reward resets the world as bad), but only
-``set_params`` says what was wrong.
+From a config's ``params`` table come the config's check of its fields (``check_fields``),
+the arrays the captured step reads (``env.params``) and what ``env.set_params`` accepts,
+all or nothing. The kernels also survive raw writes (a period of 0 never divides, a NaN
+reward resets the world as bad), but only these rules say what was wrong.
 """
 
 import dataclasses
@@ -13,7 +13,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from wdodge.checks import FLOAT32_ACCEPTED, INT32_MAX
+from wdodge.checks import FLOAT32_ACCEPTED, FLOAT32_MAX, INT32_MAX, check, is_int
 
 
 @dataclasses.dataclass(frozen=True)
@@ -111,3 +111,134 @@ def stage(label: str, rule: Rule, view: torch.Tensor, worlds, value) -> torch.Te
     if bool(overflow.any()):
       raise ValueError(f"{label} must be {FLOAT32_ACCEPTED}, got {wide[overflow][0].item()!r}")
   return stored
+
+
+# ---- the table ------------------------------------------------------------------------
+
+
+def span(value) -> tuple:
+  """A number or a range as (lo, hi)."""
+  return tuple(value) if isinstance(value, (tuple, list)) else (value, value)
+
+
+@dataclasses.dataclass(frozen=True)
+class Param:
+  """One per-world parameter: its array's dtype and shape per world, and its rule.
+
+  ``shape`` is () for a scalar a world, (2,) for a pair (lo, hi), ("B",) for one per ball.
+  The config field of the same name seeds it; ``value`` (of the config) where it is not the
+  field as it stands. A field that is a number or a range (lo, hi) drawn from per draw has a
+  ``spread`` rule: it becomes two parameters, ``name`` (lo) and ``name_spread`` (hi - lo).
+  A field that may be None (the robot's value) is not checked then.
+  """
+
+  name: str
+  dtype: str  # "float32", "int32" or "bool"
+  shape: tuple
+  rule: Rule | Callable  # a Rule, or the config -> its Rule (bounds that follow other fields)
+  spread: Rule | None = None
+  value: Callable | None = None
+
+  def rule_for(self, config) -> Rule:
+    return self.rule if isinstance(self.rule, Rule) else self.rule(config)
+
+  def rules(self, config) -> dict[str, Rule]:
+    """The rule of each parameter this one makes (``name``, and ``name_spread`` if a range)."""
+    own = {self.name: self.rule_for(config)}
+    return own if self.spread is None else {**own, f"{self.name}_spread": self.spread}
+
+  def seeds(self, config) -> dict:
+    """The value of each parameter this one makes, for every world, from ``config``."""
+    if self.shape == ("B",):
+      return {self.name: config.per_ball(self.name)}
+    raw = self.value(config) if self.value is not None else getattr(config, self.name)
+    if self.spread is None:
+      return {self.name: raw}
+    lo, hi = span(raw)
+    return {self.name: lo, f"{self.name}_spread": hi - lo}
+
+  def accepted(self, config) -> str:
+    """What the config field accepts, in words."""
+    accepted = self.rule_for(config).accepted
+    if self.spread is not None:
+      return f"{accepted}, or a pair (lo, hi) of them with lo <= hi"
+    if self.shape == ("B",):
+      return f"{accepted}, or a tuple of num_balls ({config.num_balls}) of them"
+    return accepted
+
+
+@dataclasses.dataclass(frozen=True)
+class Relation:
+  """A rule between parameters, on every world's values (``names``: those it reads).
+
+  ``broken(values)`` takes each name's tensor (N, ...) and returns, per world, whether the
+  rule is broken; ``shown(values, w)`` tells world w's values in words. Errors say
+  ``{first name} must be {accepted}; {where} {shown}``."""
+
+  names: tuple[str, ...]
+  accepted: str
+  broken: Callable[[dict], torch.Tensor]
+  shown: Callable[[dict, int], str]
+
+  def check(self, values: dict, label: Callable[[str], str], where: Callable[[int], str]) -> None:
+    broken = torch.nonzero(self.broken(values))
+    if len(broken):
+      w = int(broken[0])
+      accepted = self.accepted.format(*map(label, self.names))
+      raise ValueError(f"{label(self.names[0])} must be {accepted}; {where(w)} {self.shown(values, w)}")
+
+
+def _entries(param: Param, rule: Rule, value, num_balls: int) -> list | None:
+  """A config field's values, each to pass the rule (the pair of a pair rule as one), or None
+  where the field's form is wrong (a range of three, a tuple of the wrong ball count)."""
+  if not isinstance(value, (tuple, list)):
+    return None if rule.kind == "pair" else [value]
+  if rule.kind == "pair" or param.spread is not None:
+    return list(value) if len(value) == 2 else None
+  return list(value) if param.shape == ("B",) and len(value) == num_balls else None
+
+
+def _field_ok(param: Param, rule: Rule, value, num_balls: int) -> bool:
+  """Whether a config field passes its parameter's rule: each end of a range (lo <= hi),
+  each ball's value, each of the right type (True is no speed, 2.5 no count)."""
+  entries = _entries(param, rule, value, num_balls)
+  typed = {"int": is_int, "bool": lambda v: isinstance(v, bool)}.get(rule.kind, _is_number)
+  if not entries or not all(map(typed, entries)):
+    return False
+  if rule.kind == "int":  # into int64's range, where every int rule answers as for the int given
+    entries = [min(max(v, -(2**62)), 2**62) for v in entries]
+  try:
+    wide = torch.tensor(entries, dtype={"int": torch.int64, "bool": torch.bool}.get(rule.kind, torch.float64))
+  except (OverflowError, RuntimeError):  # an int past float64's range
+    return False
+  ok = bool(rule.ok(wide.reshape(1, 2) if rule.kind == "pair" else wide).all())
+  return ok and (param.spread is None or entries[0] <= entries[-1])
+
+
+def _is_number(value) -> bool:
+  return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def check_fields(config) -> None:
+  """Each field of ``config`` that seeds a parameter passes its rule, and the rules between
+  them hold: the config check, from the same table as ``set_params``."""
+  for param in config.params:
+    value = getattr(config, param.name)
+    if value is None:  # the robot's, or the default stagger (checked by the relations)
+      continue
+    check(_field_ok(param, param.rule_for(config), value, getattr(config, "num_balls", 1)), param.name,
+          param.accepted(config), value)  # fmt: skip
+    if param.dtype == "float32":  # a finite float64 beyond float32's range would be stored as inf
+      check(all(abs(v) <= FLOAT32_MAX for v in span(value)), param.name, FLOAT32_ACCEPTED, value)
+  values = {}
+  for param in config.params:
+    values.update({name: torch.tensor([seed]) for name, seed in param.seeds(config).items()})
+  for relation in config.relations:
+    relation.check(values, str, lambda w: "a ball")
+
+
+def check_relations(relations, values: dict, changed: set[str]) -> None:
+  """The relations that read a changed parameter, on the values set_params would leave."""
+  for relation in relations:
+    if changed & set(relation.names):
+      relation.check(values, lambda name: f"params[{name!r}]", lambda w: f"world {w}")

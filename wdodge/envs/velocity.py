@@ -2,9 +2,7 @@
 
 import warp as wp
 
-from wdodge.envs import params as rules
-from wdodge.envs.base import per_world
-from wdodge.envs.config import MAX_REWARD, MAX_SPEED, VelocityConfig, span
+from wdodge.envs.config import VelocityConfig
 from wdodge.envs.dodgeball import DodgeBallEnv
 from wdodge.kernels.direction import goals, observe, reward
 
@@ -32,35 +30,6 @@ class VelocityEnv(DodgeBallEnv):
     mjm = super()._model(config)
     self.task_obs_size = COMMAND_SIZE
     return mjm
-
-  def _task_params(self):
-    n, c = self.num_worlds, self.config
-    period, speed = span(c.command_period), span(c.command_speed)
-    return {
-      **super()._task_params(),
-      "command_period": per_world(period[0], n, int),
-      "command_period_spread": per_world(period[1] - period[0], n, int),
-      "command_speed": per_world(speed[0], n, float),
-      "command_speed_spread": per_world(speed[1] - speed[0], n, float),
-      "stop_probability": per_world(c.stop_probability, n, float),
-      "tracking_weight": per_world(c.tracking_weight, n, float),
-      "healthy_reward": per_world(c.healthy_reward, n, float),
-      "ctrl_cost_weight": per_world(c.ctrl_cost_weight, n, float),
-    }
-
-  def _param_rules(self):
-    weight = rules.at_most(rules.FINITE, MAX_REWARD)
-    return {
-      **super()._param_rules(),
-      "command_period": rules.COUNT,
-      "command_period_spread": rules.STEP,
-      "command_speed": rules.at_most(rules.NON_NEGATIVE, MAX_SPEED),
-      "command_speed_spread": rules.at_most(rules.NON_NEGATIVE, MAX_SPEED),
-      "stop_probability": rules.within(0.0, 1.0),
-      "tracking_weight": weight,
-      "healthy_reward": weight,
-      "ctrl_cost_weight": weight,
-    }
 
   def _allocate_task(self):
     super()._allocate_task()
