@@ -48,7 +48,7 @@ import tyro
 import wdodge
 from wdodge import robots
 from wdodge.checks import check, check_counts, creatable, is_finite, is_seed
-from wdodge.envs import ball_tasks
+from wdodge.envs import partial_tasks
 from wdodge.feudal import FrozenLowLevel, low_sha256
 from wdodge.jsonfile import write_json
 from wdodge.machine import card_name
@@ -101,7 +101,9 @@ class AgilityConfig:
     for name in ("min_speed", "rest_speed"):
       value = getattr(self, name)
       check(is_finite(value) and value > 0.0, name, "a finite number > 0 (m/s)", value)
-    check(self.impact_task in ball_tasks(), "impact_task", f"a ball task, one of {ball_tasks()}", self.impact_task)
+    check(
+      self.impact_task in partial_tasks(), "impact_task", f"a ball task, one of {partial_tasks()}", self.impact_task
+    )
     last = wdodge.TASKS[self.impact_task].config.max_episode_steps - 1
     check(self.impact_steps <= last, "impact_steps", f"an int in [1, {last}] (one {self.impact_task} episode)",
           self.impact_steps)  # fmt: skip

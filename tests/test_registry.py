@@ -42,14 +42,14 @@ def test_the_task_clis_offer_every_registered_task(cli):
   assert set(typing.get_args(typing.get_type_hints(cli)["task"])) == set(TASKS)
 
 
-def test_the_ball_tasks_and_their_observation_fields():
-  assert wdodge.envs.ball_tasks() == ["DodgeBall-v0", "DodgeBallReact-v0"]
-  for task in TASKS:  # the fields make() takes: each ball task's config has the partial observation
-    balls = task in wdodge.envs.ball_tasks()
-    assert balls == TASKS[task].env.observes_balls  # Velocity-v0 shoots balls its obs does not hold
-    assert wdodge.envs.observation_fields(task, False) == ({"partial": False} if balls else {})
+def test_the_tasks_with_a_partial_observation_and_their_fields():
+  assert wdodge.envs.partial_tasks() == ["DodgeBall-v0", "DodgeBallReact-v0"]
+  for task in TASKS:  # the fields make() takes: partial where the task has a partial observation
+    partial = task in wdodge.envs.partial_tasks()
+    assert partial == TASKS[task].env.partial_observation  # Velocity-v0 shoots balls its obs does not hold
+    assert wdodge.envs.observation_fields(task, False) == ({"partial": False} if partial else {})
   assert wdodge.envs.observation_fields("DodgeBallReact-v0", True) == {"partial": True}
-  with pytest.raises(ValueError, match=r"partial must be False on Direction-v0 \(no ball to hide\), got True"):
+  with pytest.raises(ValueError, match=r"partial must be False on Direction-v0 \(no partial observation\), got True"):
     wdodge.envs.observation_fields("Direction-v0", True)
-  with pytest.raises(ValueError, match=r"partial must be False on Velocity-v0 \(no ball to hide\), got True"):
+  with pytest.raises(ValueError, match=r"partial must be False on Velocity-v0 \(no partial observation\), got True"):
     wdodge.envs.observation_fields("Velocity-v0", True)

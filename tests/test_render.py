@@ -78,7 +78,7 @@ def test_policy_checkpoints_are_checked_against_the_task(tmp_path):
   render.RenderConfig(out=tmp_path / "new" / "clip.GIF")  # a folder to make, either case of the suffix
   with pytest.raises(ValueError, match=r"seed must be an int in \[0, 2\*\*32\), got -1"):
     render.RenderConfig(seed=-1)
-  with pytest.raises(ValueError, match=r"partial must be False on Direction-v0 \(no ball to hide\), got True"):
+  with pytest.raises(ValueError, match=r"partial must be False on Direction-v0 \(no partial observation\), got True"):
     render.RenderConfig(task="Direction-v0", partial=True)
 
 

@@ -27,5 +27,5 @@ def test_counts_below_one_are_refused_by_name(field):
 
 
 def test_partial_is_refused_where_there_is_no_ball():
-  with pytest.raises(ValueError, match=r"partial must be False on Direction-v0 \(no ball to hide\), got True"):
+  with pytest.raises(ValueError, match=r"partial must be False on Direction-v0 \(no partial observation\), got True"):
     RolloutConfig(task="Direction-v0", partial=True)

@@ -603,14 +603,15 @@ def finish(directory: Path, metrics: tuple[str, ...], title: str, end: dict[str,
   return summary
 
 
-def train_dodge(make_learner: Callable[[], Learner], config, script: str, agent: str) -> dict[str, float]:
-  """`train` for a DodgeBall-v0 script's Config: run directory and plot title from its obs
-  and agent; the run directory is checked before make_learner builds the env."""
-  partial = config.env.partial
+def train_task(make_learner: Callable[[], Learner], config, task: str, script: str, agent: str) -> dict[str, float]:
+  """`train` for a script's Config on ``task``: run directory and plot title from its obs
+  (full, or partial where the task has one) and agent; the run directory is checked before
+  make_learner builds the env."""
+  partial = getattr(config.env, "partial", False)
   directory = run_dir(config.run, f"{script}-partial" if partial else script, config.seed)
   rundir.check_allowed(config.run.allow_change, dataclasses.asdict(config))
   distributed.on_rank0(lambda: rundir.precheck(directory, config.run.resume, config.run.overwrite))
-  title = f"DodgeBall-v0 ({'partial' if partial else 'full'} obs), {agent}"
+  title = f"{task} ({'partial' if partial else 'full'} obs), {agent}"
   return train(make_learner(), config.run, directory, config.seed, saved_config(config), title)
 
 

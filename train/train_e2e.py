@@ -33,7 +33,7 @@ def e2e_learner(config: Config, where: common.Placement) -> common.Learner:
 def run(config: Config) -> dict[str, float]:
   """Trains, writes the run directory and returns the summary of the last epochs."""
   where = common.setup_torch(config.seed, config.device, config.run)
-  return common.train_dodge(lambda: e2e_learner(config, where), config, "train_e2e", "end-to-end")
+  return common.train_task(lambda: e2e_learner(config, where), config, "DodgeBall-v0", "train_e2e", "end-to-end")
 
 
 def main(args: Sequence[str] | None = None) -> dict[str, float]:

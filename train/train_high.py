@@ -77,7 +77,9 @@ def feudal_learner(config: Config, where: common.Placement) -> common.Learner:
 def run(config: Config) -> dict[str, float]:
   """Trains, writes the run directory and returns the summary of the last epochs."""
   where = common.setup_torch(config.seed, config.device, config.run)
-  return common.train_dodge(lambda: feudal_learner(config, where), config, "train_high", f"feudal, k={config.feudal.k}")
+  return common.train_task(
+    lambda: feudal_learner(config, where), config, "DodgeBall-v0", "train_high", f"feudal, k={config.feudal.k}"
+  )
 
 
 def main(args: Sequence[str] | None = None) -> dict[str, float]:

@@ -53,7 +53,7 @@ import wdodge
 from wdodge import reaction, robots
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_bools, check_counts, creatable, is_finite, is_int
 from wdodge.controllers import Dodger, Policy, Still, Walk
-from wdodge.envs import ball_tasks, task_fields
+from wdodge.envs import partial_tasks, task_fields
 from wdodge.envs.dodgeball import BALL_OBS
 from wdodge.feudal import FeudalPolicy, FrozenLowLevel, check_subgoal_action_size, feudal_use
 from wdodge.jsonfile import write_json
@@ -119,8 +119,8 @@ class EvalConfig:
     unknown = sorted(set(self.controllers) - set(BUILT_INS) - set(POLICIES))
     if unknown or not self.controllers:
       raise ValueError(f"controllers must be among {list(BUILT_INS + POLICIES)}, at least one, got {unknown}")
-    if self.task not in ball_tasks():
-      raise ValueError(f"task must be a dodge-ball preset, one of {ball_tasks()}, got {self.task!r}")
+    if self.task not in partial_tasks():
+      raise ValueError(f"task must be a dodge-ball preset, one of {partial_tasks()}, got {self.task!r}")
     robots.get(self.robot)
     check(self.out is None or creatable(self.out, folder=True), "out", "None or a folder (or a path to make one)",
           str(self.out))  # fmt: skip

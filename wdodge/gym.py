@@ -27,8 +27,6 @@ from wdodge.kernels import rng
 _NOT_PER_WORLD = ("done",)
 # Native info keys valid only where an episode ended; Gymnasium marks them with ``_key`` masks.
 _ENDED_PREFIXES = ("final_", "episode_")
-# The single-world env's counts of the episode so far, and the totals of an ended episode.
-_ENDED_COUNTS = {"hits": "episode_hits", "balls_spawned": "episode_balls"}
 
 
 # Gymnasium's vector wrappers that do NumPy arithmetic on what the env returns.
@@ -370,11 +368,10 @@ class SingleWorldEnv(gymnasium.Env):
     ]
     step_info = {k: info[k][0].cpu().numpy().copy() for k in kept}
     if ended:  # the native env began the next episode inside this step: count the ended one
-      for count, total in _ENDED_COUNTS.items():
-        if count in step_info:
-          step_info[count] = step_info[total].copy()
-      if "ball_spawned" in step_info:  # shots at the end of this step are the next episode's
-        step_info["ball_spawned"] = np.zeros_like(step_info["ball_spawned"])
+      for count, total in self.env.episode_counts.items():
+        step_info[count] = step_info[total].copy()
+      for name in self.env.next_episode_events:  # events at the end of this step are the next episode's
+        step_info[name] = np.zeros_like(step_info[name])
     return (
       obs[0].cpu().numpy().copy(),
       float(reward[0]),

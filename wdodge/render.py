@@ -21,7 +21,7 @@ import tyro
 
 from wdodge import gl
 from wdodge.checks import check, check_counts, creatable, is_seed
-from wdodge.envs import BatchedEnv, ball_tasks, make, observation_fields, task_fields
+from wdodge.envs import BatchedEnv, make, observation_fields, partial_tasks, task_fields
 from wdodge.sac.checkpoint import blame
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
@@ -159,7 +159,7 @@ def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
   if (config.high_checkpoint is None) != (config.low_checkpoint is None):
     raise ValueError("high_checkpoint and low_checkpoint go together (the feudal agent)")
   if config.high_checkpoint is not None:
-    if config.task not in ball_tasks():
+    if config.task not in partial_tasks():
       raise ValueError(f"the feudal agent plays the dodge-ball tasks, got task {config.task!r}")
     high = _policy_for(env, config, "high_checkpoint")
     with blame("low_checkpoint"):
@@ -171,7 +171,7 @@ def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
     return FeudalPolicy(high, low, config.k)
   if config.checkpoint is not None:
     flat = _policy_for(env, config, "checkpoint")
-    if config.task in ball_tasks():
+    if config.task in partial_tasks():
       flat.warn_if_used_otherwise(config.checkpoint, {"env.partial": config.partial, **task_fields(config.task)})
     return flat
   if config.policy == "random":

@@ -40,26 +40,27 @@ TASKS: dict[str, Task] = {
 }
 
 
-def ball_tasks() -> list[str]:
-  """The registered tasks whose obs holds balls (a DodgeBallEnv that observes them): those with a
-  partial observation. Velocity-v0 shoots balls it does not show."""
-  return sorted(name for name, entry in TASKS.items() if entry.env.observes_balls)
+def partial_tasks() -> list[str]:
+  """The registered tasks with a partial observation (``env.partial_observation``): the
+  dodge-ball presets, whose obs shows the balls. Velocity-v0 shoots balls it does not show."""
+  return sorted(name for name, entry in TASKS.items() if entry.env.partial_observation)
 
 
 def observation_fields(task: str, partial: bool) -> dict:
   """make()'s fields for the full or partial observation of ``task``: {"partial": partial} on a
-  ball task, none on another (where ``partial`` is refused: there is no ball to hide)."""
-  balls = task in ball_tasks()
-  check(not partial or balls, "partial", f"False on {task} (no ball to hide)", partial)
-  return {"partial": partial} if balls else {}
+  task with a partial observation, none on another (where ``partial`` is refused)."""
+  has_partial = task in partial_tasks()
+  check(not partial or has_partial, "partial", f"False on {task} (no partial observation)", partial)
+  return {"partial": partial} if has_partial else {}
 
 
 def task_fields(task: str) -> dict[str, object]:
-  """What sets ball task ``task`` apart from the others: ``env.<name>`` for each config field
-  that some ball task sets off DodgeBall-v0's default, with ``task``'s value: a policy trained
-  on another task differs there."""
-  default = dataclasses.asdict(DodgeBallConfig())
-  presets = [dataclasses.asdict(TASKS[name].config) for name in ball_tasks()]
+  """What sets ``task`` apart from the other presets of its config type: ``env.<name>`` for
+  each config field that some such preset sets off the type's default, with ``task``'s value:
+  a policy trained on another preset differs there."""
+  config_type = type(TASKS[task].config)
+  default = dataclasses.asdict(config_type())
+  presets = [dataclasses.asdict(entry.config) for entry in TASKS.values() if type(entry.config) is config_type]
   names = sorted({name for preset in presets for name, value in preset.items() if value != default[name]})
   config = dataclasses.asdict(TASKS[task].config)
   return {f"env.{name}": config[name] for name in names}

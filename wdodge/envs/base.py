@@ -160,18 +160,44 @@ class BatchedEnv:
     counters: the views that count over all worlds (``bad_resets`` (1,), ``fault_counts``
       (6,)); ``info`` holds per-world values only, shaped (N, ...).
     physics: the solver and collision options the simulator runs (wdodge.envs.physics.describe).
+
+  A new task is a subclass and a registry entry (wdodge.envs.TASKS); generic code (the
+  Gymnasium faces, the learners' logs) reads only what it declares. It declares:
+    task_id: its registry id.
+    config_type: its config, a SimConfig subclass; the config's ``params`` table declares
+      each per-world parameter once (wdodge.envs.params.Param), and ``relations`` the rules
+      between them.
+    task_obs_size: the obs entries after s_o (or set by ``_model``).
+    episode_metrics, derived_metrics: what an ended episode reports (``return`` and
+      ``length``, and the task's info["episode_<name>"]) and metrics of their means.
+    episode_counts: info's counts of the episode so far -> the key of the ended episode's
+      total (DodgeBall's ``hits`` -> ``episode_hits``).
+    next_episode_events: info's per-world events that, on a step that ends an episode,
+      belong to the next one (DodgeBall's ``ball_spawned``).
+    partial_observation: whether the config's ``partial`` hides part of the obs.
+  And implements these hooks (each runs on the env's device, inside the captured step where
+  it is part of the step; all but the two required do nothing by default):
+    _model(config) -> mujoco.MjModel: required; its scene, and what the task reads of it.
+    _observe(obs): required; writes [s_o, the task's entries] into obs (N, obs_size).
+    _allocate_task(): the task's buffers, once ``self._params`` exist.
+    _task_info() -> dict: the task's per-world views (N, ...) for ``info``.
+    _task_state() -> dict: the task's arrays that get_state and set_state carry.
+    _before_physics(): once a step, before the physics substeps.
+    _after_substep(): after each physics substep (contacts, hits).
+    _task_reward(): adds the task's reward into ``self._reward``, after the substeps.
+    _on_episode_end(): where ``self._done``, before those worlds reset (episode totals).
+    _begin_segments(): periodic events due where step_count % period == 0 (a ball's shot, a
+      new goal), after the resets.
   """
 
   task_id: str
-  task_obs_size: int  # the task's entries after s_o
-  # What each ended episode reports, as info["episode_<name>"], and metrics of their means:
-  # the learner's logs carry these as declared, knowing nothing of the task (Brax's metrics).
+  config_type: type[SimConfig]
+  task_obs_size: int
   episode_metrics: tuple[str, ...] = ("return", "length")
   derived_metrics: Mapping[str, Callable[[dict], float]] = MappingProxyType({})  # read-only: shared by the class
-
-  config_type: type[SimConfig]
-  observes_balls: bool = False
-  """Whether the obs holds balls' entries, which a partial observation hides (DodgeBall's tasks)."""
+  episode_counts: Mapping[str, str] = MappingProxyType({})
+  next_episode_events: tuple[str, ...] = ()
+  partial_observation: bool = False
 
   def __init__(
     self,
@@ -293,10 +319,9 @@ class BatchedEnv:
       **self._task_info(),
     }
 
-  # ---- task hooks ----------------------------------------------------------------------
+  # ---- task hooks (the class's docstring lists what each does) -------------------------
 
   def _model(self, config: SimConfig) -> mujoco.MjModel:
-    """The task's compiled scene (and what the task reads of it before allocation)."""
     raise NotImplementedError
 
   def _allocate_task(self):
@@ -321,7 +346,7 @@ class BatchedEnv:
     pass
 
   def _begin_segments(self):
-    """Periodic events (ball respawn, goal resample), due where step_count % period == 0."""
+    pass
 
   def _observe(self, obs: wp.array):
     raise NotImplementedError

@@ -36,8 +36,10 @@ class DodgeBallEnv(BatchedEnv):
   """
 
   task_id = "DodgeBall-v0"
-  observes_balls = True  # the obs holds the balls' entries (and the partial observation hides them)
+  partial_observation = True  # ``partial`` hides the balls beyond visibility_radius
   episode_metrics = ("return", "length", "hits", "balls")
+  episode_counts = MappingProxyType({"hits": "episode_hits", "balls_spawned": "episode_balls"})
+  next_episode_events = ("ball_spawned",)
   derived_metrics = MappingProxyType({"dodged": lambda means: means["balls"] - means["hits"]})
   config_type = DodgeBallConfig
 

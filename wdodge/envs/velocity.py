@@ -24,7 +24,7 @@ class VelocityEnv(DodgeBallEnv):
 
   task_id = "Velocity-v0"
   config_type = VelocityConfig
-  observes_balls = False
+  partial_observation = False  # the obs holds no ball to hide
 
   def _model(self, config: VelocityConfig):
     mjm = super()._model(config)

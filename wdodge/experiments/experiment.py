@@ -45,7 +45,7 @@ import numpy as np
 import tyro
 
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, creatable, is_finite, same_value
-from wdodge.envs import ball_tasks, task_fields
+from wdodge.envs import partial_tasks, task_fields
 from wdodge.experiments import plot_runs, run_stats
 from wdodge.jsonfile import write_json
 from wdodge.machine import card_name, git_commit
@@ -130,7 +130,7 @@ class ExperimentConfig:
       raise ValueError(f"agents must be among {list(AGENTS)}, got {list(self.agents)}")
     for name in ("seeds", "eval_seeds"):
       check(are_seeds(getattr(self, name)), name, SEEDS_ACCEPTED, list(getattr(self, name)))
-    check(self.task in ball_tasks(), "task", f"a dodge-ball preset, one of {ball_tasks()}", self.task)
+    check(self.task in partial_tasks(), "task", f"a dodge-ball preset, one of {partial_tasks()}", self.task)
     check(self.num_worlds is None or self.num_worlds >= 1, "num_worlds", "an int >= 1 or None", self.num_worlds)
     check(creatable(self.out, folder=True), "out", "a folder (or a path to make one)", str(self.out))
     # The runs' checkpoints are their last: an evaluation would not be of the first at_epoch epochs.
