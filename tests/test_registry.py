@@ -38,7 +38,7 @@ def test_config_object_and_fields_compose():
 
 @pytest.mark.parametrize("cli", [RolloutConfig, RenderConfig])
 def test_the_task_clis_offer_every_registered_task(cli):
-  # Their --task is a Literal (its choices in --help): a task added to TASKS must be added there.
+  # Their --task is a Literal of the registry's ids (its choices in --help).
   assert set(typing.get_args(typing.get_type_hints(cli)["task"])) == set(TASKS)
 
 

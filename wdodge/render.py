@@ -21,7 +21,7 @@ import tyro
 
 from wdodge import gl
 from wdodge.checks import check, check_counts, creatable, is_seed
-from wdodge.envs import BatchedEnv, make, observation_fields, partial_tasks, task_fields
+from wdodge.envs import BatchedEnv, TaskId, make, observation_fields, partial_tasks, task_fields
 from wdodge.sac.checkpoint import blame
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
@@ -118,7 +118,7 @@ def save_video(frames: list[np.ndarray], path: pathlib.Path, fps: int = 20) -> p
 
 @dataclasses.dataclass(frozen=True)
 class RenderConfig:
-  task: Literal["DodgeBall-v0", "DodgeBallReact-v0", "Direction-v0", "Velocity-v0"] = "DodgeBall-v0"
+  task: TaskId = "DodgeBall-v0"
   """Task to film."""
   robot: str = "ant"
   """The robot (wdodge.robots), filmed by its camera named track, else one following its root."""

@@ -14,12 +14,12 @@ import tyro
 import warp as wp
 
 from wdodge.checks import check, check_counts
-from wdodge.envs import make, observation_fields
+from wdodge.envs import TaskId, make, observation_fields
 
 
 @dataclasses.dataclass(frozen=True)
 class RolloutConfig:
-  task: Literal["DodgeBall-v0", "DodgeBallReact-v0", "Direction-v0", "Velocity-v0"] = "DodgeBall-v0"
+  task: TaskId = "DodgeBall-v0"
   """Which task to roll out."""
   num_worlds: int = 64
   """Worlds stepped together."""

@@ -1,6 +1,7 @@
 """Batched tasks over mujoco-warp worlds, and the registry of their ids."""
 
 import dataclasses
+from typing import Literal
 
 from wdodge.checks import check
 from wdodge.envs.base import BatchedEnv as BatchedEnv
@@ -38,6 +39,8 @@ TASKS: dict[str, Task] = {
   # k, balls knocking at the robot, the healthy reward kept (wdodge.envs.velocity).
   "Velocity-v0": Task(VelocityEnv, VelocityConfig()),
 }
+# The registered ids as a type: the command lines' --task choices follow the registry.
+TaskId = Literal[tuple(TASKS)]
 
 
 def partial_tasks() -> list[str]:
