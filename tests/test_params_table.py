@@ -20,15 +20,15 @@ def velocity():
   return wdodge.make("Velocity-v0", num_worlds=3, num_balls=2, ball_speed=(2.0, 7.0), command_period=(5, 9))
 
 
-def _expected_shape(param, num_worlds: int, num_balls: int) -> tuple:
-  return (num_worlds, *(num_balls if dim == "B" else dim for dim in param.shape))
+def _expected_shape(param, num_worlds: int, config) -> tuple:
+  return (num_worlds, *(getattr(config, dim) if isinstance(dim, str) else dim for dim in param.shape))
 
 
 def test_the_arrays_are_the_tables_names_dtypes_and_shapes(velocity):
   expected = {}
   for param in velocity.config.params:
     for name in param.rules(velocity.config):
-      expected[name] = (_DTYPES[param.dtype], _expected_shape(param, 3, 2))
+      expected[name] = (_DTYPES[param.dtype], _expected_shape(param, 3, velocity.config))
   got = {name: (view.dtype, tuple(view.shape)) for name, view in velocity.params.items()}
   assert got == expected
   assert "ball_speed_spread" in got and "command_period_spread" in got and "healthy_reward" in got

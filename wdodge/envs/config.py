@@ -58,6 +58,10 @@ def _above_the_floor(config) -> rules.Rule:  # the ball starts above the floor
   return rules.at_most(rules.pair_from(config.ball_radius, "ball_radius"), MAX_LENGTH)
 
 
+def _per_ball(name: str):
+  return lambda config: config.per_ball(name)
+
+
 def _seen_within(config) -> float:  # the full observation sees every ball: an infinite radius
   return config.visibility_radius if config.partial else math.inf
 
@@ -74,8 +78,8 @@ HEALTH_PARAMS = (
   Param("reset_noise_scale", "float32", (), rules.within(0.0, MAX_RESET_NOISE), value=_or_robots("reset_noise_scale")),
 )
 BALL_PARAMS = (
-  Param("respawn_period", "int32", ("B",), rules.COUNT),
-  Param("respawn_phase", "int32", ("B",), rules.STEP),
+  Param("respawn_period", "int32", ("num_balls",), rules.COUNT, value=_per_ball("respawn_period")),
+  Param("respawn_phase", "int32", ("num_balls",), rules.STEP, value=_per_ball("respawn_phase")),
   Param("spawn_distance", "float32", (), _clear_of_the_torso, spread=LENGTH),
   Param("spawn_height", "float32", (2,), _above_the_floor),
   Param("spawn_arc", "float32", (2,), rules.ARC),

@@ -125,11 +125,13 @@ def span(value) -> tuple:
 class Param:
   """One per-world parameter: its array's dtype and shape per world, and its rule.
 
-  ``shape`` is () for a scalar a world, (2,) for a pair (lo, hi), ("B",) for one per ball.
-  The config field of the same name seeds it; ``value`` (of the config) where it is not the
-  field as it stands. A field that is a number or a range (lo, hi) drawn from per draw has a
-  ``spread`` rule: it becomes two parameters, ``name`` (lo) and ``name_spread`` (hi - lo).
-  A field that may be None (the robot's value) is not checked then.
+  ``shape`` is () for a scalar a world, (2,) for a pair (lo, hi), or (count,) for one value
+  per entity, ``count`` naming the config field that counts them (("num_balls",): one per
+  ball; the field is one value for all or a tuple of one each). The config field of the
+  same name seeds it; ``value`` (of the config) where it is not the field as it stands (a
+  default filled in, one value per entity). A field that is a number or a range (lo, hi)
+  drawn from per draw has a ``spread`` rule: it becomes two parameters, ``name`` (lo) and
+  ``name_spread`` (hi - lo). A field that may be None (the robot's value) is not checked then.
   """
 
   name: str
@@ -149,8 +151,6 @@ class Param:
 
   def seeds(self, config) -> dict:
     """The value of each parameter this one makes, for every world, from ``config``."""
-    if self.shape == ("B",):
-      return {self.name: config.per_ball(self.name)}
     raw = self.value(config) if self.value is not None else getattr(config, self.name)
     if self.spread is None:
       return {self.name: raw}
@@ -162,9 +162,14 @@ class Param:
     accepted = self.rule_for(config).accepted
     if self.spread is not None:
       return f"{accepted}, or a pair (lo, hi) of them with lo <= hi"
-    if self.shape == ("B",):
-      return f"{accepted}, or a tuple of num_balls ({config.num_balls}) of them"
+    if self.per_entity:
+      return f"{accepted}, or a tuple of {self.shape[0]} ({getattr(config, self.shape[0])}) of them"
     return accepted
+
+  @property
+  def per_entity(self) -> bool:
+    """One value per entity (a ball, say), counted by the config field ``shape[0]``."""
+    return len(self.shape) == 1 and isinstance(self.shape[0], str)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -188,20 +193,20 @@ class Relation:
       raise ValueError(f"{label(self.names[0])} must be {accepted}; {where(w)} {self.shown(values, w)}")
 
 
-def _entries(param: Param, rule: Rule, value, num_balls: int) -> list | None:
+def _entries(param: Param, rule: Rule, value, config) -> list | None:
   """A config field's values, each to pass the rule (the pair of a pair rule as one), or None
   where the field's form is wrong (a range of three, a tuple of the wrong ball count)."""
   if not isinstance(value, (tuple, list)):
     return None if rule.kind == "pair" else [value]
   if rule.kind == "pair" or param.spread is not None:
     return list(value) if len(value) == 2 else None
-  return list(value) if param.shape == ("B",) and len(value) == num_balls else None
+  return list(value) if param.per_entity and len(value) == getattr(config, param.shape[0]) else None
 
 
-def _field_ok(param: Param, rule: Rule, value, num_balls: int) -> bool:
+def _field_ok(param: Param, rule: Rule, value, config) -> bool:
   """Whether a config field passes its parameter's rule: each end of a range (lo <= hi),
   each ball's value, each of the right type (True is no speed, 2.5 no count)."""
-  entries = _entries(param, rule, value, num_balls)
+  entries = _entries(param, rule, value, config)
   typed = {"int": is_int, "bool": lambda v: isinstance(v, bool)}.get(rule.kind, _is_number)
   if not entries or not all(map(typed, entries)):
     return False
@@ -226,8 +231,7 @@ def check_fields(config) -> None:
     value = getattr(config, param.name)
     if value is None:  # the robot's, or the default stagger (checked by the relations)
       continue
-    check(_field_ok(param, param.rule_for(config), value, getattr(config, "num_balls", 1)), param.name,
-          param.accepted(config), value)  # fmt: skip
+    check(_field_ok(param, param.rule_for(config), value, config), param.name, param.accepted(config), value)
     if param.dtype == "float32":  # a finite float64 beyond float32's range would be stored as inf
       check(all(abs(v) <= FLOAT32_MAX for v in span(value)), param.name, FLOAT32_ACCEPTED, value)
   values = {}
