@@ -195,7 +195,7 @@ class Relation:
 
 def _entries(param: Param, rule: Rule, value, config) -> list | None:
   """A config field's values, each to pass the rule (the pair of a pair rule as one), or None
-  where the field's form is wrong (a range of three, a tuple of the wrong ball count)."""
+  where the field's form is wrong (a range of three, a tuple of the wrong entity count)."""
   if not isinstance(value, (tuple, list)):
     return None if rule.kind == "pair" else [value]
   if rule.kind == "pair" or param.spread is not None:
@@ -205,7 +205,7 @@ def _entries(param: Param, rule: Rule, value, config) -> list | None:
 
 def _field_ok(param: Param, rule: Rule, value, config) -> bool:
   """Whether a config field passes its parameter's rule: each end of a range (lo <= hi),
-  each ball's value, each of the right type (True is no speed, 2.5 no count)."""
+  each entity's value, each of the right type (True is no speed, 2.5 no count)."""
   entries = _entries(param, rule, value, config)
   typed = {"int": is_int, "bool": lambda v: isinstance(v, bool)}.get(rule.kind, _is_number)
   if not entries or not all(map(typed, entries)):
@@ -238,7 +238,7 @@ def check_fields(config) -> None:
   for param in config.params:
     values.update({name: torch.tensor([seed]) for name, seed in param.seeds(config).items()})
   for relation in config.relations:
-    relation.check(values, str, lambda w: "a ball")
+    relation.check(values, str, lambda w: "the config")
 
 
 def check_relations(relations, values: dict, changed: set[str]) -> None:
