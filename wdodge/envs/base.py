@@ -24,7 +24,7 @@ from wdodge import models, robots
 from wdodge.checks import check, check_count, is_seed, plain
 from wdodge.envs import params as rules
 from wdodge.envs import physics
-from wdodge.envs.config import MAX_RESET_NOISE, SimConfig
+from wdodge.envs.config import SimConfig
 from wdodge.kernels import action as action_kernels
 from wdodge.kernels import episode, rng
 
@@ -120,11 +120,22 @@ def struct(struct_type, **arrays):
   return value
 
 
-def per_world(value, num_worlds: int, dtype) -> wp.array:
-  """A per-world parameter array filled with ``value`` (a scalar, or a pair for wp.vec2)."""
-  if dtype is wp.vec2:
-    return wp.array(np.tile(np.asarray(value, dtype=np.float32), (num_worlds, 1)), dtype=wp.vec2)
-  return wp.array(np.full(num_worlds, value), dtype=dtype)
+_NUMPY_DTYPES = {"float32": np.float32, "int32": np.int32, "bool": np.bool_}
+_WARP_DTYPES = {"float32": float, "int32": int, "bool": wp.bool}
+
+
+def per_world(value, num_worlds: int, param: rules.Param) -> wp.array:
+  """A parameter's array, every world holding ``value``: (N,), (N, B), or (N,) wp.vec2 for a pair."""
+  array = np.asarray(value, dtype=_NUMPY_DTYPES[param.dtype])
+  tiled = np.ascontiguousarray(np.broadcast_to(array, (num_worlds, *array.shape)))
+  return wp.array(tiled, dtype=wp.vec2 if param.shape == (2,) else _WARP_DTYPES[param.dtype])
+
+
+def param_arrays(config: SimConfig, num_worlds: int) -> dict[str, wp.array]:
+  """Every per-world parameter of ``config``'s table, seeded from its fields."""
+  return {
+    name: per_world(value, num_worlds, param) for param in config.params for name, value in param.seeds(config).items()
+  }
 
 
 class BatchedEnv:
@@ -139,8 +150,9 @@ class BatchedEnv:
     device: torch device of every tensor in and out.
     max_episode_steps: env steps per episode, the longest of the worlds' (each world's is
       params["max_episode_steps"], which set_params changes).
-    params: per-world task parameters, name -> torch view (N, ...); the captured graph reads
-      them every step; ``set_params`` writes them, checked, to randomise a task per world.
+    params: per-world task parameters, name -> torch view (N, ...), as the config's table
+      declares them (``config_type.params``, wdodge.envs.params.Param); the captured graph
+      reads them every step; ``set_params`` writes them, checked, to randomise a task per world.
     step_count: view (N,) int32 of the env steps taken in each world's current episode
       (0 right after a reset); read-only for callers.
     fault_counts: view (6,) int32 of the bad worlds reset since the last reset(), by fault
@@ -151,18 +163,44 @@ class BatchedEnv:
     physics: the solver and collision options the simulator runs (wdodge.envs.physics.describe).
     depth_shape: (C, H, W) of a world's depth obs with obs_mode "depth" (the robot's head
       camera, wdodge.envs.camera), else None.
+
+  A new task is a subclass and a registry entry (wdodge.envs.TASKS); generic code (the
+  Gymnasium faces, the learners' logs) reads only what it declares. It declares:
+    task_id: its registry id.
+    config_type: its config, a SimConfig subclass; the config's ``params`` table declares
+      each per-world parameter once (wdodge.envs.params.Param), and ``relations`` the rules
+      between them.
+    task_obs_size: the obs entries after s_o (or set by ``_model``).
+    episode_metrics, derived_metrics: what an ended episode reports (``return`` and
+      ``length``, and the task's info["episode_<name>"]) and metrics of their means.
+    episode_counts: info's counts of the episode so far -> the key of the ended episode's
+      total (DodgeBall's ``hits`` -> ``episode_hits``).
+    next_episode_events: info's per-world events that, on a step that ends an episode,
+      belong to the next one (DodgeBall's ``ball_spawned``).
+    partial_observation: whether the config's ``partial`` hides part of the obs.
+  And implements these hooks (each runs on the env's device, inside the captured step where
+  it is part of the step; all but the two required do nothing by default):
+    _model(config) -> mujoco.MjModel: required; its scene, and what the task reads of it.
+    _observe(obs): required; writes [s_o, the task's entries] into obs (N, obs_size).
+    _allocate_task(): the task's buffers, once ``self._params`` exist.
+    _task_info() -> dict: the task's per-world views (N, ...) for ``info``.
+    _task_state() -> dict: the task's arrays that get_state and set_state carry.
+    _before_physics(): once a step, before the physics substeps.
+    _after_substep(): after each physics substep (contacts, hits).
+    _task_reward(): adds the task's reward into ``self._reward``, after the substeps.
+    _on_episode_end(): where ``self._done``, before those worlds reset (episode totals).
+    _begin_segments(): periodic events due where step_count % period == 0 (a ball's shot, a
+      new goal), after the resets.
   """
 
   task_id: str
-  task_obs_size: int  # the task's entries after s_o
-  # What each ended episode reports, as info["episode_<name>"], and metrics of their means:
-  # the learner's logs carry these as declared, knowing nothing of the task (Brax's metrics).
+  config_type: type[SimConfig]
+  task_obs_size: int
   episode_metrics: tuple[str, ...] = ("return", "length")
   derived_metrics: Mapping[str, Callable[[dict], float]] = MappingProxyType({})  # read-only: shared by the class
-
-  config_type: type[SimConfig]
-  observes_balls: bool = False
-  """Whether the obs holds balls' entries, which a partial observation hides (DodgeBall's tasks)."""
+  episode_counts: Mapping[str, str] = MappingProxyType({})
+  next_episode_events: tuple[str, ...] = ()
+  partial_observation: bool = False
 
   def __init__(
     self,
@@ -216,17 +254,8 @@ class BatchedEnv:
   # ---- allocation --------------------------------------------------------------------
 
   def _allocate(self):
-    n, c, robot = self.num_worlds, self.config, self.robot
-    z_range = c.healthy_z_range if c.healthy_z_range is not None else robot.healthy_z_range
-    noise = c.reset_noise_scale if c.reset_noise_scale is not None else robot.reset_noise_scale
-    self._params = {
-      "max_episode_steps": per_world(c.max_episode_steps, n, int),
-      "healthy_z_range": per_world(z_range, n, wp.vec2),
-      "healthy_min_up": per_world(c.healthy_min_up, n, float),
-      "terminate_when_unhealthy": per_world(c.terminate_when_unhealthy, n, wp.bool),
-      "reset_noise_scale": per_world(noise, n, float),
-      **self._task_params(),
-    }
+    n, robot = self.num_worlds, self.robot
+    self._params = param_arrays(self.config, n)
     self._home_qpos = wp.array(robot.home(self.mjm), dtype=float)
     offset, scale = robot.action_map(self.mjm)
     self._action_offset, self._action_scale = wp.array(offset, dtype=float), wp.array(scale, dtype=float)
@@ -313,24 +342,10 @@ class BatchedEnv:
     depth = self._camera.final if parity is None else self._camera.depth[parity]
     return {"state": obs[:, : self.state_size], "depth": depth}
 
-  # ---- task hooks ----------------------------------------------------------------------
+  # ---- task hooks (the class's docstring lists what each does) -------------------------
 
   def _model(self, config: SimConfig) -> mujoco.MjModel:
-    """The task's compiled scene (and what the task reads of it before allocation)."""
     raise NotImplementedError
-
-  def _task_params(self) -> dict[str, wp.array]:
-    return {}
-
-  def _param_rules(self) -> dict[str, rules.Rule]:
-    """What each name of ``params`` accepts; tasks add theirs."""
-    return {
-      "max_episode_steps": rules.COUNT,
-      "healthy_z_range": rules.PAIR,
-      "healthy_min_up": rules.within(-1.0, 1.0),
-      "terminate_when_unhealthy": rules.FLAG,
-      "reset_noise_scale": rules.within(0.0, MAX_RESET_NOISE),
-    }
 
   def _allocate_task(self):
     pass
@@ -354,7 +369,7 @@ class BatchedEnv:
     pass
 
   def _begin_segments(self):
-    """Periodic events (ball respawn, goal resample), due where step_count % period == 0."""
+    pass
 
   def _observe(self, obs: wp.array):
     raise NotImplementedError
@@ -637,13 +652,13 @@ class BatchedEnv:
       else:
         after[name] = view.clone()
         after[name][worlds] = staged
-    self._check_params({**self.params, **after}, set(after))
+    rules.check_relations(self.config.relations, {**self.params, **after}, set(after))
     for name, value in after.items():
       self.params[name].copy_(value)
 
-  def _check_params(self, params: dict[str, torch.Tensor], changed: set[str]) -> None:
-    """Rules between parameters, on the values set_params would leave (changed: the names
-    it writes); tasks add theirs."""
+  def _param_rules(self) -> dict[str, rules.Rule]:
+    """What each name of ``params`` accepts, from the config's table."""
+    return {name: rule for param in self.config.params for name, rule in param.rules(self.config).items()}
 
   def _check_worlds(self, worlds):
     """``worlds`` as an index of the env's worlds, or a ValueError that says what indexes them."""
