@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from wdodge.experiments import run_stats
-from wdodge.train import logs
+from wdodge.runs import logs
 
 DODGED = 0.9
 

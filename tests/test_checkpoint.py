@@ -9,23 +9,24 @@ import pytest
 import torch
 from gym_worlds import GymWorlds
 
-from wdodge.sac import SACConfig, UpdateSchedule
+from wdodge.runs import logs, rundir
+from wdodge.sac import SACConfig, UpdateSchedule, trainer
 from wdodge.sac import checkpoint as ckpt
-from wdodge.train import common, logs
+from wdodge.sac.resume import load_checkpoint, save_checkpoint
 
 CONFIG = SACConfig(hidden_sizes=(16, 16), batch_size=32, buffer_size=2_000, utd_ratio=0.5, learning_starts=40)
 
 
-def pendulum_learner(seed: int) -> common.Learner:
+def pendulum_learner(seed: int) -> trainer.Learner:
   torch.manual_seed(seed)
-  return common.flat_learner(GymWorlds("Pendulum-v1", 2, seed=seed), CONFIG)
+  return trainer.flat_learner(GymWorlds("Pendulum-v1", 2, seed=seed), CONFIG)
 
 
-def trained_learner() -> tuple[common.Learner, common.Counters]:
+def trained_learner() -> tuple[trainer.Learner, trainer.Counters]:
   learner = pendulum_learner(seed=0)
   learner.collector.reset(seed=0)
-  counters = common.Counters(epoch=1)
-  common.run_epoch(learner, UpdateSchedule(CONFIG.utd_ratio, CONFIG.learning_starts), counters, steps=60)
+  counters = trainer.Counters(epoch=1)
+  trainer.run_epoch(learner, UpdateSchedule(CONFIG.utd_ratio, CONFIG.learning_starts), counters, steps=60)
   return learner, counters
 
 
@@ -114,12 +115,12 @@ def test_a_file_or_folder_that_is_no_policy_is_named_in_a_clear_error(tmp_path):
 def test_round_trip_restores_everything(tmp_path):
   learner, counters = trained_learner()
   assert counters.updates > 0
-  common.save_checkpoint(tmp_path / "ckpt.pt", learner, counters, config={"note": "test"})
+  save_checkpoint(tmp_path / "ckpt.pt", learner, counters, config={"note": "test"})
   saved_rng = torch.get_rng_state()
   torch.rand(10)  # move the RNG on: loading must bring it back
 
   restored = pendulum_learner(seed=1)
-  restored_counters, episodes_restored = common.load_checkpoint(tmp_path / "ckpt.pt", restored)
+  restored_counters, episodes_restored = load_checkpoint(tmp_path / "ckpt.pt", restored)
   assert restored_counters == counters
   assert not episodes_restored  # Gymnasium's Pendulum has no snapshot: episodes restart
   assert_trees_equal(restored.agent.state_dict(), learner.agent.state_dict())
@@ -130,26 +131,26 @@ def test_round_trip_restores_everything(tmp_path):
 
 def test_restored_learner_continues_identically(tmp_path):
   learner, counters = trained_learner()
-  common.save_checkpoint(tmp_path / "ckpt.pt", learner, counters, config={})
+  save_checkpoint(tmp_path / "ckpt.pt", learner, counters, config={})
   for _ in range(3):
     learner.agent.update(learner.replay.sample(CONFIG.batch_size))
 
   restored = pendulum_learner(seed=1)
-  common.load_checkpoint(tmp_path / "ckpt.pt", restored)  # also rewinds the RNG
+  load_checkpoint(tmp_path / "ckpt.pt", restored)  # also rewinds the RNG
   for _ in range(3):
     restored.agent.update(restored.replay.sample(CONFIG.batch_size))
   assert_trees_equal(restored.agent.state_dict(), learner.agent.state_dict())
 
 
 def test_resume_continues_epochs_and_logs(tmp_path):
-  run = common.RunConfig(epochs=2, samples_per_epoch=100, checkpoint_every=1, progress=False)
-  common.train(pendulum_learner(0), run, tmp_path, seed=0, config={}, title="t")
-  first = ckpt.load(tmp_path / common.CHECKPOINT)
+  run = trainer.RunConfig(epochs=2, samples_per_epoch=100, checkpoint_every=1, progress=False)
+  trainer.train(pendulum_learner(0), run, tmp_path, seed=0, config={}, title="t")
+  first = ckpt.load(tmp_path / rundir.CHECKPOINT)
   assert first["counters"] == {"epoch": 2, "env_samples": 200, "updates": 80}
 
-  longer = common.RunConfig(epochs=4, samples_per_epoch=100, checkpoint_every=1, progress=False, resume=True)
-  common.train(pendulum_learner(1), longer, tmp_path, seed=0, config={}, title="t")
-  last = ckpt.load(tmp_path / common.CHECKPOINT)
+  longer = trainer.RunConfig(epochs=4, samples_per_epoch=100, checkpoint_every=1, progress=False, resume=True)
+  trainer.train(pendulum_learner(1), longer, tmp_path, seed=0, config={}, title="t")
+  last = ckpt.load(tmp_path / rundir.CHECKPOINT)
   assert last["counters"] == {"epoch": 4, "env_samples": 400, "updates": 180}
   assert int(last["replay"]["size"]) == 400
   rows = logs.read_csv(tmp_path / logs.CSV_NAME)
@@ -162,7 +163,7 @@ def test_replay_checkpoint_holds_only_filled_rows(tmp_path):
   learner, counters = trained_learner()
   filled = len(learner.replay)
   assert 0 < filled < CONFIG.buffer_size
-  common.save_checkpoint(tmp_path / "ckpt.pt", learner, counters, config={})
+  save_checkpoint(tmp_path / "ckpt.pt", learner, counters, config={})
   saved = torch.load(tmp_path / "ckpt.pt", weights_only=True)["replay"]["obs"]
   assert saved.shape[0] == filled and saved.untyped_storage().nbytes() == saved.numel() * 4
 
@@ -177,13 +178,13 @@ def test_resumed_run_of_a_wdodge_task_matches_the_uninterrupted_one(tmp_path, n_
 
   def learner():
     torch.manual_seed(0)
-    return common.flat_learner(wdodge.make("Direction-v0", num_worlds=4, seed=0, max_episode_steps=30), config)
+    return trainer.flat_learner(wdodge.make("Direction-v0", num_worlds=4, seed=0, max_episode_steps=30), config)
 
   def run(directory, epochs, resume=False):
-    run_config = common.RunConfig(
+    run_config = trainer.RunConfig(
       epochs=epochs, samples_per_epoch=80, checkpoint_every=1, progress=False, resume=resume
     )
-    common.train(learner(), run_config, directory, seed=0, config={}, title="t")
+    trainer.train(learner(), run_config, directory, seed=0, config={}, title="t")
     return logs.read_csv(directory / logs.CSV_NAME)
 
   straight = run(tmp_path / "straight", epochs=4)

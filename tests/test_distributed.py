@@ -12,10 +12,11 @@ import torch
 import torch.multiprocessing as mp
 from test_train_scripts import tiny_args
 
-from wdodge.sac import SAC, Batch, SACConfig, UpdateSchedule, distributed
+from wdodge.runs import logs, rundir
+from wdodge.sac import SAC, Batch, SACConfig, UpdateSchedule, distributed, trainer
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.networks import Actor, gaussian_log_prob, tanh_log_det_jacobian
-from wdodge.train import common, logs, pretrain_low, rundir
+from wdodge.train import pretrain_low
 
 OBS, ACT, HALF = 5, 2, 64  # each rank's batch is HALF rows of the union
 
@@ -83,14 +84,14 @@ def two_rank_worker(rank: int, out: str, runs: list[list[str]]) -> None:
 
 
 def epoch_row(rank: int) -> dict:
-  """common.run_epoch's row over a stand-in learner whose every update reports rank + 1 as each loss."""
-  metrics = {name: torch.tensor(rank + 1.0) for name in common.METRICS}
+  """trainer.run_epoch's row over a stand-in learner whose every update reports rank + 1 as each loss."""
+  metrics = {name: torch.tensor(rank + 1.0) for name in trainer.METRICS}
   metrics["nonfinite"] = torch.tensor([0.0, 0.0, float(rank)])  # rank 1's parameters, in each of its 3 updates
   collector = SimpleNamespace(step=lambda random_actions: None, stats=SimpleNamespace(read=dict))
   agent = SimpleNamespace(config=SimpleNamespace(learning_starts=0), device=torch.device("cpu"),
                           parameters_max_abs=lambda: torch.tensor(1.0))  # fmt: skip
   learner = SimpleNamespace(agent=agent, collector=collector, num_worlds=1, update=lambda: metrics)
-  return common.run_epoch(learner, UpdateSchedule(1.0, 0), common.Counters(), steps=3)
+  return trainer.run_epoch(learner, UpdateSchedule(1.0, 0), trainer.Counters(), steps=3)
 
 
 def train_worker(rank: int, runs: list[list[str]]) -> None:
@@ -124,7 +125,7 @@ def test_data_parallel_update_is_the_update_on_the_union(two_ranks, monkeypatch)
 
 def test_logged_losses_are_the_ranks_mean(two_ranks):
   rows = [torch.load(two_ranks / f"row{r}.pt") for r in (0, 1)]
-  for name in common.METRICS:  # rank 0 saw 1.0 and rank 1 2.0 in each of their 3 updates
+  for name in trainer.METRICS:  # rank 0 saw 1.0 and rank 1 2.0 in each of their 3 updates
     assert rows[0][name] == rows[1][name] == pytest.approx(1.5)
   assert rows[0]["ups"] > 0 and rows[0]["env_sps"] > 0
   # One rank's non-finite update is every rank's: all stop at the same epoch, none saves.
@@ -148,9 +149,9 @@ def assert_same_tensors(a: dict, b: dict) -> None:
 
 def test_two_rank_run_resumes_as_if_uninterrupted(two_ranks):
   whole, split = two_ranks / "whole", two_ranks / "split"
-  for name in (common.CHECKPOINT, "checkpoint.rank1.pt"):
+  for name in (rundir.CHECKPOINT, "checkpoint.rank1.pt"):
     assert_same_tensors(ckpt.load(whole / name), ckpt.load(split / name))
-  rank0, rank1 = ckpt.load(whole / common.CHECKPOINT), ckpt.load(whole / "checkpoint.rank1.pt")
+  rank0, rank1 = ckpt.load(whole / rundir.CHECKPOINT), ckpt.load(whole / "checkpoint.rank1.pt")
   assert rank0["world_size"] == 2 and "agent" not in rank1
   assert not torch.equal(rank0["replay"]["obs"], rank1["replay"]["obs"])  # each rank's own worlds
   rows = logs.read_csv(whole / logs.CSV_NAME)
@@ -163,7 +164,7 @@ def test_two_rank_run_resumes_as_if_uninterrupted(two_ranks):
 def test_one_rank_is_the_plain_run(tmp_path):
   spawn(train_worker, 1, [tiny_args(tmp_path / "rank")])
   pretrain_low.main(tiny_args(tmp_path / "plain"))
-  rank, plain = (ckpt.load(tmp_path / run / common.CHECKPOINT) for run in ("rank", "plain"))
+  rank, plain = (ckpt.load(tmp_path / run / rundir.CHECKPOINT) for run in ("rank", "plain"))
   assert_same_tensors(rank, plain)
 
 

@@ -7,9 +7,9 @@ import json
 import pytest
 import torch
 
-from wdodge.sac import SACConfig
+from wdodge.runs import logs
+from wdodge.sac import SACConfig, trainer
 from wdodge.sac.collect import EpisodeStats
-from wdodge.train import common, logs
 
 STEPS = 10  # env steps per epoch (3 worlds, 30 samples)
 
@@ -84,9 +84,9 @@ def test_absent_fault_flags_count_zero():
 @pytest.fixture
 def faulty_run(tmp_path, capsys):
   sac = SACConfig(hidden_sizes=(8,), batch_size=8, buffer_size=100, learning_starts=10)
-  learner = common.flat_learner(FaultyWorlds(), sac)
-  run = common.RunConfig(epochs=2, samples_per_epoch=3 * STEPS, checkpoint_every=2, progress=False)
-  summary = common.train(learner, run, tmp_path, seed=0, config={}, title="t")
+  learner = trainer.flat_learner(FaultyWorlds(), sac)
+  run = trainer.RunConfig(epochs=2, samples_per_epoch=3 * STEPS, checkpoint_every=2, progress=False)
+  summary = trainer.train(learner, run, tmp_path, seed=0, config={}, title="t")
   return tmp_path, summary, capsys.readouterr().out
 
 

@@ -12,9 +12,9 @@ import pytest
 import torch
 from test_run_dir import RUN, pendulum_run
 
-from wdodge.sac import FrozenPolicy
+from wdodge.runs import rundir
+from wdodge.sac import FrozenPolicy, trainer
 from wdodge.sac import checkpoint as ckpt
-from wdodge.train import common, rundir
 
 
 def test_a_flipped_bit_in_a_saved_tensor_is_refused_naming_the_file(tmp_path):
@@ -33,7 +33,7 @@ def test_a_flipped_bit_in_a_saved_tensor_is_refused_naming_the_file(tmp_path):
 
 def test_a_damaged_policy_is_refused_naming_its_good_previous_copy(tmp_path):
   pendulum_run(tmp_path)
-  policy = tmp_path / common.POLICY
+  policy = tmp_path / rundir.POLICY
   data = bytearray(policy.read_bytes())
   data[len(data) // 2] ^= 0x10  # a flipped bit in the middle of the file
   policy.write_bytes(bytes(data))
@@ -54,7 +54,7 @@ def test_a_file_of_non_finite_weights_is_refused_naming_the_tensors(tmp_path):
 
 def test_a_policy_over_the_checkpoint_falls_back_and_a_checkpoint_over_the_policy_is_rewritten(tmp_path, capsys):
   pendulum_run(tmp_path)
-  latest, policy = tmp_path / common.CHECKPOINT, tmp_path / common.POLICY
+  latest, policy = tmp_path / rundir.CHECKPOINT, tmp_path / rundir.POLICY
   latest.write_bytes(policy.read_bytes())
   with pytest.raises(ckpt.CheckpointError, match=re.escape(f"{latest} is policy (a run's policy.pt: the actor and "
                      "normaliser alone, for acting), not a run's checkpoint.pt")):  # fmt: skip
@@ -74,7 +74,7 @@ def test_a_resume_writes_a_missing_or_older_policy_and_deletes_cut_short_writes(
   """A run killed between its last checkpoint and its policy.pt: the resume that has nothing
   left to train still leaves the policy of the last checkpoint."""
   pendulum_run(tmp_path)
-  latest, policy = tmp_path / common.CHECKPOINT, tmp_path / common.POLICY
+  latest, policy = tmp_path / rundir.CHECKPOINT, tmp_path / rundir.POLICY
   actor = ckpt.load(latest)["agent"]["actor"]
   for cut_short in ("missing", "of epoch 1"):
     if cut_short == "missing":
@@ -107,9 +107,9 @@ def test_a_full_disk_ends_the_run_with_one_line_naming_the_file_and_keeps_the_go
     replace = os.replace
     monkeypatch.setattr(os, "replace", lambda src, dst: enospc() if str(dst).endswith(".pt") else replace(src, dst))
   with pytest.raises(SystemExit) as stop:
-    common.cli(lambda: pendulum_run(tmp_path, dataclasses.replace(RUN, epochs=3, resume=True)))
+    trainer.cli(lambda: pendulum_run(tmp_path, dataclasses.replace(RUN, epochs=3, resume=True)))
   monkeypatch.undo()
-  latest = tmp_path / common.CHECKPOINT
+  latest = tmp_path / rundir.CHECKPOINT
   assert stop.value.code == (f"error: no space left on the device to write {latest}: the file there before is kept; "
                              "free space and --run.resume")  # fmt: skip
   assert {name: (tmp_path / name).read_bytes() for name in good} == good
@@ -120,9 +120,9 @@ def test_a_full_disk_outside_the_checkpoints_is_one_line_too(tmp_path, monkeypat
   def full(*args, **kwargs):
     raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(tmp_path / "summary.json"))
 
-  monkeypatch.setattr(common, "finish", full)
+  monkeypatch.setattr(trainer, "finish", full)
   with pytest.raises(SystemExit) as stop:
-    common.cli(lambda: pendulum_run(tmp_path, dataclasses.replace(RUN, epochs=1)))
+    trainer.cli(lambda: pendulum_run(tmp_path, dataclasses.replace(RUN, epochs=1)))
   assert stop.value.code == f"error: no space left on the device to write {tmp_path / 'summary.json'}; free space " \
                             "and --run.resume"  # fmt: skip
 
@@ -132,7 +132,7 @@ def test_a_run_dir_that_is_a_file_or_unwritable_is_one_clear_error(tmp_path, mon
   a_file.write_text("not a run directory")
   for directory in (a_file, a_file / "run"):
     with pytest.raises(SystemExit) as stop:
-      common.cli(lambda directory=directory: pendulum_run(directory))
+      trainer.cli(lambda directory=directory: pendulum_run(directory))
     assert stop.value.code.startswith(f"error: run directory {directory} cannot be used: ")
     assert stop.value.code.endswith("name a directory this user can write with --run.dir")
   assert a_file.read_text() == "not a run directory"

@@ -8,11 +8,11 @@ import pytest
 import torch
 from gym_worlds import GymWorlds
 
-from wdodge.sac import SAC, ReplayBuffer, SACConfig
-from wdodge.train import common, rundir
+from wdodge.runs import rundir
+from wdodge.sac import SAC, ReplayBuffer, SACConfig, trainer
 
 SAC_CONFIG = SACConfig(hidden_sizes=(16, 16), batch_size=32, buffer_size=2_000, utd_ratio=0.5, learning_starts=100)
-RUN = common.RunConfig(epochs=3, samples_per_epoch=100, checkpoint_every=1, progress=False)
+RUN = trainer.RunConfig(epochs=3, samples_per_epoch=100, checkpoint_every=1, progress=False)
 SAVED = ("checkpoint.pt", "checkpoint.prev.pt", "policy.pt", "policy.prev.pt")
 
 
@@ -26,11 +26,11 @@ class AllBadWorlds(GymWorlds):
     return out
 
 
-def pendulum_run(directory, run=RUN, sac=SAC_CONFIG, env=GymWorlds) -> common.Learner:
+def pendulum_run(directory, run=RUN, sac=SAC_CONFIG, env=GymWorlds) -> trainer.Learner:
   torch.manual_seed(0)
-  learner = common.flat_learner(env("Pendulum-v1", 2, seed=0), sac)
+  learner = trainer.flat_learner(env("Pendulum-v1", 2, seed=0), sac)
   config = {"seed": 0, "sac": dataclasses.asdict(sac), "run": dataclasses.asdict(run)}
-  common.train(learner, run, directory, seed=0, config=config, title="t")
+  trainer.train(learner, run, directory, seed=0, config=config, title="t")
   return learner
 
 
@@ -52,19 +52,19 @@ def test_the_update_flags_non_finite_losses_gradients_and_parameters_on_the_devi
 def test_unhealthy_names_the_part_that_went_non_finite_and_an_epoch_of_bad_worlds():
   row = {"nonfinite_losses": 0.0, "nonfinite_gradients": 0.0, "nonfinite_parameters": 0.0, "nonfinite_at_end": 0.0,
          "bad_resets": 199.0, "nan_physics": 0.0, "overflows": 0.0, "bad_actions": 199.0}  # fmt: skip
-  assert common.unhealthy(row, updates=50, world_steps=200) is None  # one world-step went well
-  assert "every world was reset as bad at every step (200 of 200" in common.unhealthy({**row, "bad_resets": 200.0},
+  assert trainer.unhealthy(row, updates=50, world_steps=200) is None  # one world-step went well
+  assert "every world was reset as bad at every step (200 of 200" in trainer.unhealthy({**row, "bad_resets": 200.0},
                                                                                       50, 200)  # fmt: skip
-  why = common.unhealthy({**row, "nonfinite_gradients": 3.0, "nonfinite_parameters": 2.0}, 50, 200)
+  why = trainer.unhealthy({**row, "nonfinite_gradients": 3.0, "nonfinite_parameters": 2.0}, 50, 200)
   assert why == "the learner went non-finite: gradients in 3, parameters in 2 of the epoch's 50 updates"
-  assert "non-finite weights" in common.unhealthy({**row, "nonfinite_at_end": 1.0}, 0, 200)
+  assert "non-finite weights" in trainer.unhealthy({**row, "nonfinite_at_end": 1.0}, 0, 200)
 
 
 def test_a_huge_learning_rate_ends_the_run_and_the_last_good_checkpoint_stays_newest(tmp_path):
   """Epoch 0 collects random actions (no update) and is saved; epoch 1's updates at a learning
   rate of 1e30 blow the critic up: nothing of epoch 1 is written."""
   sac = dataclasses.replace(SAC_CONFIG, critic_lr=1e30, actor_lr=1e30)
-  with pytest.raises(common.Diverged, match=r"stopped at epoch 2 of 3: the learner went non-finite: .* the last "
+  with pytest.raises(trainer.Diverged, match=r"stopped at epoch 2 of 3: the learner went non-finite: .* the last "
                      r"checkpoint, epoch 1, is kept"):  # fmt: skip
     pendulum_run(tmp_path, sac=sac)
   assert torch.load(tmp_path / "checkpoint.pt", weights_only=True)["counters"]["epoch"] == 1
@@ -79,15 +79,15 @@ def test_a_nan_in_a_parameter_mid_run_overwrites_no_good_copy(tmp_path, monkeypa
   pendulum_run(tmp_path, dataclasses.replace(RUN, epochs=2))
   good = saved_files(tmp_path)
   assert set(good) == set(SAVED)
-  run_epoch = common.run_epoch
+  run_epoch = trainer.run_epoch
 
   def poisoned(learner, schedule, counters, steps):
     with torch.no_grad():
       learner.agent.actor.trunk[0].weight[0, 0] = float("nan")
     return run_epoch(learner, schedule, counters, steps)
 
-  monkeypatch.setattr(common, "run_epoch", poisoned)
-  with pytest.raises(common.Diverged, match=r"stopped at epoch 3 of 4: .*the last checkpoint, epoch 2, is kept"):
+  monkeypatch.setattr(trainer, "run_epoch", poisoned)
+  with pytest.raises(trainer.Diverged, match=r"stopped at epoch 3 of 4: .*the last checkpoint, epoch 2, is kept"):
     pendulum_run(tmp_path, dataclasses.replace(RUN, epochs=4, resume=True))
   assert saved_files(tmp_path) == good
   assert json.loads((tmp_path / "summary.json").read_text())["ended"] == "diverged"
@@ -98,7 +98,7 @@ def test_a_nan_in_a_parameter_mid_run_overwrites_no_good_copy(tmp_path, monkeypa
 
 def test_an_epoch_of_only_bad_worlds_ends_the_run_with_a_non_zero_exit(tmp_path, capsys):
   with pytest.raises(SystemExit) as stop:
-    common.cli(lambda: pendulum_run(tmp_path, env=AllBadWorlds))
+    trainer.cli(lambda: pendulum_run(tmp_path, env=AllBadWorlds))
   assert stop.value.code.startswith("error: stopped at epoch 1 of 3: every world was reset as bad at every step")
   assert "no checkpoint was written" in stop.value.code
   assert not any(name in rundir.run_entries(tmp_path) for name in SAVED)

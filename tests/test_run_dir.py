@@ -14,20 +14,20 @@ import torch
 from gym_worlds import GymWorlds
 
 import wdodge
-from wdodge.sac import SACConfig
+from wdodge.runs import logs, rundir
+from wdodge.sac import SACConfig, trainer
 from wdodge.sac import checkpoint as ckpt
-from wdodge.train import common, logs, rundir
 
 SAC = SACConfig(hidden_sizes=(16, 16), batch_size=32, buffer_size=2_000, utd_ratio=0.5, learning_starts=40)
-RUN = common.RunConfig(epochs=2, samples_per_epoch=100, checkpoint_every=1, progress=False)
+RUN = trainer.RunConfig(epochs=2, samples_per_epoch=100, checkpoint_every=1, progress=False)
 
 
-def pendulum_run(directory, run=RUN, sac=SAC) -> common.Learner:
+def pendulum_run(directory, run=RUN, sac=SAC) -> trainer.Learner:
   """Trains (or resumes) a 2-world Pendulum learner in directory; returns the learner."""
   torch.manual_seed(0)
-  learner = common.flat_learner(GymWorlds("Pendulum-v1", 2, seed=0), sac)
+  learner = trainer.flat_learner(GymWorlds("Pendulum-v1", 2, seed=0), sac)
   config = {"seed": 0, "sac": dataclasses.asdict(sac), "run": dataclasses.asdict(run)}
-  common.train(learner, run, directory, seed=0, config=config, title="t")
+  trainer.train(learner, run, directory, seed=0, config=config, title="t")
   return learner
 
 
@@ -86,11 +86,11 @@ def test_overwrite_deletes_the_run_files_names_them_and_keeps_the_rest(tmp_path,
   err = capsys.readouterr().err
   assert "--run.overwrite: deleted checkpoint.prev.pt, checkpoint.pt, config.json" in err and "kept notes.txt" in err
   assert epochs_logged(tmp_path) == [0]
-  assert ckpt.load(tmp_path / common.CHECKPOINT)["counters"]["epoch"] == 1
+  assert ckpt.load(tmp_path / rundir.CHECKPOINT)["counters"]["epoch"] == 1
   assert not (tmp_path / "checkpoint.prev.pt").exists()  # the old run's previous checkpoint went too
   assert (tmp_path / "notes.txt").read_text() == "mine"
   with pytest.raises(ValueError, match="overwrite must be False when resume is True"):
-    common.RunConfig(resume=True, overwrite=True)
+    trainer.RunConfig(resume=True, overwrite=True)
 
 
 def test_resume_refuses_a_changed_config_with_a_field_by_field_diff(tmp_path):
@@ -129,7 +129,7 @@ def test_allowed_changes_are_applied_after_the_checkpoint_is_loaded(tmp_path, ca
   assert f"{said}0.001\n" in capsys.readouterr().err  # the console hears where the run goes on from
   assert [g["lr"] for g in learner.agent.actor_opt.param_groups] == [1e-3]  # not the restored 3e-4
   assert [g["lr"] for g in learner.agent.critic_opt.param_groups] == [3e-4]
-  saved = ckpt.load(tmp_path / common.CHECKPOINT)
+  saved = ckpt.load(tmp_path / rundir.CHECKPOINT)
   assert saved["agent"]["actor_opt"]["param_groups"][0]["lr"] == 1e-3
   assert saved["config"]["sac"]["actor_lr"] == 1e-3
   assert json.loads((tmp_path / "config.json").read_text())["sac"]["actor_lr"] == 1e-3
@@ -146,20 +146,20 @@ def test_an_allowed_env_parameter_is_written_over_the_restored_snapshot(tmp_path
   def direction_run(env_config, run):
     torch.manual_seed(0)
     env = wdodge.make("Direction-v0", 4, seed=0, **dataclasses.asdict(env_config))
-    learner = common.flat_learner(env, sac)
+    learner = trainer.flat_learner(env, sac)
     config = {"seed": 0, "env": dataclasses.asdict(env_config), "run": dataclasses.asdict(run)}
-    common.train(learner, run, tmp_path, seed=0, config=config, title="t")
+    trainer.train(learner, run, tmp_path, seed=0, config=config, title="t")
     return env
 
   base = wdodge.DirectionConfig(max_episode_steps=30)
-  run = common.RunConfig(epochs=1, samples_per_epoch=40, checkpoint_every=1, progress=False)
+  run = trainer.RunConfig(epochs=1, samples_per_epoch=40, checkpoint_every=1, progress=False)
   direction_run(base, run)
   resumed = dataclasses.replace(run, epochs=2, resume=True, allow_change=("env.ctrl_cost_weight", "env.frame_skip"))
   with pytest.raises(rundir.RunDirError, match=r"env.frame_skip: None -> 4 \(it is built into the model"):
     direction_run(dataclasses.replace(base, ctrl_cost_weight=0.5, frame_skip=4), resumed)
   env = direction_run(dataclasses.replace(base, ctrl_cost_weight=0.5), resumed)
   assert env.params["ctrl_cost_weight"].tolist() == [0.5] * 4
-  snapshot = ckpt.load(tmp_path / common.CHECKPOINT)["collector"]["env"]
+  snapshot = ckpt.load(tmp_path / rundir.CHECKPOINT)["collector"]["env"]
   assert snapshot["ctrl_cost_weight"].tolist() == [0.5] * 4
   assert ckpt.load(tmp_path / "checkpoint.prev.pt")["collector"]["env"]["ctrl_cost_weight"].tolist() == [0.0] * 4
 
@@ -193,7 +193,7 @@ def test_a_second_process_is_refused_the_run_directory_naming_the_holder(tmp_pat
 
 def test_checkpoints_rotate_and_a_truncated_latest_falls_back_to_the_previous(tmp_path, capsys):
   pendulum_run(tmp_path, dataclasses.replace(RUN, epochs=3))
-  latest, prev = tmp_path / common.CHECKPOINT, tmp_path / "checkpoint.prev.pt"
+  latest, prev = tmp_path / rundir.CHECKPOINT, tmp_path / "checkpoint.prev.pt"
   assert ckpt.load(latest)["counters"]["epoch"] == 3 and ckpt.load(prev)["counters"]["epoch"] == 2
   policies = [ckpt.load(tmp_path / name)["agent"]["actor"] for name in ("policy.prev.pt", "policy.pt")]
   assert any(not torch.equal(policies[0][key], policies[1][key]) for key in policies[1])  # epochs 2 and 3
@@ -215,7 +215,7 @@ def test_checkpoints_rotate_and_a_truncated_latest_falls_back_to_the_previous(tm
 
 def test_resume_is_refused_clearly_when_both_checkpoints_are_bad(tmp_path):
   pendulum_run(tmp_path)
-  (tmp_path / common.CHECKPOINT).write_bytes(b"")
+  (tmp_path / rundir.CHECKPOINT).write_bytes(b"")
   prev = tmp_path / "checkpoint.prev.pt"
   prev.write_bytes(prev.read_bytes()[:100])
   with pytest.raises(ckpt.CheckpointError, match=r"cannot resume: checkpoint .*checkpoint.pt is empty \(0 bytes\), "

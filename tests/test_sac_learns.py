@@ -6,8 +6,7 @@ import pytest
 import torch
 from gym_worlds import GymWorlds
 
-from wdodge.sac import SAC, SACConfig, UpdateSchedule
-from wdodge.train import common
+from wdodge.sac import SAC, SACConfig, UpdateSchedule, trainer
 
 PENDULUM_SOLVED = -400.0
 
@@ -37,11 +36,11 @@ def train_pendulum(seed: int = 0, samples: int = 8_000, num_worlds: int = 4) -> 
     hidden_sizes=(64, 64), actor_lr=1e-3, critic_lr=1e-3, alpha_lr=1e-3,
     batch_size=256, buffer_size=50_000, utd_ratio=1.0, learning_starts=1_000,
   )  # fmt: skip
-  learner = common.flat_learner(env, config)
+  learner = trainer.flat_learner(env, config)
   learner.collector.reset(seed)
   schedule = UpdateSchedule(config.utd_ratio, config.learning_starts)
-  counters = common.Counters()
-  common.run_epoch(learner, schedule, counters, steps=samples // num_worlds)
+  counters = trainer.Counters()
+  trainer.run_epoch(learner, schedule, counters, steps=samples // num_worlds)
   assert counters.updates == samples - config.learning_starts
   return learner.agent
 

@@ -18,10 +18,11 @@ import torch
 import wdodge
 from wdodge import robots
 from wdodge.feudal import FeudalPolicy, FrozenLowLevel
-from wdodge.sac import SACConfig
+from wdodge.runs import logs, rundir, signals
+from wdodge.sac import SACConfig, trainer
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.policy import FrozenPolicy
-from wdodge.train import common, logs, pretrain_low, rundir, signals, train_e2e, train_high
+from wdodge.train import common, pretrain_low, train_e2e, train_high
 
 
 def tiny_args(run_dir, epochs: int = 2) -> list[str]:
@@ -38,11 +39,11 @@ def check_run_dir(run_dir, epochs: int) -> list[dict]:
   rows = logs.read_csv(run_dir / logs.CSV_NAME)
   assert [int(r["epoch"]) for r in rows] == list(range(epochs))
   assert all(float(r["episodes"]) == 4 for r in rows)  # one 30-step episode per world per epoch
-  for name in (common.CHECKPOINT, common.POLICY, "return.png", "summary.json", "config.json"):
+  for name in (rundir.CHECKPOINT, rundir.POLICY, "return.png", "summary.json", "config.json"):
     assert (run_dir / name).stat().st_size > 0, name
   assert any((run_dir / "tb").iterdir())
   assert not list(run_dir.glob("*.tmp"))
-  assert ckpt.load(run_dir / common.POLICY)["counters"]["epoch"] == epochs  # the epoch whose actor it holds
+  assert ckpt.load(run_dir / rundir.POLICY)["counters"]["epoch"] == epochs  # the epoch whose actor it holds
   return rows
 
 
@@ -62,7 +63,7 @@ def test_pretrain_low_end_to_end(low_run):
 
 def test_train_high_end_to_end_and_resumed(low_run, tmp_path, capsys):
   low_dir, _ = low_run
-  low = str(low_dir / common.POLICY)
+  low = str(low_dir / rundir.POLICY)
   feudal = ["--feudal.low-checkpoint", low, "--feudal.k", "4", "--env.respawn-period", "10"]
   train_high.main(tiny_args(tmp_path, epochs=1) + feudal)
   summary = train_high.main(tiny_args(tmp_path, epochs=2) + feudal + ["--run.resume"])
@@ -71,7 +72,7 @@ def test_train_high_end_to_end_and_resumed(low_run, tmp_path, capsys):
   assert "per episode: hits " in capsys.readouterr().out and "dodged" in summary  # the metrics the env declares
   config = json.loads((tmp_path / "config.json").read_text())
   assert config["feudal"]["k"] == 4 and config["env"]["partial"] is False
-  kept = {name: (tmp_path / name).read_bytes() for name in ("config.json", "resumes.jsonl", common.CHECKPOINT)}
+  kept = {name: (tmp_path / name).read_bytes() for name in ("config.json", "resumes.jsonl", rundir.CHECKPOINT)}
   train_high.main(tiny_args(tmp_path, epochs=1) + feudal + ["--run.resume"])  # fewer epochs than it has: said so
   assert "has 2 epochs, --run.epochs 1 asks no more; nothing to train" in capsys.readouterr().err
   check_run_dir(tmp_path, epochs=2)
@@ -83,28 +84,28 @@ def test_a_resume_over_another_low_level_at_the_same_path_is_refused(low_run, tm
   the same policy moved to another path is taken when the path is named."""
   low_dir, _ = low_run
   low = tmp_path / "low.pt"
-  shutil.copy(low_dir / common.POLICY, low)
+  shutil.copy(low_dir / rundir.POLICY, low)
   feudal = ["--feudal.low-checkpoint", str(low), "--feudal.k", "4", "--env.respawn-period", "10"]
   train_high.main(tiny_args(tmp_path / "run", epochs=1) + feudal)
   shutil.copy(low_dir / "policy.prev.pt", low)  # the low level one epoch earlier
   with pytest.raises(rundir.RunDirError, match="low_sha256: .*another policy than the one the high level"):
     train_high.main(tiny_args(tmp_path / "run", epochs=2) + feudal + ["--run.resume"])
   moved = tmp_path / "moved.pt"
-  shutil.copy(low_dir / common.POLICY, moved)
+  shutil.copy(low_dir / rundir.POLICY, moved)
   feudal[1] = str(moved)
   with pytest.raises(rundir.RunDirError, match="--run.allow-change feudal.low_checkpoint"):
     train_high.main(tiny_args(tmp_path / "run", epochs=2) + feudal + ["--run.resume"])
   allow = ["--run.resume", "--run.allow-change", "feudal.low_checkpoint"]
   train_high.main(tiny_args(tmp_path / "run", epochs=2) + feudal + allow)
-  assert ckpt.load(tmp_path / "run" / common.CHECKPOINT)["counters"]["epoch"] == 2
+  assert ckpt.load(tmp_path / "run" / rundir.CHECKPOINT)["counters"]["epoch"] == 2
 
 
 def test_train_high_with_the_angle_subgoal_plays_through_the_feudal_policy(low_run, tmp_path):
   low_dir, _ = low_run
-  low_path = low_dir / common.POLICY
+  low_path = low_dir / rundir.POLICY
   feudal = ["--feudal.low-checkpoint", str(low_path), "--feudal.k", "4", "--feudal.subgoal", "angle"]
   train_high.main(tiny_args(tmp_path, epochs=1) + feudal)
-  high = FrozenPolicy.from_checkpoint(tmp_path / common.POLICY, "cpu")
+  high = FrozenPolicy.from_checkpoint(tmp_path / rundir.POLICY, "cpu")
   assert high.action_size == 1
   low = FrozenLowLevel.from_checkpoint(low_path, "cpu")
   policy = FeudalPolicy(high, low, k=4)
@@ -150,7 +151,7 @@ def test_a_missing_low_level_is_named_before_the_env_is_built_and_without_a_trac
   missing = tmp_path / "low" / "policy.pt"
   args = tiny_args(tmp_path / "run") + ["--feudal.low-checkpoint", str(missing)]
   with pytest.raises(SystemExit) as exit_info:
-    common.cli(lambda: train_high.main(args))
+    trainer.cli(lambda: train_high.main(args))
   assert exit_info.value.code == f"error: feudal.low_checkpoint must be an existing file, a pretrain_low run's " \
     f"policy.pt (python -m wdodge.train.pretrain_low paper), got '{missing}'"  # fmt: skip
 
@@ -163,7 +164,7 @@ def test_resume_applies_the_changes_allowed_on_the_command_line(low_run, tmp_pat
   assert "pass --run.allow-change env.ctrl_cost_weight sac.actor_lr to apply" in str(error.value)
   assert "sac.normalize_obs: True -> False (the obs normaliser's statistics are part of" in str(error.value)
   pretrain_low.main(args + ["--run.allow-change", "sac.actor-lr", "env.ctrl_cost_weight"])
-  state = ckpt.load(tmp_path / common.CHECKPOINT)
+  state = ckpt.load(tmp_path / rundir.CHECKPOINT)
   assert state["counters"]["epoch"] == 3
   assert state["agent"]["actor_opt"]["param_groups"][0]["lr"] == 0.001
   assert state["collector"]["env"]["ctrl_cost_weight"].tolist() == [0.5] * 4
@@ -194,9 +195,9 @@ def test_resume_over_an_edited_robot_is_refused(low_run, tmp_path, monkeypatch):
   with pytest.raises(rundir.RunDirError) as error:
     pretrain_low.main(tiny_args(tmp_path / "run", epochs=3) + ["--run.resume", "--run.allow-change", "robot_sha256"])
   assert "robot_sha256: " in str(error.value) and "the robot's asset or fields were edited" in str(error.value)
-  assert ckpt.load(tmp_path / "run" / common.CHECKPOINT)["counters"]["epoch"] == 2
+  assert ckpt.load(tmp_path / "run" / rundir.CHECKPOINT)["counters"]["epoch"] == 2
   # A high level over that low level hears of it (train_high, eval and render load it so).
-  low = low_run[0] / common.POLICY
+  low = low_run[0] / rundir.POLICY
   with pytest.warns(UserWarning, match=r"trained on another version of robot 'ant'"):
     FrozenLowLevel.from_checkpoint(low, "cpu", robot=robots.get("ant"))
   with warnings.catch_warnings():
@@ -210,13 +211,14 @@ def test_resume_over_an_edited_robot_is_refused(low_run, tmp_path, monkeypatch):
 
 KILL_AT_EPOCH_3 = """
 import os, signal, sys
-from wdodge.train import common, pretrain_low
-run_epoch = common.run_epoch
+from wdodge.sac import trainer
+from wdodge.train import pretrain_low
+run_epoch = trainer.run_epoch
 def run_epoch_then_die(learner, schedule, counters, steps):
   if counters.epoch == 3:  # epochs 0-2 are logged and checkpointed; die inside epoch 3
     os.kill(os.getpid(), signal.SIGKILL)
   return run_epoch(learner, schedule, counters, steps)
-common.run_epoch = run_epoch_then_die
+trainer.run_epoch = run_epoch_then_die
 pretrain_low.main(sys.argv[1:])
 """
 
@@ -310,9 +312,9 @@ def test_bad_values_raise_value_error_in_code():
     (lambda: SACConfig(learning_starts=2.5), r"learning_starts must be an int >= 0, got 2.5"),
     (lambda: SACConfig(compile="no"), r"compile must be True or False, got 'no'"),  # not truthy: on
     (lambda: SACConfig(discount=None), r"discount must be in \[0, 1\], got None"),
-    (lambda: common.RunConfig(resume="no"), r"resume must be True or False, got 'no'"),
-    (lambda: common.RunConfig(torch_threads=2.5), r"torch_threads must be an int >= 1 or None, got 2.5"),
-    (lambda: common.RunConfig(max_minutes=True), r"max_minutes must be a float > 0 or None, got True"),
+    (lambda: trainer.RunConfig(resume="no"), r"resume must be True or False, got 'no'"),
+    (lambda: trainer.RunConfig(torch_threads=2.5), r"torch_threads must be an int >= 1 or None, got 2.5"),
+    (lambda: trainer.RunConfig(max_minutes=True), r"max_minutes must be a float > 0 or None, got True"),
     (lambda: train_high.FeudalConfig(low_deterministic=0), r"low_deterministic must be True or False, got 0"),
     (lambda: train_e2e.Config(device=None), r"device must be a torch device string"),
   ],
@@ -323,8 +325,8 @@ def test_nonsense_config_values_are_refused_by_name(make, message):
 
 
 def signal_during_epoch(monkeypatch, at_epoch: int, times: int) -> None:
-  """common.run_epoch sends this process SIGTERM times at the start of epoch at_epoch."""
-  run_epoch = common.run_epoch
+  """trainer.run_epoch sends this process SIGTERM times at the start of epoch at_epoch."""
+  run_epoch = trainer.run_epoch
 
   def run_epoch_signalled(learner, schedule, counters, steps):
     if counters.epoch == at_epoch:
@@ -332,7 +334,7 @@ def signal_during_epoch(monkeypatch, at_epoch: int, times: int) -> None:
         os.kill(os.getpid(), signal.SIGTERM)
     return run_epoch(learner, schedule, counters, steps)
 
-  monkeypatch.setattr(common, "run_epoch", run_epoch_signalled)
+  monkeypatch.setattr(trainer, "run_epoch", run_epoch_signalled)
 
 
 # Twice at once: a cluster's time limit signals every process, and torchrun passes it on too.
@@ -344,7 +346,7 @@ def test_a_signal_stops_the_run_after_its_epoch_with_a_checkpoint(times, tmp_pat
     pretrain_low.main(args)
   assert stopped.value.signum == signal.SIGTERM
   assert "stopped at epoch 2 of 4 with a checkpoint" in capsys.readouterr().err
-  assert ckpt.load(tmp_path / common.CHECKPOINT)["counters"]["epoch"] == 2  # epoch 1 finished, then saved
+  assert ckpt.load(tmp_path / rundir.CHECKPOINT)["counters"]["epoch"] == 2  # epoch 1 finished, then saved
   assert json.loads((tmp_path / "summary.json").read_text())["episodes"] == 8
   assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handlers are the caller's again
 
@@ -366,10 +368,10 @@ def test_a_later_second_signal_stops_the_run_at_once(tmp_path, monkeypatch, caps
   signal_during_epoch(monkeypatch, at_epoch=1, times=2)
   monkeypatch.setattr(signals, "REPEAT_S", 0.0)  # the second comes "later"
   with pytest.raises(SystemExit) as stopped:
-    common.cli(lambda: pretrain_low.main(tiny_args(tmp_path, epochs=4)))
+    trainer.cli(lambda: pretrain_low.main(tiny_args(tmp_path, epochs=4)))
   assert stopped.value.code == 128 + signal.SIGTERM
   assert "interrupted (SIGTERM): --run.resume continues from the last checkpoint" in capsys.readouterr().err
-  assert ckpt.load(tmp_path / common.CHECKPOINT)["counters"]["epoch"] == 1  # the last one saved
+  assert ckpt.load(tmp_path / rundir.CHECKPOINT)["counters"]["epoch"] == 1  # the last one saved
   assert len(logs.read_csv(tmp_path / logs.CSV_NAME)) == 1
 
 
@@ -378,7 +380,7 @@ def test_a_signal_before_the_epochs_stops_the_run_at_once(capsys):
   previous = signal.signal(signal.SIGHUP, signal.SIG_DFL)
   try:
     with pytest.raises(SystemExit) as stopped:
-      common.cli(lambda: os.kill(os.getpid(), signal.SIGHUP))
+      trainer.cli(lambda: os.kill(os.getpid(), signal.SIGHUP))
   finally:
     signal.signal(signal.SIGHUP, previous)
   assert stopped.value.code == 128 + signal.SIGHUP
@@ -399,12 +401,12 @@ def test_an_ignored_signal_stays_ignored():
 def test_a_run_whose_launcher_is_gone_stops_after_its_epoch(tmp_path, monkeypatch, capsys):
   monkeypatch.setenv(signals.LAUNCHER_PID, str(os.getppid() + 1))  # not this process's parent
   with pytest.raises(SystemExit) as stopped:  # the shell's status, through the scripts' entry
-    common.cli(lambda: pretrain_low.main(tiny_args(tmp_path, epochs=3) + ["--run.checkpoint-every", "5"]))
+    trainer.cli(lambda: pretrain_low.main(tiny_args(tmp_path, epochs=3) + ["--run.checkpoint-every", "5"]))
   assert stopped.value.code == 128 + signal.SIGHUP
   said = capsys.readouterr().err
   assert f"the launcher (pid {os.getppid() + 1}) is gone" in said and "stopped at epoch 1 of 3" in said
   assert "interrupted" not in said
-  assert ckpt.load(tmp_path / common.CHECKPOINT)["counters"]["epoch"] == 1
+  assert ckpt.load(tmp_path / rundir.CHECKPOINT)["counters"]["epoch"] == 1
   monkeypatch.setenv(signals.LAUNCHER_PID, str(os.getppid()))  # launched by its parent: it runs on
   pretrain_low.main(tiny_args(tmp_path, epochs=3) + ["--run.resume"])
   assert len(logs.read_csv(tmp_path / logs.CSV_NAME)) == 3
@@ -415,7 +417,7 @@ def test_a_run_that_would_make_no_update_says_so():
   sac = SACConfig(learning_starts=100)
   message = r"sac.learning_starts \(100\) >= the run's 96 env samples: it will make no update"
   with pytest.warns(UserWarning, match=message):
-    train_e2e.Config(num_worlds=4, sac=sac, run=common.RunConfig(epochs=3, samples_per_epoch=30))  # 8 steps of 4
+    train_e2e.Config(num_worlds=4, sac=sac, run=trainer.RunConfig(epochs=3, samples_per_epoch=30))  # 8 steps of 4
   with warnings.catch_warnings():
     warnings.simplefilter("error")
-    train_e2e.Config(num_worlds=4, sac=sac, run=common.RunConfig(epochs=4, samples_per_epoch=30))
+    train_e2e.Config(num_worlds=4, sac=sac, run=trainer.RunConfig(epochs=4, samples_per_epoch=30))

@@ -14,12 +14,12 @@ from collections.abc import Sequence
 import tyro
 
 import wdodge
-from wdodge.sac import distributed
-from wdodge.train import common, rundir
+from wdodge.sac import trainer
+from wdodge.train import common
 
 
 @dataclasses.dataclass(frozen=True)
-class Config(common.ScriptConfig):
+class Config(trainer.ScriptConfig):
   """Low-level pretraining on the direction task."""
 
   # A preset picks the task by its config's type (no subcommand: its fields are --env.* flags).
@@ -42,14 +42,14 @@ PRESETS = {
     # The healthy reward (the paper's walker has none) cuts the shots of DodgeBall-v0 at a flipped
     # ant, nearly all of which hit, by a third under the high level: docs/reproduction.md.
     Config(device="cuda", num_worlds=4096, env=wdodge.DirectionConfig(check_actions=False, healthy_reward=1.0),
-           sac=common.GPU_SAC, run=common.RunConfig(
+           sac=common.GPU_SAC, run=trainer.RunConfig(
       epochs=200, samples_per_epoch=4096 * 300, checkpoint_every=5)),
   ),
   "agile": (
     "The agile walker on Velocity-v0 at the gpu preset's scale: a velocity command (0-3 m/s) switched"
     " every 5-100 steps, balls shot at the robot, a healthy reward of 1 a step.",
     Config(device="cuda", num_worlds=4096, env=wdodge.VelocityConfig(check_actions=False),
-           sac=common.GPU_SAC, run=common.RunConfig(
+           sac=common.GPU_SAC, run=trainer.RunConfig(
       epochs=200, samples_per_epoch=4096 * 300, checkpoint_every=5)),
   ),
 }  # fmt: skip
@@ -57,15 +57,12 @@ PRESETS = {
 
 def run(config: Config) -> dict[str, float]:
   """Trains, writes the run directory and returns the summary of the last epochs."""
-  where = common.setup_torch(config.seed, config.device, config.run)
-  directory = common.run_dir(config.run, "pretrain_low", config.seed)
-  # Before the env is built.
-  rundir.check_allowed(config.run.allow_change, dataclasses.asdict(config))
-  distributed.on_rank0(lambda: rundir.precheck(directory, config.run.resume, config.run.overwrite))
+  where = trainer.setup_torch(config.seed, config.device, config.run)
+  directory = trainer.checked_run_dir(config.run, "pretrain_low", config.seed, dataclasses.asdict(config))
   env = wdodge.make(config.task, config.num_worlds, where.device, where.seed, config=config.env)
-  learner = common.flat_learner(env, config.sac)
+  learner = trainer.flat_learner(env, config.sac)
   title = f"{config.task} (low level)"
-  return common.train(learner, config.run, directory, config.seed, common.saved_config(config), title)
+  return trainer.train(learner, config.run, directory, config.seed, common.saved_config(config), title)
 
 
 def main(args: Sequence[str] | None = None) -> dict[str, float]:
@@ -73,4 +70,4 @@ def main(args: Sequence[str] | None = None) -> dict[str, float]:
 
 
 if __name__ == "__main__":
-  common.cli(main)
+  trainer.cli(main)

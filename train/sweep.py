@@ -11,7 +11,7 @@ deviation, min and max over the seeds that finished. A seed whose run failed is 
 log) and the sweep exits 1. --run.resume among the script arguments resumes every seed's run.
 Ctrl-C, SIGTERM or SIGHUP is passed on to the running seeds, which stop after their epoch with
 a checkpoint (another, a second or more later, stops them at once); no further seed starts and
-the sweep exits with 128 + the signal (wdodge.train.signals).
+the sweep exits with 128 + the signal (wdodge.runs.signals).
 """
 
 import argparse
@@ -32,7 +32,7 @@ import tyro
 
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds
 from wdodge.jsonfile import write_json
-from wdodge.train import signals
+from wdodge.runs import signals
 
 SCRIPTS = ("pretrain_low", "train_high", "train_e2e")
 PRESETS = ("paper", "gpu")

@@ -11,11 +11,12 @@ from collections.abc import Sequence
 import tyro
 
 import wdodge
+from wdodge.sac import trainer
 from wdodge.train import common
 
 
 @dataclasses.dataclass(frozen=True)
-class Config(common.ScriptConfig):
+class Config(trainer.ScriptConfig):
   """End-to-end SAC on the dodge-ball task."""
 
   env: wdodge.DodgeBallConfig = wdodge.DodgeBallConfig()
@@ -25,14 +26,14 @@ class Config(common.ScriptConfig):
 PRESETS = common.dodge_presets(Config)
 
 
-def e2e_learner(config: Config, where: common.Placement) -> common.Learner:
+def e2e_learner(config: Config, where: trainer.Placement) -> trainer.Learner:
   env = wdodge.make("DodgeBall-v0", config.num_worlds, where.device, where.seed, config=config.env)
-  return common.flat_learner(env, config.sac)
+  return trainer.flat_learner(env, config.sac)
 
 
 def run(config: Config) -> dict[str, float]:
   """Trains, writes the run directory and returns the summary of the last epochs."""
-  where = common.setup_torch(config.seed, config.device, config.run)
+  where = trainer.setup_torch(config.seed, config.device, config.run)
   return common.train_dodge(lambda: e2e_learner(config, where), config, "train_e2e", "end-to-end")
 
 
@@ -41,4 +42,4 @@ def main(args: Sequence[str] | None = None) -> dict[str, float]:
 
 
 if __name__ == "__main__":
-  common.cli(main)
+  trainer.cli(main)

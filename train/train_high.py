@@ -16,7 +16,7 @@ import tyro
 import wdodge
 from wdodge.checks import check, check_bools, check_counts
 from wdodge.feudal import SUBGOAL_ACTION_SIZES, FeudalCollector, FrozenLowLevel, check_subgoal_form, implied_subgoal
-from wdodge.sac import SAC, ReplayBuffer
+from wdodge.sac import SAC, ReplayBuffer, trainer
 from wdodge.train import common
 
 
@@ -45,7 +45,7 @@ class FeudalConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class Config(common.ScriptConfig):
+class Config(trainer.ScriptConfig):
   """Feudal high level on the dodge-ball task."""
 
   env: wdodge.DodgeBallConfig = wdodge.DodgeBallConfig()
@@ -57,7 +57,7 @@ class Config(common.ScriptConfig):
 PRESETS = common.dodge_presets(Config)
 
 
-def feudal_learner(config: Config, where: common.Placement) -> common.Learner:
+def feudal_learner(config: Config, where: trainer.Placement) -> trainer.Learner:
   low_path = config.feudal.low_checkpoint
   accepted = "an existing file, a pretrain_low run's policy.pt (python -m wdodge.train.pretrain_low paper)"
   check(os.path.isfile(low_path), "feudal.low_checkpoint", accepted, low_path)  # before the env's build
@@ -71,12 +71,12 @@ def feudal_learner(config: Config, where: common.Placement) -> common.Learner:
   high = SAC(env.obs_size, action_size, config.sac, env.device)
   replay = ReplayBuffer(config.sac.buffer_size, env.obs_size, action_size, env.device)
   collector = FeudalCollector(env, high, low, replay, config.feudal.k, form)
-  return common.Learner(high, replay, collector, env.num_worlds)
+  return trainer.Learner(high, replay, collector, env.num_worlds)
 
 
 def run(config: Config) -> dict[str, float]:
   """Trains, writes the run directory and returns the summary of the last epochs."""
-  where = common.setup_torch(config.seed, config.device, config.run)
+  where = trainer.setup_torch(config.seed, config.device, config.run)
   return common.train_dodge(lambda: feudal_learner(config, where), config, "train_high", f"feudal, k={config.feudal.k}")
 
 
@@ -85,4 +85,4 @@ def main(args: Sequence[str] | None = None) -> dict[str, float]:
 
 
 if __name__ == "__main__":
-  common.cli(main)
+  trainer.cli(main)

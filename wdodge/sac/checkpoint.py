@@ -29,7 +29,7 @@ class DiskFull(CheckpointError):
   """A checkpoint that could not be written for want of space (the file it replaces is kept)."""
 
 
-# What each kind of file holds; common.save_checkpoint writes all three.
+# What each kind of file holds; wdodge.sac.resume.save_checkpoint writes all three.
 KINDS = {
   "checkpoint": "a run's checkpoint.pt: the learner, replay buffer and counters to resume from",
   "policy": "a run's policy.pt: the actor and normaliser alone, for acting",

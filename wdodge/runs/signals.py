@@ -54,7 +54,7 @@ class Interrupted(KeyboardInterrupt):
 
 class Stopped(Interrupted):
   """A run stopped by signal signum after an epoch, with a checkpoint: KeyboardInterrupt to
-  a caller in Python (a notebook's interrupt), 128 + signum to the shell (common.cli)."""
+  a caller in Python (a notebook's interrupt), 128 + signum to the shell (wdodge.sac.trainer.cli)."""
 
 
 def signum_of(stop: KeyboardInterrupt) -> int:

@@ -20,10 +20,12 @@ import sys
 from pathlib import Path
 
 LOCK = "run.lock"
-CHECKPOINTS = ("checkpoint.pt", "checkpoint.prev.pt")
+CHECKPOINT = "checkpoint.pt"  # what --run.resume continues from
+POLICY = "policy.pt"  # the actor and normaliser alone, written beside every checkpoint
+CHECKPOINTS = (CHECKPOINT, "checkpoint.prev.pt")
 # What a run writes; --run.overwrite deletes these (and nothing else).
 RUN_FILES = (
-  *CHECKPOINTS, "checkpoint.pt.bad", "policy.pt", "policy.prev.pt", "progress.csv", "config.json", "resumes.jsonl",
+  *CHECKPOINTS, "checkpoint.pt.bad", POLICY, "policy.prev.pt", "progress.csv", "config.json", "resumes.jsonl",
   "summary.json", "return.png", "tb",
 )  # fmt: skip
 RANK_FILE = re.compile(r"checkpoint\.rank\d+(\.prev)?\.pt(\.bad)?")  # a data-parallel rank's share

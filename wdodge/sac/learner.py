@@ -1,0 +1,40 @@
+"""What a training run drives and counts: the Learner (one SAC agent, its replay buffer and its
+collector) and the Counters of where the run stands."""
+
+import dataclasses
+
+from wdodge.sac.agent import SAC, SACConfig
+from wdodge.sac.collect import BatchedEnv, Collector, FlatCollector
+from wdodge.sac.graphed import UpdateStep
+from wdodge.sac.replay import ReplayBuffer
+
+
+@dataclasses.dataclass
+class Counters:
+  """Where a run stands; what a checkpoint restores besides the learner."""
+
+  epoch: int = 0
+  env_samples: int = 0
+  updates: int = 0
+
+
+@dataclasses.dataclass
+class Learner:
+  """The pieces an epoch drives: one SAC agent, its replay buffer and its collector (a
+  FlatCollector, wdodge.feudal's FeudalCollector, or any wdodge.sac.collect.Collector)."""
+
+  agent: SAC
+  replay: ReplayBuffer
+  collector: Collector
+  num_worlds: int
+  update: UpdateStep = dataclasses.field(init=False)
+
+  def __post_init__(self):
+    self.update = UpdateStep(self.agent, self.replay)
+
+
+def flat_learner(env: BatchedEnv, sac_config: SACConfig) -> Learner:
+  """SAC straight on the env's obs and actions (the low level, the end-to-end baseline)."""
+  agent = SAC(env.obs_size, env.action_size, sac_config, env.device)
+  replay = ReplayBuffer(sac_config.buffer_size, env.obs_size, env.action_size, env.device)
+  return Learner(agent, replay, FlatCollector(env, agent, replay), env.num_worlds)
