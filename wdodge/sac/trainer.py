@@ -150,6 +150,7 @@ class ScriptConfig:
 
 
 def run_dir(run: RunConfig, name: str, seed: int) -> Path:
+  """The run's directory: run.dir, else runs/<name>-seed<seed> (under the working directory)."""
   return Path(run.dir) if run.dir is not None else Path("runs") / f"{name}-seed{seed}"
 
 
@@ -247,7 +248,10 @@ def train(
   title: str,
 ) -> dict[str, float]:
   """The epoch loop with checkpoints, logs, the final plot and summary, holding the run
-  directory's lock; returns the summary."""
+  directory's lock; returns the summary. A fresh run starts, or run.resume continues the one in
+  directory, as wdodge.runs.rundir's table says. config is what the checkpoints and config.json
+  keep (a script's dataclasses.asdict, with any fingerprints), and what a resume compares
+  field by field; seed seeds the env's episodes; title is the return plot's."""
   rundir.check_allowed(run.allow_change, config)
   stop = signals.StopRequest()
   with rank0_lock(directory), signals.handled(stop):
@@ -334,6 +338,21 @@ def run_epochs(
     bar.close()
     if log is not None:
       log.close()
+  return conclude(run, directory, metrics, title, counters, saved_epoch, diverged, signalled)
+
+
+def conclude(
+  run: RunConfig,
+  directory: Path,
+  metrics: tuple[str, ...],
+  title: str,
+  counters: Counters,
+  saved_epoch: int,
+  diverged: str | None,
+  signalled: int | None,
+) -> dict[str, float]:
+  """The end of run_epochs: the plot and summary of how the run ended, then Diverged or
+  signals.Stopped raised where it did not complete; returns the summary."""
   if diverged is not None:
     kept = f"the last checkpoint, epoch {saved_epoch}, is kept" if saved_epoch else "no checkpoint was written"
     message = (f"stopped at epoch {counters.epoch} of {run.epochs}: {diverged}; nothing of it was saved and {kept} "
