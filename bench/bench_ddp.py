@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from wdodge.experiments import run_stats
-from wdodge.runs import logs
+from wdodge.sac import logs
 
 DODGED = 0.9
 

@@ -9,8 +9,7 @@ import pytest
 import torch
 from gym_worlds import GymWorlds
 
-from wdodge.runs import logs, rundir
-from wdodge.sac import SACConfig, UpdateSchedule, trainer
+from wdodge.sac import SACConfig, UpdateSchedule, logs, rundir, trainer
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.resume import load_checkpoint, save_checkpoint
 

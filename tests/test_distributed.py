@@ -12,8 +12,7 @@ import torch
 import torch.multiprocessing as mp
 from test_train_scripts import tiny_args
 
-from wdodge.runs import logs, rundir
-from wdodge.sac import SAC, Batch, SACConfig, UpdateSchedule, distributed, trainer
+from wdodge.sac import SAC, Batch, SACConfig, UpdateSchedule, distributed, logs, rundir, trainer
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.networks import Actor, gaussian_log_prob, tanh_log_det_jacobian
 from wdodge.train import pretrain_low

@@ -6,9 +6,8 @@ import re
 
 import pytest
 
-from wdodge.runs import logs, rundir
 from wdodge.sac import checkpoint as ckpt
-from wdodge.sac import trainer
+from wdodge.sac import logs, rundir, trainer
 
 _GUIDE = pathlib.Path(__file__).resolve().parents[1] / "docs" / "training.md"
 

@@ -7,8 +7,7 @@ import json
 import pytest
 import torch
 
-from wdodge.runs import logs
-from wdodge.sac import SACConfig, trainer
+from wdodge.sac import SACConfig, logs, trainer
 from wdodge.sac.collect import EpisodeStats
 
 STEPS = 10  # env steps per epoch (3 worlds, 30 samples)

@@ -12,8 +12,7 @@ import pytest
 import torch
 from test_run_dir import RUN, pendulum_run
 
-from wdodge.runs import rundir
-from wdodge.sac import FrozenPolicy, trainer
+from wdodge.sac import FrozenPolicy, rundir, trainer
 from wdodge.sac import checkpoint as ckpt
 
 

@@ -8,8 +8,7 @@ import pytest
 import torch
 from gym_worlds import GymWorlds
 
-from wdodge.runs import rundir
-from wdodge.sac import SAC, ReplayBuffer, SACConfig, trainer
+from wdodge.sac import SAC, ReplayBuffer, SACConfig, rundir, trainer
 
 SAC_CONFIG = SACConfig(hidden_sizes=(16, 16), batch_size=32, buffer_size=2_000, utd_ratio=0.5, learning_starts=100)
 RUN = trainer.RunConfig(epochs=3, samples_per_epoch=100, checkpoint_every=1, progress=False)

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from wdodge.runs import logs
+from wdodge.sac import logs
 
 
 def row(epoch: int, episodes: float, ret: float, wall: float) -> dict[str, str]:

@@ -14,8 +14,7 @@ import torch
 from gym_worlds import GymWorlds
 
 import wdodge
-from wdodge.runs import logs, rundir
-from wdodge.sac import SACConfig, trainer
+from wdodge.sac import SACConfig, logs, rundir, trainer
 from wdodge.sac import checkpoint as ckpt
 
 SAC = SACConfig(hidden_sizes=(16, 16), batch_size=32, buffer_size=2_000, utd_ratio=0.5, learning_starts=40)

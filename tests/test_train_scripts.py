@@ -16,10 +16,9 @@ import pytest
 import torch
 
 import wdodge
-from wdodge import robots
+from wdodge import robots, signals
 from wdodge.feudal import FeudalPolicy, FrozenLowLevel
-from wdodge.runs import logs, rundir, signals
-from wdodge.sac import SACConfig, trainer
+from wdodge.sac import SACConfig, logs, rundir, trainer
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.policy import FrozenPolicy
 from wdodge.train import common, pretrain_low, train_e2e, train_high

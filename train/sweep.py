@@ -11,7 +11,7 @@ deviation, min and max over the seeds that finished. A seed whose run failed is 
 log) and the sweep exits 1. --run.resume among the script arguments resumes every seed's run.
 Ctrl-C, SIGTERM or SIGHUP is passed on to the running seeds, which stop after their epoch with
 a checkpoint (another, a second or more later, stops them at once); no further seed starts and
-the sweep exits with 128 + the signal (wdodge.runs.signals).
+the sweep exits with 128 + the signal (wdodge.signals).
 """
 
 import argparse
@@ -30,9 +30,9 @@ from pathlib import Path
 import torch
 import tyro
 
+from wdodge import signals
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds
 from wdodge.jsonfile import write_json
-from wdodge.runs import signals
 
 SCRIPTS = ("pretrain_low", "train_high", "train_e2e")
 PRESETS = ("paper", "gpu")

@@ -14,7 +14,7 @@ low level): the summary and the evaluation would take them for this command's.
 Re-running a command continues its unfinished runs (--run.resume) and skips the finished ones
 (those whose progress.csv holds --epochs rows). Runs of an experiment may share the device
 (--parallel); each is its own process, seed and run directory. Ctrl-C or SIGTERM is passed on
-to the running runs, which stop after their epoch with a checkpoint (wdodge.runs.signals), and
+to the running runs, which stop after their epoch with a checkpoint (wdodge.signals), and
 no further run starts. What it writes under --out:
   <agent>-seed<seed>/   the run directory of train_high or train_e2e
   <agent>-seed<seed>.log, launches.jsonl   each run's output, and every launch (command, wall, rc, card, commit)
@@ -44,12 +44,13 @@ from typing import Literal
 import numpy as np
 import tyro
 
+from wdodge import signals
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, creatable, is_finite, same_value
 from wdodge.envs import ball_tasks, task_fields
 from wdodge.experiments import plot_runs, run_stats
 from wdodge.jsonfile import write_json
 from wdodge.machine import card_name, git_commit
-from wdodge.runs import logs, rundir, signals
+from wdodge.sac import logs, rundir
 
 # agent: (training script, its flags)
 AGENTS = {

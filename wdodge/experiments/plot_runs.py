@@ -20,7 +20,7 @@ from matplotlib.figure import Figure
 
 from wdodge.checks import check, check_counts, creatable
 from wdodge.experiments import run_stats
-from wdodge.runs import logs
+from wdodge.sac import logs
 
 X_LABELS = {"epoch": "epoch", "env_samples": "env samples", "updates": "updates", "wall_s": "wall-clock s (epochs)"}
 

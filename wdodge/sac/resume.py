@@ -5,7 +5,7 @@ collector's open episodes (a wdodge env's snapshot, and the feudal windows), so 
 goes on as if it never stopped; with an env that has no snapshot (a Gymnasium wrapper) it
 restarts the episodes (wdodge.sac.trainer seeds them from (seed, epoch)). The previous
 checkpoint is kept beside the latest (checkpoint.prev.pt), and a resume falls back to it when
-the latest cannot be read. wdodge.runs.rundir says when a run may start in a directory and what
+the latest cannot be read. wdodge.sac.rundir says when a run may start in a directory and what
 a resume may change.
 
 Under torchrun rank 0 alone writes checkpoint.pt, the agent and its own share; rank r > 0
@@ -21,9 +21,8 @@ from pathlib import Path
 
 import torch
 
-from wdodge.runs import rundir
 from wdodge.sac import checkpoint as ckpt
-from wdodge.sac import distributed
+from wdodge.sac import distributed, rundir
 from wdodge.sac.learner import Counters, Learner
 
 

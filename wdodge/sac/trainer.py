@@ -7,7 +7,8 @@ layers over it; a script of one's own builds a Learner and calls train:
 
 An epoch collects samples_per_epoch env samples (world steps) and interleaves the gradient
 updates owed at the learner's update-to-data ratio. wdodge.sac.resume writes the checkpoints and
-resumes from them; wdodge.runs holds the run directory's rules, the logs and the signals.
+resumes from them, wdodge.sac.rundir holds the run directory's rules, wdodge.sac.logs the logs,
+and wdodge.signals the stop signals that the launchers share with the runs.
 
 Under torchrun every rank runs this loop over its own worlds and replay buffer, training one
 agent (wdodge.sac.distributed); rank 0 alone holds the run directory's lock, logs and writes
@@ -28,11 +29,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from wdodge import signals
 from wdodge.checks import check, check_bools, check_counts, is_finite, is_int
 from wdodge.jsonfile import write_atomic, write_json
-from wdodge.runs import logs, rundir, signals
 from wdodge.sac import checkpoint as ckpt
-from wdodge.sac import distributed
+from wdodge.sac import distributed, logs, rundir
 from wdodge.sac.agent import HEALTH, SAC, SACConfig, UpdateSchedule
 from wdodge.sac.learner import Counters as Counters
 from wdodge.sac.learner import Learner as Learner
@@ -249,7 +250,7 @@ def train(
 ) -> dict[str, float]:
   """The epoch loop with checkpoints, logs, the final plot and summary, holding the run
   directory's lock; returns the summary. A fresh run starts, or run.resume continues the one in
-  directory, as wdodge.runs.rundir's table says. config is what the checkpoints and config.json
+  directory, as wdodge.sac.rundir's table says. config is what the checkpoints and config.json
   keep (a script's dataclasses.asdict, with any fingerprints), and what a resume compares
   field by field; seed seeds the env's episodes; title is the return plot's."""
   rundir.check_allowed(run.allow_change, config)
@@ -393,7 +394,7 @@ def cli(main: Callable[[], object]) -> None:
   the run cannot use (the checks' ValueError, a missing file) ends it with the error's message
   (exit status 1; said by rank 0 alone under torchrun, where every rank stops), not a traceback,
   as does a full disk (one line naming the file);
-  a run stopped by a signal (wdodge.runs.signals) exits with 128 + its number."""
+  a run stopped by a signal (wdodge.signals) exits with 128 + its number."""
   try:
     with signals.handled(signals.interrupt):  # before the epochs: nothing to save yet
       main()
