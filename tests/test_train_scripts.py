@@ -17,7 +17,7 @@ import torch
 
 import wdodge
 from wdodge import robots, signals
-from wdodge.feudal import FeudalPolicy, FrozenLowLevel
+from wdodge.feudal import FeudalConfig, FeudalPolicy, FrozenLowLevel
 from wdodge.sac import SACConfig, logs, rundir, trainer
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.policy import FrozenPolicy
@@ -289,9 +289,9 @@ def test_bad_values_are_rejected_with_the_field_and_range(args, message, capsys)
 
 def test_bad_values_raise_value_error_in_code():
   with pytest.raises(ValueError, match="k must be an int >= 1, got 0"):
-    train_high.FeudalConfig(k=0)
+    FeudalConfig(k=0)
   with pytest.raises(ValueError, match="subgoal must be None, 'vector' or 'angle' or 'velocity', got 'polar'"):
-    train_high.FeudalConfig(subgoal="polar")
+    FeudalConfig(subgoal="polar")
   with pytest.raises(ValueError, match=r"sac.buffer_size must be >= num_worlds \(8\)"):
     train_e2e.Config(num_worlds=8, sac=dataclasses.replace(common.GPU_SAC, buffer_size=4, batch_size=4))
 
@@ -314,7 +314,7 @@ def test_bad_values_raise_value_error_in_code():
     (lambda: trainer.RunConfig(resume="no"), r"resume must be True or False, got 'no'"),
     (lambda: trainer.RunConfig(torch_threads=2.5), r"torch_threads must be an int >= 1 or None, got 2.5"),
     (lambda: trainer.RunConfig(max_minutes=True), r"max_minutes must be a float > 0 or None, got True"),
-    (lambda: train_high.FeudalConfig(low_deterministic=0), r"low_deterministic must be True or False, got 0"),
+    (lambda: FeudalConfig(low_deterministic=0), r"low_deterministic must be True or False, got 0"),
     (lambda: train_e2e.Config(device=None), r"device must be a torch device string"),
   ],
 )

@@ -19,15 +19,16 @@ world reset as bad (info["bad_reset"]) are dropped. With sac.n_step > 1, n close
 of a world make one transition (wdodge.sac.nstep).
 """
 
+import dataclasses
 import hashlib
 import os
 import pathlib
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import torch
 
-from wdodge.checks import check, check_count
-from wdodge.sac import SAC, ReplayBuffer
+from wdodge.checks import check, check_bools, check_count, check_counts
+from wdodge.sac import SAC, ReplayBuffer, SACConfig
 from wdodge.sac.collect import (
   BatchedEnv,
   EpisodeStats,
@@ -37,6 +38,7 @@ from wdodge.sac.collect import (
   uniform_actions,
   valid_rows,
 )
+from wdodge.sac.learner import Learner
 from wdodge.sac.nstep import NStepWriter
 from wdodge.sac.policy import FrozenPolicy
 
@@ -310,3 +312,49 @@ class FeudalCollector:
     self.reward_sum = torch.where(close, 0.0, self.reward_sum)
     self.steps = torch.where(close, 0, self.steps)
     self.obs = next_obs.clone()
+
+
+@dataclasses.dataclass(frozen=True)
+class FeudalConfig:
+  """How the high level drives the frozen low level."""
+
+  low_checkpoint: str = "runs/pretrain_low-seed0/policy.pt"
+  """policy.pt (or checkpoint.pt) of a pretrain_low run: the frozen low level."""
+  k: int = 5
+  """Env steps each subgoal is held (0.25 s at the env's 0.05 s step; a ball flies ~50 steps).
+  Of 5, 10 and 20, 5 dodged best (docs/results.md)."""
+  low_deterministic: bool = True
+  """Drive the low level with its mean action (False: sample from it)."""
+  subgoal: Literal["vector", "angle", "velocity"] | None = None
+  """The high level's action: "vector" (2-D, normalised to the direction; the paper's) or "angle"
+  (1-D, the direction's angle / pi) for a direction low level (Direction-v0); "velocity" (2-D, its
+  length clipped to 1 times the low level's top speed) for a velocity one (Velocity-v0). None: the
+  2-D form of the low level's command ("vector" or "velocity")."""
+
+  def __post_init__(self):
+    check_counts(self, "k")
+    check_bools(self, "low_deterministic")
+    forms = " or ".join(map(repr, SUBGOAL_ACTION_SIZES))
+    check(self.subgoal is None or self.subgoal in SUBGOAL_ACTION_SIZES, "subgoal", f"None, {forms}", self.subgoal)
+
+
+def check_low_checkpoint(path: str | os.PathLike) -> None:
+  """Refuses a low level's path that names no file, saying where one comes from."""
+  accepted = "an existing file, a pretrain_low run's policy.pt (python -m wdodge.train.pretrain_low paper)"
+  check(os.path.isfile(path), "feudal.low_checkpoint", accepted, path)
+
+
+def high_level_learner(env: BatchedEnv, feudal: FeudalConfig, sac_config: SACConfig) -> Learner:
+  """The feudal high level over the frozen low level of feudal.low_checkpoint on a wdodge env
+  (the low level is checked against its robot), for wdodge.sac.trainer.train."""
+  check_low_checkpoint(feudal.low_checkpoint)
+  low = FrozenLowLevel.from_checkpoint(
+    feudal.low_checkpoint, env.device, feudal.low_deterministic, state_size=env.state_size, robot=env.robot
+  )
+  form = feudal.subgoal or implied_subgoal(2, low)
+  check_subgoal_form(form, low, f"feudal.low_checkpoint {feudal.low_checkpoint}")
+  action_size = SUBGOAL_ACTION_SIZES[form]
+  high = SAC(env.obs_size, action_size, sac_config, env.device)
+  replay = ReplayBuffer(sac_config.buffer_size, env.obs_size, action_size, env.device)
+  collector = FeudalCollector(env, high, low, replay, feudal.k, form)
+  return Learner(high, replay, collector, env.num_worlds)
