@@ -166,7 +166,7 @@ def test_an_allowed_env_parameter_is_written_over_the_restored_snapshot(tmp_path
 HOLD_THE_LOCK = """
 import sys
 from pathlib import Path
-from wdodge.train import rundir
+from wdodge.sac import rundir
 with rundir.RunLock(Path(sys.argv[1])):
   print("locked", flush=True)
   sys.stdin.read()  # until the test closes stdin
