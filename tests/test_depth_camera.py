@@ -268,3 +268,12 @@ def test_the_guide_example_runs(capsys):
   printed = capsys.readouterr().out.splitlines()
   assert printed[0] == "torch.Size([4, 27]) torch.Size([4, 1, 32, 32])"
   assert 0.05 <= float(printed[1].split()[0]) < 10.0  # the floor ahead, within near and far
+
+
+def test_the_sac_learners_refuse_a_depth_obs_by_name():
+  from wdodge.sac import SACConfig  # noqa: PLC0415
+  from wdodge.sac.learner import flat_learner  # noqa: PLC0415
+
+  env = wdodge.make("DodgeBall-v0", num_worlds=2, obs_mode="depth")
+  with pytest.raises(ValueError, match=r"env.obs_mode must be 'state' for the SAC learners .*got 'depth'"):
+    flat_learner(env, SACConfig(buffer_size=16, batch_size=8))

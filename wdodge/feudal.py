@@ -38,7 +38,7 @@ from wdodge.sac.collect import (
   uniform_actions,
   valid_rows,
 )
-from wdodge.sac.learner import Learner
+from wdodge.sac.learner import Learner, check_state_obs
 from wdodge.sac.nstep import NStepWriter
 from wdodge.sac.policy import FrozenPolicy
 
@@ -348,6 +348,7 @@ def high_level_learner(env: BatchedEnv, feudal: FeudalConfig, sac_config: SACCon
   """The feudal high level over the frozen low level of feudal.low_checkpoint on a wdodge env
   (the low level is checked against its robot), for wdodge.sac.trainer.train."""
   check_low_checkpoint(feudal.low_checkpoint)
+  check_state_obs(env)
   low = FrozenLowLevel.from_checkpoint(
     feudal.low_checkpoint, env.device, feudal.low_deterministic, state_size=env.state_size, robot=env.robot
   )

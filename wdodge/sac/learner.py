@@ -3,6 +3,7 @@ collector) and the Counters of where the run stands."""
 
 import dataclasses
 
+from wdodge.checks import check
 from wdodge.sac.agent import SAC, SACConfig
 from wdodge.sac.collect import BatchedEnv, Collector, FlatCollector
 from wdodge.sac.graphed import UpdateStep
@@ -33,8 +34,15 @@ class Learner:
     self.update = UpdateStep(self.agent, self.replay)
 
 
+def check_state_obs(env: BatchedEnv) -> None:
+  """The SAC learners here read the obs tensor: an env of obs_mode "depth" (a dict) is refused."""
+  mode = getattr(env.config, "obs_mode", "state")
+  check(mode == "state", "env.obs_mode", "'state' for the SAC learners (a depth obs needs a pixel encoder)", mode)
+
+
 def flat_learner(env: BatchedEnv, sac_config: SACConfig) -> Learner:
   """SAC straight on the env's obs and actions (the low level, the end-to-end baseline)."""
+  check_state_obs(env)
   agent = SAC(env.obs_size, env.action_size, sac_config, env.device)
   replay = ReplayBuffer(sac_config.buffer_size, env.obs_size, env.action_size, env.device)
   return Learner(agent, replay, FlatCollector(env, agent, replay), env.num_worlds)
