@@ -36,7 +36,7 @@ class Learner:
 
 def check_state_obs(env: BatchedEnv) -> None:
   """The SAC learners here read the obs tensor: an env of obs_mode "depth" (a dict) is refused."""
-  mode = getattr(env.config, "obs_mode", "state")
+  mode = getattr(getattr(env, "config", None), "obs_mode", "state")  # a stand-in env may have no config
   check(mode == "state", "env.obs_mode", "'state' for the SAC learners (a depth obs needs a pixel encoder)", mode)
 
 
