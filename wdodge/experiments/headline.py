@@ -139,6 +139,20 @@ def steady_walk_row(path: str, low: str) -> Row:
   return Row(quantity, value, span(hit_rate, ".1f", 100), f"env {seeds}", card, NOT_RECORDED, cited(path))
 
 
+def eval_row(path: str, controller: str, quantity: str, metric: str = "hit_rate", commit: str = NOT_RECORDED) -> Row:
+  """One controller's metric from a wdodge.eval file: a hit rate in %, a reaction distance in m."""
+  evaluation = read(path)
+  stat = evaluation["results"][controller][metric]
+  percent = metric == "hit_rate"
+  fmt, scale = (".1f", 100) if percent else (".2f", 1.0)
+  seeds = ", ".join(str(s) for s in evaluation["config"]["seeds"])
+  trained = len(evaluation["config"].get("high_partial" if controller.endswith("partial") else "high", []))
+  card = evaluation.get("machine", f"{evaluation['config']['device']} (model not recorded)")
+  value = f"{stat['mean'] * scale:{fmt}}"
+  return Row(quantity, value, span(stat, fmt, scale), f"env {seeds}; {trained or 'no'} trained", card, commit,
+             cited(path))  # fmt: skip
+
+
 def quantities() -> list[Row]:
   return [
     env_row(),
@@ -150,7 +164,31 @@ def quantities() -> list[Row]:
     *agent_rows("gpu-e2e/h100/summary.json", "gpu preset", ("e2e_full", "e2e_partial")),
     steady_walk_row("gpu-healthy/h200/eval-baselines/eval.json", "healthy (the default)"),
     steady_walk_row("gpu/h100/eval-baselines/eval.json", "speed-only"),
+    eval_row(
+      AGILE_REACT,
+      "feudal",
+      "DodgeBallReact-v0, feudal ant over the agile low level: balls hit (%)",
+      commit="34f74fd (its README)",
+    ),  # fmt: skip
+    eval_row(
+      REACTION,
+      "feudal",
+      "DodgeBall-v0, feudal full obs: ball distance at reaction (twin measure, m)",
+      "reaction_distance",
+      "6fff02e (its README)",
+    ),  # fmt: skip
+    eval_row(
+      REACTION,
+      "feudal/partial",
+      "DodgeBall-v0, feudal partial obs: ball distance at reaction (twin measure, m)",
+      "reaction_distance",
+      "6fff02e (its README)",
+    ),  # fmt: skip
   ]
+
+
+AGILE_REACT = "agile/h200/react/eval_react_ant/eval.json"
+REACTION = "reaction/cpu/dodgeball-ant/eval.json"
 
 
 # ---- goals -------------------------------------------------------------------------------------
@@ -214,6 +252,13 @@ def react_goal(path: str = "eval/cpu/react/eval.json") -> Goal:
   return Goal(goal, measured, "n/a (an evaluation)", "n/a", cited(path))
 
 
+def agile_react_goal(path: str = AGILE_REACT, limit: float = 0.25) -> Goal:
+  hit = read(path)["results"]["feudal"]["hit_rate"]["mean"]
+  measured = f"{hit * 100:.1f} % (one training seed): {'met' if hit <= limit else 'not met'}"
+  goal = f"DodgeBallReact-v0: the feudal ant is hit by at most {limit * 100:.0f} % of balls"
+  return Goal(goal, measured, "n/a (an evaluation)", "n/a", cited(path))
+
+
 def goals() -> list[Goal]:
   h200, h100 = "gpu-healthy/h200/summary.json", "gpu-healthy/h100/summary.json"
   return [
@@ -224,6 +269,7 @@ def goals() -> list[Goal]:
     physics_goal(),
     learner_goal(),
     react_goal(),
+    agile_react_goal(),
   ]
 
 
