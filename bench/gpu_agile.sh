@@ -4,10 +4,14 @@
 #   MINUTES=5.5 bash bench/gpu_agile.sh low      # pretrain_low agile, both robots at once on the card
 #   MINUTES=3.5 bash bench/gpu_agile.sh react    # train_high gpu on DodgeBallReact-v0 over them, then wdodge.eval
 #   MINUTES=3 bash bench/gpu_agile.sh dodge      # the same on DodgeBall-v0
+#   bash bench/gpu_agile.sh agility              # bench/agility.py over the agile low levels
 #   ROBOTS=go1 SEED=1 ...                        # one robot; another training seed
+#   PACK=1 ...                                   # the stage's files as one $OUT/<stage>.tgz (a call
+#                                                # brings back at most 8 files)
 # Runs share the card (both robots at once), so each one's samples/s is about half a lone run's.
 set -uo pipefail
-STAGE=${1:?stage: low, react or dodge}
+STAGE=${1:?stage: low, react, dodge or agility}
+[[ " low react dodge agility " == *" $STAGE "* ]] || { echo "stage must be low, react, dodge or agility, got $STAGE" >&2; exit 2; }
 OUT=${OUT:-runs/gpu}/$STAGE
 MINUTES=${MINUTES:-5}
 SEED=${SEED:-0}
@@ -52,12 +56,14 @@ high() {
     delay=$((delay + 10))  # the first compiles the kernels into the shared cache
   done
   wait
+  # Both robots' evaluations at once (the twin reaction measure doubles the stepping while balls fly).
   for robot in "${robots[@]}"; do
-    python -m wdodge.eval --task "$task" --robot "$robot" --device cuda --num-worlds 1024 --seeds "${eval_seeds[@]}" \
-      --low "$RUNS/agile_$robot/policy.pt" --high "$RUNS/${name}_$robot/policy.pt" \
-      --controllers still steady random feudal ${EVAL_EXTRA:-} --out "$OUT/eval_${name}_$robot" 2>&1 |
-      grep -v "^Module " | tee "$OUT/eval_${name}_$robot.log"
+    python -m wdodge.eval --task "$task" --robot "$robot" --device cuda --num-worlds "${EVAL_WORLDS:-512}" \
+      --seeds "${eval_seeds[@]}" --low "$RUNS/agile_$robot/policy.pt" --high "$RUNS/${name}_$robot/policy.pt" \
+      --controllers still steady random dodger feudal ${EVAL_EXTRA:-} --out "$OUT/eval_${name}_$robot" 2>&1 |
+      grep -v "^Module " >"$OUT/eval_${name}_$robot.log" &
   done
+  wait
 }
 
 case "$STAGE" in
@@ -71,5 +77,12 @@ case "$STAGE" in
     ;;
   react) high DodgeBallReact-v0 react "${react[@]}" ;;
   dodge) high DodgeBall-v0 dodge ;;
-  *) echo "stage must be low, react or dodge, got $STAGE" >&2; exit 2 ;;
+  agility)
+    for robot in "${robots[@]}"; do
+      python bench/agility.py --low "$RUNS/agile_$robot/policy.pt" --device cuda --num-worlds 1024 \
+        --out "$OUT/agility_$robot.json" 2>&1 | grep -v "^Module " >"$OUT/agility_$robot.log" &
+    done
+    wait
+    ;;
 esac
+if [ -n "${PACK:-}" ]; then tar czf "$OUT.tgz" -C "$OUT" . && rm -rf "$OUT"; fi
