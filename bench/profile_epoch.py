@@ -119,6 +119,7 @@ class PhaseRecorder:
   def __init__(self, cuda: bool = False, clock: Callable[[], float] = time.perf_counter, probes: dict | None = None):
     self.cuda, self.clock, self.probes = cuda, clock, dict(probes or {})
     self.wall = collections.defaultdict(float)
+    self.calls = collections.Counter()
     self.counts = {probe: collections.Counter() for probe in self.probes}
     self._events = collections.defaultdict(list)
 
@@ -133,6 +134,7 @@ class PhaseRecorder:
       yield
     finally:
       self.wall[name] += self.clock() - began
+      self.calls[name] += 1
       if self.cuda:
         end = torch.cuda.Event(enable_timing=True)
         end.record()
@@ -309,6 +311,8 @@ def count(learner, slot: Slot, schedule, counters, steps: int, cuda: bool) -> di
       with recorder.phase("epoch"):
         trainer.run_epoch(learner, schedule, counters, steps)
   out = {probe: {name: n / steps for name, n in leaves(counts).items()} for probe, counts in recorder.counts.items()}
+  updates = recorder.calls["update"]
+  out["torch_ops_per_update"] = recorder.counts["torch_ops"]["update"] / updates if updates else None
   if cuda:
     kernels, busy = device_kernels(prof)
     if kernels is not None:
@@ -336,6 +340,7 @@ def row(script, c, config, learner, timed: PhaseRecorder, counted: dict, steps: 
     "phases": phases,
     "host_syncs": None if syncs is None else leaves({name: float(syncs.get(name, 0)) for name in timed.wall}),
     "torch_ops_per_step": counted["torch_ops"], "warp_launches_per_step": counted["warp_launches"],
+    "torch_ops_per_update": counted["torch_ops_per_update"],
     "env_graph_launches_per_step": 0 if env._graphs is None else 1,
     "gpu_kernels_per_step": counted.get("gpu_kernels_per_step"), "device_busy_ms_per_step": busy,
     "python_ms_per_step": None if busy is None else max(0.0, epoch_ms - busy),
@@ -368,9 +373,11 @@ def summary(row: dict) -> str:
   python = row["python_ms_per_step"]
   python = row["python_note"] if python is None else f"{python:.3f} ms ({row['python_note']})"
   kernels = row["gpu_kernels_per_step"]
+  per_update = "no update counted" if row["torch_ops_per_update"] is None else f"{row['torch_ops_per_update']:.0f}"
   return (f"Host syncs: {syncs}. Env graph launches per step: {row['env_graph_launches_per_step']}; Warp launches "
           f"per step replayed eagerly: {row['warp_launches_per_step'].get('env_step', 0):.0f}"
           + ("" if kernels is None else f"; GPU kernels per step (all phases): {kernels:.0f}")
+          + f". Torch ops per update (0 where replayed as a CUDA graph): {per_update}"
           + f". Python time per step: {python}. {row['env_sps']:,.0f} env samples/s.")  # fmt: skip
 
 

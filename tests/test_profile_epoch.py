@@ -44,6 +44,7 @@ def test_a_fake_clock_gives_the_hand_computed_phase_times():
   # epoch: clock 9 (9 s), probe 9
   assert dict(recorder.wall) == {"env_step": 2.0, "collect": 5.0, "update": 1.0, "epoch": 9.0}
   assert profile_epoch.leaves(recorder.wall) == {"env_step": 2.0, "bookkeeping": 3.0, "update": 1.0, "loop": 3.0}
+  assert dict(recorder.calls) == {"env_step": 2, "collect": 1, "update": 1, "epoch": 1}
   assert dict(recorder.counts["ops"]) == {"env_step": 2, "collect": 5, "update": 1, "epoch": 9}
   assert recorder.device_s() is None  # no CUDA events off CUDA
 
@@ -57,7 +58,7 @@ def test_bad_sizes_are_refused_by_name():
 
 def test_a_tiny_cpu_profile_fills_its_row(tmp_path):
   config = profile_epoch.ProfileConfig(scripts=("train_high",), preset="paper", device="cpu", num_worlds=2, steps=3,
-                                       warmup_steps=2, count_steps=1, buffer_size=1000, low_checkpoint=str(LOW),
+                                       warmup_steps=2, count_steps=5, buffer_size=1000, low_checkpoint=str(LOW),
                                        out_dir=tmp_path)  # fmt: skip
   (row,) = profile_epoch.main(config)
   assert (row["script"], row["task"], row["num_worlds"], row["steps"]) == ("train_high", "DodgeBall-v0", 2, 3)
@@ -66,8 +67,10 @@ def test_a_tiny_cpu_profile_fills_its_row(tmp_path):
                          "bookkeeping", "update", "loop"}  # fmt: skip
   assert sum(p["share"] for p in phases.values()) == pytest.approx(1.0)
   assert sum(p["wall_ms_per_step"] for p in phases.values()) * 3 / 1e3 == pytest.approx(row["epoch_wall_s"])
-  # The paper preset: 0.1 update per env sample, 2 worlds: 0.2 a step, so none or one in 3 steps.
-  assert row["updates"] <= 1
+  # The paper preset: 0.1 update per env sample, 2 worlds: the 10th sample past warm-up's 4 owes
+  # the timed pass's one update, the 20th the counting pass's.
+  assert row["updates"] == 1 and row["updates_per_step"] == pytest.approx(1 / 3)
+  assert row["torch_ops_per_update"] > 100  # an eager update: the networks' forward, backward and Adam
   assert row["warp_launches_per_step"]["env_step"] > 100  # the physics' kernels, replayed eagerly
   assert row["warp_launches_per_step"]["high_act"] == 0 and row["torch_ops_per_step"]["low_act"] > 0
   assert row["env_graph_launches_per_step"] == 1
