@@ -392,7 +392,7 @@ def main(c: ProfileConfig) -> list[dict]:
     with (c.out_dir / "results.jsonl").open("a") as f:
       for r in rows:
         f.write(json.dumps(r) + "\n")
-    (c.out_dir / "profile.md").write_text("".join(table(r) for r in rows))
+    (c.out_dir / "profile.md").write_text("\n".join(table(r) for r in rows))
   return rows
 
 
