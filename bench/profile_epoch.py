@@ -12,6 +12,8 @@ loop itself (wdodge.sac.trainer.run_epoch) with its pieces wrapped from outside:
     CUDA counted by torch.cuda.set_sync_debug_mode;
   counting pass (count_steps steps, env replayed eagerly): torch ops dispatched and Warp
     launches per phase, and on CUDA the kernels run and their busy time (torch.profiler).
+The Warp launches are wp.launch and wp.launch_tiled calls (array fills and copies are not);
+the host syncs are those torch sees (a Warp-side wait, such as an eager capture_if, is not).
 The policies act from the first profiled step (the run is taken past learning_starts) and
 updates run at the preset's ratio. Python time per step (CUDA): the epoch's wall time less its
 kernels' busy time, per env step: the host time the device does not hide. On the CPU host and device are
