@@ -13,6 +13,7 @@
 #   EVAL_TASKS=DodgeBallReact-v0 EVAL_SEEDS="11 12" ...  # one preset, two env seeds
 #   bash bench/gpu_session.sh balls               # the env step with 1, 3 and 8 balls against bare mujoco-warp
 #   MINUTES=4 bash bench/gpu_session.sh ddp       # train_high gpu plain, then under torchrun --nproc-per-node 1
+#   bash bench/gpu_session.sh profile             # one epoch of each training script's gpu preset, by phase (profile_epoch.py)
 #   MINUTES=3 bash bench/gpu_session.sh arith     # train_high gpu at float32 and at tf32, 4,096 worlds each
 #   VARIANTS="tf32_w16k bf16" ...                # other variants (the arith stage's table), in this order;
 #                                                 # a later call's table adds the variants run before it
@@ -27,7 +28,7 @@
 set -uo pipefail
 STAGE=${1:-check}
 OUT=${OUT:-runs/gpu}
-STAGES=" check low dodge react eval balls experiment compile speed arith go1_low go1_high ddp scaling sweep "
+STAGES=" check low dodge react eval balls experiment compile speed arith go1_low go1_high ddp scaling sweep profile "
 for stage in "${@:-$STAGE}"; do
   [[ $STAGES == *" $stage "* ]] || { echo "stage must be one of${STAGES% }, got $stage" >&2; exit 2; }
 done
@@ -139,6 +140,9 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
         --high runs/react_high/policy.pt --high-partial runs/react_high_partial/policy.pt \
         --flat runs/react_e2e_partial/policy.pt --out "$OUT/eval_$task"
     done
+    ;;
+  profile)
+    python bench/profile_epoch.py --preset gpu --out-dir "$OUT"
     ;;
   ddp)
     # One GPU: the plain run and the same run as one torchrun rank, one after the other (not
