@@ -2,6 +2,7 @@
 
   python -m wdodge.train.train_high paper --feudal.low-checkpoint runs/pretrain_low-seed0/policy.pt
   python -m wdodge.train.train_high paper --env.partial ...   # partially observed ball
+  python -m wdodge.train.train_high paper --env.obs-mode depth --sac.no-cuda-graph ...   # from pixels
 The high level's action (2-D, normalised to a unit direction g) is held for k env steps;
 see wdodge.feudal for how windows, rewards and episode ends are handled.
 """
@@ -14,6 +15,8 @@ import tyro
 import wdodge
 from wdodge.feudal import FeudalConfig, check_low_checkpoint, high_level_learner
 from wdodge.sac import trainer
+from wdodge.sac.pixel_replay import PixelReplayBuffer, memory_report
+from wdodge.sac.pixels import PixelConfig
 from wdodge.train import common
 
 
@@ -25,6 +28,8 @@ class Config(trainer.ScriptConfig):
   """The dodge-ball task (--env.partial for the partially observed ball)."""
   feudal: FeudalConfig = FeudalConfig()
   """The hierarchy."""
+  pixels: PixelConfig = PixelConfig()
+  """The high level's depth encoder and replay storage, with --env.obs-mode depth."""
 
 
 PRESETS = common.dodge_presets(Config)
@@ -33,7 +38,10 @@ PRESETS = common.dodge_presets(Config)
 def feudal_learner(config: Config, where: trainer.Placement) -> trainer.Learner:
   check_low_checkpoint(config.feudal.low_checkpoint)  # before the env's build
   env = wdodge.make("DodgeBall-v0", config.num_worlds, where.device, where.seed, config=config.env)
-  return high_level_learner(env, config.feudal, config.sac)
+  learner = high_level_learner(env, config.feudal, config.sac, config.pixels)
+  if isinstance(learner.replay, PixelReplayBuffer):
+    print(memory_report(learner.replay))
+  return learner
 
 
 def run(config: Config) -> dict[str, float]:

@@ -32,14 +32,19 @@ from wdodge.sac import SAC, ReplayBuffer, SACConfig
 from wdodge.sac.collect import (
   BatchedEnv,
   EpisodeStats,
+  clone_obs,
   env_state,
   final_next_obs,
+  map_obs,
   restore_env,
+  rows_where,
+  state_part,
   uniform_actions,
   valid_rows,
 )
-from wdodge.sac.learner import Learner, check_state_obs
+from wdodge.sac.learner import Learner, check_state_obs, obs_mode
 from wdodge.sac.nstep import NStepWriter
+from wdodge.sac.pixels import PixelConfig, pixel_agent
 from wdodge.sac.policy import FrozenPolicy
 
 if TYPE_CHECKING:
@@ -223,8 +228,9 @@ class FeudalCollector:
   level every step; stores one high-level transition per closed window.
 
   Per-world window state (N = num_worlds):
-    obs: current env obs (N, obs_size)
-    window_obs: obs at the window's decision (N, obs_size)
+    obs: current env obs (N, obs_size), or with obs_mode "depth" the dict {state, depth}, which
+      the high level reads whole and the low level by its state
+    window_obs: obs at the window's decision, as obs
     action: the high-level action of the window (N, 2 or 1), in [-1, 1]
     goal: its command to the low level (N, 2): a unit direction or a velocity
     reward_sum: env reward summed over the window so far (N,)
@@ -260,7 +266,8 @@ class FeudalCollector:
     self.obs: torch.Tensor | None = None
 
   def reset(self, seed: int) -> None:
-    self.obs = self.env.reset(seed=seed).clone()
+    self.obs = clone_obs(self.env.reset(seed=seed))
+    self.window_obs = map_obs(torch.zeros_like, self.obs)  # a dict for obs_mode "depth"
     self.reward_sum.zero_()
     self.steps.zero_()
     self.writer.clear()
@@ -273,13 +280,13 @@ class FeudalCollector:
     env = env_state(self.env)
     if env is None:
       return None
-    windows = {name: getattr(self, name).clone() for name in self._WINDOW}
+    windows = {name: clone_obs(getattr(self, name)) for name in self._WINDOW}
     return {"env": env, **windows, "n_step": self.writer.state_dict()}
 
   def load_state_dict(self, state: dict) -> None:
     self.obs = restore_env(self.env, state["env"])
     for name in self._WINDOW:
-      setattr(self, name, state[name].to(self.env.device))
+      setattr(self, name, map_obs(lambda t: t.to(self.env.device), state[name]))
     if "n_step" in state:
       self.writer.load_state_dict(state["n_step"])
 
@@ -290,12 +297,12 @@ class FeudalCollector:
     new = uniform_actions(n, self.high.action_size, self.env.device) if random_actions else self.high.act(self.obs)
     self.action = torch.where(due, new, self.action)
     self.goal = torch.where(due, self.low.subgoal(new, self.form), self.goal)
-    self.window_obs = torch.where(due, self.obs, self.window_obs)
+    self.window_obs = rows_where(due[:, 0], self.obs, self.window_obs)
 
   def step(self, random_actions: bool) -> None:
     """One env step of every world; random_actions draws decisions U(-1, 1) in each action dimension."""
     self._decide(random_actions)
-    motor = self.low(self.obs[:, : self.low.state_size], self.goal)
+    motor = self.low(state_part(self.obs, self.low.state_size), self.goal)
     next_obs, reward, terminated, truncated, info = self.env.step(motor)
     done = terminated | truncated
     self.reward_sum += reward
@@ -311,7 +318,7 @@ class FeudalCollector:
     self.stats.add(info, done)
     self.reward_sum = torch.where(close, 0.0, self.reward_sum)
     self.steps = torch.where(close, 0, self.steps)
-    self.obs = next_obs.clone()
+    self.obs = clone_obs(next_obs)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -344,18 +351,26 @@ def check_low_checkpoint(path: str | os.PathLike) -> None:
   check(os.path.isfile(path), "feudal.low_checkpoint", accepted, path)
 
 
-def high_level_learner(env: BatchedEnv, feudal: FeudalConfig, sac_config: SACConfig) -> Learner:
+def high_level_learner(
+  env: BatchedEnv, feudal: FeudalConfig, sac_config: SACConfig, pixels: PixelConfig | None = None
+) -> Learner:
   """The feudal high level over the frozen low level of feudal.low_checkpoint on a wdodge env
-  (the low level is checked against its robot), for wdodge.sac.trainer.train."""
+  (the low level is checked against its robot), for wdodge.sac.trainer.train. On an env of
+  obs_mode "depth" the high level learns from pixels (wdodge.sac.pixels; ``pixels`` None: PixelConfig())."""
   check_low_checkpoint(feudal.low_checkpoint)
-  check_state_obs(env)
+  depth = obs_mode(env) == "depth"
+  if not depth:
+    check_state_obs(env)
   low = FrozenLowLevel.from_checkpoint(
     feudal.low_checkpoint, env.device, feudal.low_deterministic, state_size=env.state_size, robot=env.robot
   )
   form = feudal.subgoal or implied_subgoal(2, low)
   check_subgoal_form(form, low, f"feudal.low_checkpoint {feudal.low_checkpoint}")
   action_size = SUBGOAL_ACTION_SIZES[form]
-  high = SAC(env.obs_size, action_size, sac_config, env.device)
-  replay = ReplayBuffer(sac_config.buffer_size, env.obs_size, action_size, env.device)
+  if depth:
+    high, replay = pixel_agent(env, action_size, sac_config, pixels or PixelConfig())
+  else:
+    high = SAC(env.obs_size, action_size, sac_config, env.device)
+    replay = ReplayBuffer(sac_config.buffer_size, env.obs_size, action_size, env.device)
   collector = FeudalCollector(env, high, low, replay, feudal.k, form)
   return Learner(high, replay, collector, env.num_worlds)

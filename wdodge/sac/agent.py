@@ -238,15 +238,21 @@ class SAC:
     with self._matmul_precision():
       return self._update(batch)
 
+  def _inputs(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The networks' inputs from a batch: the critic's obs and next obs, and the actor's obs
+    (a pixel agent, wdodge.sac.pixels, encodes them here)."""
+    obs = self.normalize(batch.obs)
+    return obs, self.normalize(batch.next_obs), obs
+
   def _update(self, batch: Batch) -> dict[str, torch.Tensor]:
     alpha = self.alpha
-    obs, next_obs = self.normalize(batch.obs), self.normalize(batch.next_obs)
+    obs, next_obs, actor_obs = self._inputs(batch)
     critic_loss, q_mean = self._critic_loss(obs, next_obs, batch, alpha)
     critic_grad = _apply_gradients((self.critic_opt, critic_loss, self._critic_params))
 
     # The temperature's loss reads the actor pass's log-probs (detached) and log(alpha),
     # which the actor's step leaves alone: both steps share one gradient all_reduce.
-    actor_loss, log_prob = self._actor_loss(obs, alpha)
+    actor_loss, log_prob = self._actor_loss(actor_obs, alpha)
     alpha_loss = losses.alpha_loss(self.log_alpha, log_prob, self.target_entropy)
     actor_grad = _apply_gradients(
       (self.actor_opt, actor_loss, self._actor_params), (self.alpha_opt, alpha_loss, [self.log_alpha])

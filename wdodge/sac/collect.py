@@ -122,9 +122,34 @@ class EpisodeStats:
     return out
 
 
-def final_next_obs(next_obs: torch.Tensor, done: torch.Tensor, info: dict) -> torch.Tensor:
+Obs = torch.Tensor | dict[str, torch.Tensor]
+"""An obs batch: a tensor (N, obs_size), or a dict of them (obs_mode "depth": state, depth)."""
+
+
+def map_obs(fn, obs: Obs) -> Obs:
+  """fn applied to the obs tensor, or to each of a dict obs."""
+  return {key: fn(value) for key, value in obs.items()} if isinstance(obs, dict) else fn(obs)
+
+
+def clone_obs(obs: Obs) -> Obs:
+  return map_obs(torch.Tensor.clone, obs)
+
+
+def rows_where(mask: torch.Tensor, obs: Obs, other: Obs) -> Obs:
+  """obs's rows where mask (N,) is true, else other's; tensors or dicts alike."""
+  if isinstance(obs, dict):
+    return {key: rows_where(mask, value, other[key]) for key, value in obs.items()}
+  return torch.where(mask.view(-1, *[1] * (obs.dim() - 1)), obs, other)
+
+
+def state_part(obs: Obs, state_size: int) -> torch.Tensor:
+  """s_o (N, state_size), the robot's own state: first in a flat obs, "state" of a dict one."""
+  return obs["state"] if isinstance(obs, dict) else obs[:, :state_size]
+
+
+def final_next_obs(next_obs: Obs, done: torch.Tensor, info: dict) -> Obs:
   """The true successor obs: info["final_obs"] where the episode ended (autoreset), else obs."""
-  return torch.where(done[:, None], info["final_obs"], next_obs)
+  return rows_where(done, info["final_obs"], next_obs)
 
 
 def valid_rows(info: dict, like: torch.Tensor) -> torch.Tensor:
@@ -140,7 +165,7 @@ def env_state(env: BatchedEnv) -> dict | None:
 
 def restore_env(env: BatchedEnv, state: dict) -> torch.Tensor:
   """Restores an env_state snapshot (loaded on the CPU) and returns a copy of its obs."""
-  return env.set_state({k: v.to(env.device) if isinstance(v, torch.Tensor) else v for k, v in state.items()}).clone()
+  return clone_obs(env.set_state({k: v.to(env.device) if isinstance(v, torch.Tensor) else v for k, v in state.items()}))
 
 
 def uniform_actions(num_worlds: int, action_size: int, device: torch.device) -> torch.Tensor:

@@ -34,10 +34,21 @@ class Learner:
     self.update = UpdateStep(self.agent, self.replay)
 
 
+def obs_mode(env: BatchedEnv) -> str:
+  """The env's obs_mode: "state" or "depth"."""
+  return getattr(getattr(env, "config", None), "obs_mode", "state")  # a stand-in env may have no config
+
+
 def check_state_obs(env: BatchedEnv) -> None:
-  """The SAC learners here read the obs tensor: an env of obs_mode "depth" (a dict) is refused."""
-  mode = getattr(getattr(env, "config", None), "obs_mode", "state")  # a stand-in env may have no config
-  check(mode == "state", "env.obs_mode", "'state' for the SAC learners (a depth obs needs a pixel encoder)", mode)
+  """The flat SAC learners read the obs tensor: an env of obs_mode "depth" (a dict) is refused
+  (train_high's feudal high level takes it, through wdodge.sac.pixels)."""
+  mode = obs_mode(env)
+  check(
+    mode == "state",
+    "env.obs_mode",
+    "'state' for the SAC learners of flat obs (train_high's high level learns from depth)",
+    mode,
+  )
 
 
 def flat_learner(env: BatchedEnv, sac_config: SACConfig) -> Learner:

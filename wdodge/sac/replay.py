@@ -16,7 +16,7 @@ class Batch(NamedTuple):
   bootstrap: torch.Tensor  # (B,) 0.0 where next_obs is terminal, else 1.0
 
 
-def _check_fits(rows: int, row_bytes: int, device: torch.device) -> None:
+def check_fits(rows: int, row_bytes: int, device: torch.device) -> None:
   """Refuses a buffer larger than the device's whole memory (a typo such as 2**40), which
   torch's allocator would refuse with a traceback; what merely does not fit now is its to say."""
   if device.type == "cuda":
@@ -46,7 +46,7 @@ class ReplayBuffer:
     self.capacity = capacity
     self.device = torch.device(device)
     rows = capacity + 1
-    _check_fits(rows, (2 * obs_size + action_size + 2) * 4, self.device)
+    check_fits(rows, (2 * obs_size + action_size + 2) * 4, self.device)
     self.storage = {
       "obs": torch.zeros(rows, obs_size, device=self.device),
       "action": torch.zeros(rows, action_size, device=self.device),
@@ -74,14 +74,17 @@ class ReplayBuffer:
     obs, next_obs: (N, obs_size); action: (N, action_size); reward, bootstrap: (N,).
     Tensors are copied, so they may alias env buffers.
     """
-    n = obs.shape[0]
+    self._add({"obs": obs, "action": action, "reward": reward, "next_obs": next_obs, "bootstrap": bootstrap}, mask)
+
+  def _add(self, fields: dict[str, torch.Tensor], mask: torch.Tensor | None) -> None:
+    """Writes each storage field's rows (N, ...) where mask (N,) is true."""
+    n = fields["reward"].shape[0]
     if n > self.capacity:
       raise ValueError(f"a batch of {n} transitions does not fit a capacity of {self.capacity}")
     if mask is None:
       mask = torch.ones(n, dtype=torch.bool, device=self.device)
     offsets = torch.cumsum(mask.long(), 0) - 1
     rows = torch.where(mask, (self.ptr + offsets) % self.capacity, self.capacity)
-    fields = {"obs": obs, "action": action, "reward": reward, "next_obs": next_obs, "bootstrap": bootstrap}
     for name, value in fields.items():
       self.storage[name].index_copy_(0, rows, value.to(self.storage[name].dtype))
     added = mask.long().sum()
@@ -93,10 +96,13 @@ class ReplayBuffer:
 
     The buffer must hold at least one transition.
     """
+    idx = self._sample_rows(batch_size)
+    return Batch(**{name: value[idx] for name, value in self.storage.items()})
+
+  def _sample_rows(self, batch_size: int) -> torch.Tensor:
     # A 62-bit draw modulo the fill level: uniform up to a 2^-30 bias, with no host sync.
     draws = torch.randint(0, 2**62, (batch_size,), device=self.device)
-    idx = draws % self.size.clamp(min=1)
-    return Batch(**{name: value[idx] for name, value in self.storage.items()})
+    return draws % self.size.clamp(min=1)
 
   def state_dict(self) -> dict[str, torch.Tensor]:
     """The filled rows (in storage order) and the write position, as compact CPU copies:
