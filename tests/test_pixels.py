@@ -2,14 +2,17 @@
 tiny feudal run from depth on the CPU."""
 
 import math
+from types import SimpleNamespace
 
 import pytest
 import torch
 
+from wdodge import robots
+from wdodge.envs.depth import DepthConfig
 from wdodge.sac import SACConfig, logs, rundir
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.pixel_replay import DepthCodec, PixelReplayBuffer, memory_report
-from wdodge.sac.pixels import PixelConfig, PixelSAC, random_shift, shift_images
+from wdodge.sac.pixels import PixelConfig, PixelSAC, pixel_agent, random_shift, shift_images
 from wdodge.sac.replay import Batch
 from wdodge.train import train_high
 
@@ -122,6 +125,9 @@ def test_pixel_options_it_lacks_are_refused_by_name():
     PixelSAC(STATE, SHAPE, (NEAR, FAR), ACTION, SACConfig(n_step=3), PixelConfig(), "cpu")
   with pytest.raises(ValueError, match=r"pixels.shift must be an int in \[0, 16\], got 17"):
     PixelConfig(shift=17)
+  env = SimpleNamespace(config=SimpleNamespace(depth=DepthConfig(motion=True)), robot=robots.get("ant"))
+  with pytest.raises(ValueError, match=r"pixels.depth_dtype must be 'float16' with depth.motion .*got 'uint8'"):
+    pixel_agent(env, ACTION, SACConfig(), PixelConfig())
 
 
 def test_a_tiny_feudal_run_from_depth_trains(tmp_path, capsys):

@@ -159,6 +159,9 @@ def depth_range(env) -> tuple[float, float]:
 def pixel_agent(env, action_size: int, config: SACConfig, pixels: PixelConfig) -> tuple[PixelSAC, PixelReplayBuffer]:
   """The PixelSAC over a depth env's {state, depth} obs and its compact replay buffer."""
   near_far = depth_range(env)
+  uint8_motion = env.config.depth.motion and pixels.depth_dtype == "uint8"
+  accepted = "'float16' with depth.motion (uint8 holds [near, far], not a frame difference)"
+  check(not uint8_motion, "pixels.depth_dtype", accepted, pixels.depth_dtype)
   agent = PixelSAC(env.state_size, env.depth_shape, near_far, action_size, config, pixels, env.device)
   codec = DepthCodec(pixels.depth_dtype, *near_far)
   replay = PixelReplayBuffer(config.buffer_size, env.state_size, env.depth_shape, action_size, codec, env.device)
