@@ -145,9 +145,11 @@ def test_a_tiny_feudal_run_from_depth_trains(tmp_path, capsys):
   train_high.main(args)
   # The high level's transition: s_o (27) and next s_o, two uint8 16x16 frames, action (2), reward, bootstrap.
   assert "replay: 744 bytes per transition (512 of them depth as uint8)" in capsys.readouterr().out
+  before = ckpt.load(tmp_path / "run" / rundir.CHECKPOINT)["agent"]["encoder"]
   train_high.main([*args[:4], "3", *args[5:], "--run.resume"])  # agent, replay and windows come back
   rows = logs.read_csv(tmp_path / "run" / logs.CSV_NAME)
   assert [int(r["updates"]) for r in rows] == [10, 30, 50]  # 0.5 per env sample past the first 20
   assert all(math.isfinite(float(r["critic_loss"])) and float(r["episodes"]) == 4 for r in rows)
   saved = ckpt.load(tmp_path / "run" / rundir.CHECKPOINT)["agent"]
   assert saved["depth_shape"] == SHAPE and saved["encoder"]["convs.0.weight"].shape == (4, 1, 3, 3)
+  assert all(not torch.equal(value, saved["encoder"][name]) for name, value in before.items())  # it trained
