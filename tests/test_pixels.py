@@ -6,13 +6,16 @@ from types import SimpleNamespace
 
 import pytest
 import torch
+from test_feudal import low_level_checkpoint
 
+import wdodge
 from wdodge import robots
 from wdodge.envs.depth import DepthConfig
+from wdodge.feudal import FeudalCollector, FrozenLowLevel
 from wdodge.sac import SACConfig, logs, rundir
 from wdodge.sac import checkpoint as ckpt
 from wdodge.sac.pixel_replay import DepthCodec, PixelReplayBuffer, memory_report
-from wdodge.sac.pixels import PixelConfig, PixelSAC, pixel_agent, random_shift, shift_images
+from wdodge.sac.pixels import PixelConfig, PixelSAC, depth_range, pixel_agent, random_shift, shift_images
 from wdodge.sac.replay import Batch
 from wdodge.train import train_high
 
@@ -131,8 +134,6 @@ def test_pixel_options_it_lacks_are_refused_by_name():
 
 
 def test_a_tiny_feudal_run_from_depth_trains(tmp_path, capsys):
-  from test_feudal import low_level_checkpoint  # noqa: PLC0415
-
   low_level_checkpoint(tmp_path / "low.pt")
   args = [
     "paper", "--num-worlds", "2", "--run.epochs", "2", "--run.samples-per-epoch", "40", "--run.no-progress",
@@ -153,3 +154,26 @@ def test_a_tiny_feudal_run_from_depth_trains(tmp_path, capsys):
   saved = ckpt.load(tmp_path / "run" / rundir.CHECKPOINT)["agent"]
   assert saved["depth_shape"] == SHAPE and saved["encoder"]["convs.0.weight"].shape == (4, 1, 3, 3)
   assert all(not torch.equal(value, saved["encoder"][name]) for name, value in before.items())  # it trained
+
+
+def test_the_feudal_collector_stores_each_window_s_frames(tmp_path):
+  low_level_checkpoint(tmp_path / "low.pt")
+  env = wdodge.make("DodgeBall-v0", 2, "cpu", seed=1, obs_mode="depth", depth={"resolution": (16, 16)})
+  config = SACConfig(hidden_sizes=(16, 16), batch_size=4, buffer_size=32)
+  high, replay = pixel_agent(env, ACTION, config, PixelConfig(features=8, channels=4))
+  low = FrozenLowLevel.from_checkpoint(tmp_path / "low.pt", "cpu", state_size=env.state_size)
+  collector = FeudalCollector(env, high, low, replay, k=2)
+  collector.reset(seed=4)
+  decision = {key: value.clone() for key, value in collector.obs.items()}
+  collector.step(random_actions=False)  # the high level acts on the dict; the window stays open
+  assert len(replay) == 0
+  collector.step(random_actions=False)
+  after = collector.obs
+  assert len(replay) == 2  # one window of each world closed after k = 2 steps
+  bound = replay.codec.max_error + 1e-6
+  torch.testing.assert_close(replay.storage["obs"][:2], decision["state"], rtol=0, atol=0)
+  torch.testing.assert_close(replay.storage["next_obs"][:2], after["state"], rtol=0, atol=0)
+  near, far = depth_range(env)
+  assert (replay.codec.decode(replay.storage["depth"][:2]) - decision["depth"].clamp(near, far)).abs().max() <= bound
+  assert (replay.codec.decode(replay.storage["next_depth"][:2]) - after["depth"].clamp(near, far)).abs().max() <= bound
+  assert not torch.equal(decision["depth"], after["depth"])  # the frames moved on
