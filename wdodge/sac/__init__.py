@@ -7,6 +7,9 @@ from wdodge.sac.graphed import UpdateStep as UpdateStep
 from wdodge.sac.networks import Actor as Actor
 from wdodge.sac.networks import TwinQ as TwinQ
 from wdodge.sac.normalizer import RunningNormalizer as RunningNormalizer
+from wdodge.sac.pixel_replay import PixelReplayBuffer as PixelReplayBuffer
+from wdodge.sac.pixels import PixelConfig as PixelConfig
+from wdodge.sac.pixels import PixelSAC as PixelSAC
 from wdodge.sac.policy import FrozenPolicy as FrozenPolicy
 from wdodge.sac.replay import Batch as Batch
 from wdodge.sac.replay import ReplayBuffer as ReplayBuffer
