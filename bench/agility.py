@@ -38,7 +38,6 @@ and the low level's file and sha256.
 import dataclasses
 import math
 import pathlib
-import subprocess
 import time
 
 import numpy as np
@@ -51,7 +50,7 @@ from wdodge.checks import check, check_counts, creatable, is_finite, is_seed
 from wdodge.envs import partial_tasks
 from wdodge.feudal import FrozenLowLevel, low_sha256
 from wdodge.jsonfile import write_json
-from wdodge.machine import card_name
+from wdodge.machine import card_name, git_commit
 
 DIRECTION_ONLY = "skipped: a direction low level has no stop or speed command"
 
@@ -230,20 +229,15 @@ def ball_free(robot: str, config: AgilityConfig, steps: int):
 # ---- the measures --------------------------------------------------------------------------
 
 
-def trained_env(low: FrozenLowLevel) -> dict:
-  env = low.trained_config.get("env")
-  return env if isinstance(env, dict) else {}
-
-
 def low_robot(low: FrozenLowLevel) -> str:
   """The robot the low level was pretrained on (the ant where its run recorded none)."""
-  return trained_env(low).get("robot") or "ant"
+  return low.env_config.get("robot") or "ant"
 
 
 def health_rule(low: FrozenLowLevel) -> tuple[float, tuple[float, float]]:
   """The healthy_min_up and healthy_z_range the low level was pretrained under (Direction-v0's
   and its robot's where its run recorded none)."""
-  trained = trained_env(low)
+  trained = low.env_config
   min_up = trained.get("healthy_min_up", wdodge.DirectionConfig().healthy_min_up)
   z_range = trained.get("healthy_z_range") or robots.get(low_robot(low)).healthy_z_range
   return float(min_up), (float(z_range[0]), float(z_range[1]))
@@ -300,16 +294,6 @@ def impact_measures(low, free_env, config: AgilityConfig) -> dict:
 
 
 # ---- the card ------------------------------------------------------------------------------
-
-
-def git_commit() -> str:
-  """The checkout's commit, "-dirty" where it has uncommitted changes; "unknown" outside git."""
-  try:
-    described = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=12"], capture_output=True,
-                               text=True, check=True, cwd=pathlib.Path(__file__).parent)  # fmt: skip
-  except (OSError, subprocess.CalledProcessError):
-    return "unknown"
-  return described.stdout.strip()
 
 
 def _stat(value: dict | str, unit: str, digits: int = 2) -> str:

@@ -1,6 +1,7 @@
 """The machine and the code a result ran on, as every results file names them: the CUDA card, else
 the CPU model, and the git commit."""
 
+import functools
 import pathlib
 import platform
 import subprocess
@@ -22,6 +23,7 @@ def card_name(device: str | None) -> str:
   return f"{models[0]} ({len(models)} cores)" if models else platform.processor() or platform.machine()
 
 
+@functools.cache  # one git process per tree: a benchmark asks for every row it writes
 def git_commit(where: pathlib.Path = pathlib.Path(__file__).parent) -> str:
   """The commit of the code that runs (git rev-parse HEAD in this package's tree), so that a
   result names what it ran; "unknown" outside a git checkout (an installed wheel)."""
