@@ -14,9 +14,8 @@ import torch
 
 from wdodge.envs.dodgeball import BALL_OBS
 from wdodge.feudal import GOAL_SIZE, FeudalPolicy, FrozenLowLevel, subgoal
+from wdodge.kernels.dodgeball.respawn import IN_FLIGHT
 from wdodge.sac.policy import FrozenPolicy
-
-IN_FLIGHT = 0  # info["ball_status"]: shot and not yet touched the robot
 
 
 class Still:

@@ -34,6 +34,7 @@ import torch
 
 import wdodge
 from wdodge.controllers import hide
+from wdodge.kernels.dodgeball.respawn import HIT
 
 
 @dataclasses.dataclass
@@ -104,7 +105,7 @@ class Twins:
   def _record(self, t: int, twin: _Twin) -> None:
     b = twin.ball
     self.vel[t, :, b] = twin.env.root_vel[:, :2].cpu().numpy()
-    self.hit[t, :, b] = (twin.env.info["ball_status"][:, b] == 1).cpu().numpy()
+    self.hit[t, :, b] = (twin.env.info["ball_status"][:, b] == HIT).cpu().numpy()
     self.in_step[t, :, b] = ((twin.env.step_count == t) & (self.env.step_count == t)).cpu().numpy()
 
   def close(self) -> dict[str, np.ndarray]:
@@ -125,7 +126,7 @@ def reaction_step(real_vel: np.ndarray, twin_vel: np.ndarray, in_step: np.ndarra
   if not (ran[0] and in_step[0]):
     return -1, False
   stop = min(end, int(np.argmin(ran)) if not ran.all() else len(ran))  # the twin's last frame + 1
-  differ = np.linalg.norm(real_vel[:stop] - np.nan_to_num(twin_vel[:stop]), axis=1) > threshold
+  differ = np.linalg.norm(real_vel[:stop] - twin_vel[:stop], axis=1) > threshold
   differ[:first] = False
   out_of_step = ~in_step[:stop]
   t = int(np.argmax(differ)) if differ.any() else -1
