@@ -42,7 +42,7 @@ from wdodge.sac.collect import (
   uniform_actions,
   valid_rows,
 )
-from wdodge.sac.learner import Learner, check_state_obs, obs_mode
+from wdodge.sac.learner import Learner, obs_mode
 from wdodge.sac.nstep import NStepWriter
 from wdodge.sac.pixels import PixelConfig, pixel_agent
 from wdodge.sac.policy import FrozenPolicy
@@ -144,7 +144,8 @@ class FrozenLowLevel(FrozenPolicy):
     return self.obs_size - GOAL_SIZE
 
   @property
-  def _env_config(self) -> dict:
+  def env_config(self) -> dict:
+    """The env config of the run that trained it ({} where its file records none)."""
     env = self.trained_config.get("env")
     return env if isinstance(env, dict) else {}
 
@@ -152,7 +153,7 @@ class FrozenLowLevel(FrozenPolicy):
   def command_form(self) -> str:
     """ "velocity" for a low level pretrained on Velocity-v0 (its env config has command_speed),
     "direction" for one of Direction-v0 and for files that record no config."""
-    return "velocity" if "command_speed" in self._env_config else "direction"
+    return "velocity" if "command_speed" in self.env_config else "direction"
 
   @property
   def task(self) -> str:
@@ -163,7 +164,7 @@ class FrozenLowLevel(FrozenPolicy):
     """The fastest command (m/s) a velocity low level was pretrained on; None for a direction one."""
     if self.command_form != "velocity":
       return None
-    speed = self._env_config["command_speed"]
+    speed = self.env_config["command_speed"]
     return float(max(speed) if isinstance(speed, (list, tuple)) else speed)
 
   def subgoal(self, action: torch.Tensor, form: str) -> torch.Tensor:
@@ -258,7 +259,7 @@ class FeudalCollector:
     self.writer = NStepWriter(replay, high.config.n_step, high.config.discount, env.num_worlds)
     self.stats = EpisodeStats.for_env(env)
     n, device = env.num_worlds, env.device
-    self.window_obs = torch.zeros(n, env.obs_size, device=device)
+    self.window_obs = None  # as obs: set by reset or load_state_dict, a dict for obs_mode "depth"
     self.action = torch.zeros(n, high.action_size, device=device)
     self.goal = torch.zeros(n, GOAL_SIZE, device=device)
     self.reward_sum = torch.zeros(n, device=device)
@@ -359,8 +360,6 @@ def high_level_learner(
   obs_mode "depth" the high level learns from pixels (wdodge.sac.pixels; ``pixels`` None: PixelConfig())."""
   check_low_checkpoint(feudal.low_checkpoint)
   depth = obs_mode(env) == "depth"
-  if not depth:
-    check_state_obs(env)
   low = FrozenLowLevel.from_checkpoint(
     feudal.low_checkpoint, env.device, feudal.low_deterministic, state_size=env.state_size, robot=env.robot
   )
