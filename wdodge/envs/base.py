@@ -260,6 +260,9 @@ class BatchedEnv:
     offset, scale = robot.action_map(self.mjm)
     self._action_offset, self._action_scale = wp.array(offset, dtype=float), wp.array(scale, dtype=float)
     self._action = wp.zeros((n, self.action_size), dtype=float)
+    # The env step's length, per world as the reward kernels read it; not a parameter: the physics
+    # steps frame_skip x timestep whatever it says, so a set value would rescale a reward alone.
+    self._dt = wp.full(n, self.mjm.opt.timestep * self.frame_skip, dtype=float)
     self._rng = wp.zeros(n, dtype=wp.uint32)
     self._reward = wp.zeros(n, dtype=float)
     self._terminated = wp.zeros(n, dtype=wp.bool)
@@ -280,8 +283,7 @@ class BatchedEnv:
     self._episode_return = wp.zeros(n, dtype=float)
     self._final_return = wp.zeros(n, dtype=float)
     self._final_length = wp.zeros(n, dtype=int)
-    self._rule = struct(episode.EpisodeRule, **{name: self._params[name] for name in (
-      "max_episode_steps", "healthy_z_range", "healthy_min_up", "terminate_when_unhealthy")})  # fmt: skip
+    self._rule = struct(episode.EpisodeRule, **{name: self._params[name] for name in episode.EpisodeRule.vars})
     self._episode = struct(
       episode.Episode, step_count=self._step_count, episode_return=self._episode_return,
       terminated=self._terminated, truncated=self._truncated, done=self._done,

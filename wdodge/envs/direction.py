@@ -29,9 +29,6 @@ class DirectionEnv(BatchedEnv):
     return models.scene(robots.get(config.robot), config.cone)
 
   def _allocate_task(self):
-    # The env step's length, per world as the kernel reads it; not a parameter: the physics
-    # steps frame_skip x timestep whatever it says, so a set value would rescale the reward alone.
-    self._dt = wp.full(self.num_worlds, self.mjm.opt.timestep * self.frame_skip, dtype=float)
     self._goal = wp.zeros(self.num_worlds, dtype=wp.vec2)
     self._torso_xy = wp.zeros(self.num_worlds, dtype=wp.vec2)
 

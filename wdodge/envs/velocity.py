@@ -34,7 +34,6 @@ class VelocityEnv(DodgeBallEnv):
   def _allocate_task(self):
     super()._allocate_task()
     n = self.num_worlds
-    self._dt = wp.full(n, self.mjm.opt.timestep * self.frame_skip, dtype=float)  # as DirectionEnv's
     self._goal = wp.zeros(n, dtype=wp.vec2)
     self._next_command = wp.zeros(n, dtype=int)
     self._torso_xy = wp.zeros(n, dtype=wp.vec2)
