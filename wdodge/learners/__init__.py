@@ -22,6 +22,13 @@ from wdodge.envs.base import FAULTS, warp_log
 FAULT_FLAGS = ("bad_reset", *FAULTS)
 
 
+def bad_as_terminated(terminated, truncated, info: dict):
+  """(terminated, truncated) with a bad world's end a termination, never a time-out: its last obs
+  is all zeros, so a library that bootstraps time-outs must not bootstrap from it."""
+  bad = info["bad_reset"]
+  return terminated | bad, truncated & ~bad
+
+
 def require(module: str, extra: str):
   """Imports ``module``, or raises an ImportError that names the extra which installs it.
   Warp's init lines stay silent: skrl inits Warp at import."""

@@ -6,7 +6,7 @@ Needs ``pip install wdodge[skrl]``."""
 import torch
 
 from wdodge.gym import VectorEnv, spaces_of
-from wdodge.learners import FAULT_FLAGS, ended_metrics, require
+from wdodge.learners import FAULT_FLAGS, bad_as_terminated, ended_metrics, require
 
 _base = require("skrl.envs.wrappers.torch.base", "skrl")
 
@@ -53,8 +53,7 @@ class SkrlEnv(_base.Wrapper):
   def step(self, actions: torch.Tensor):
     obs, reward, terminated, truncated, info = self.vector.step(actions)
     self._obs = obs
-    bad = info["bad_reset"]
-    terminated, truncated = terminated | bad, truncated & ~bad
+    terminated, truncated = bad_as_terminated(terminated, truncated, info)
     info["episode"] = {f"Episode / {k}": v.float().mean() for k, v in _ended(info).items()}
     return obs, reward.view(-1, 1), terminated.view(-1, 1), truncated.view(-1, 1), info
 

@@ -5,7 +5,7 @@ and ``("next", "observation")`` is each step's last obs, the next episode's firs
 the root ``observation`` of the next step. Needs ``pip install wdodge[torchrl]``."""
 
 from wdodge.gym import VectorEnv
-from wdodge.learners import require
+from wdodge.learners import bad_as_terminated, require
 
 _gym = require("torchrl.envs.libs.gym", "torchrl")
 _gym_like = require("torchrl.envs.gym_like", "torchrl")
@@ -77,8 +77,7 @@ class WdodgeWrapper(_gym.GymWrapper):
 
   def _output_transform(self, step_outputs):
     obs, reward, terminated, truncated, info = step_outputs
-    bad = info["bad_reset"]
-    terminated, truncated = terminated | bad, truncated & ~bad
+    terminated, truncated = bad_as_terminated(terminated, truncated, info)
     return obs, reward, terminated, truncated, terminated | truncated, info
 
 
