@@ -10,6 +10,7 @@
 #   K=2 ...                                      # the high level's decision period (env steps)
 #   LOW_FLAGS="--env.command-period 5 40" ...    # more flags for pretrain_low agile
 #   EXTRA="--device cpu ..." ...                 # more flags for every training run
+#   EVALUATE=0 ...                               # train only (a later call, or the CPU, evaluates)
 #   PACK=1 ...                                   # the stage's files as one $OUT/<stage>.tgz (a call
 #                                                # brings back at most 8 files)
 # Runs share the card (both robots at once), so each one's samples/s is about half a lone run's.
@@ -55,6 +56,7 @@ high() {
     done
   done
   wait
+  [ "${EVALUATE:-1}" = 0 ] && return
   # Every robot's evaluation at once (the twin reaction measure doubles the stepping while balls fly).
   for robot in "${robots[@]}"; do
     local highs=()

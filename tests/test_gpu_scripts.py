@@ -27,7 +27,7 @@ esac
 """
 
 SESSION_STAGES = (
-  "check low dodge react eval balls experiment compile speed arith go1_low go1_high ddp scaling sweep profile"
+  "check low dodge react eval balls experiment compile speed arith go1_low go1_high ddp scaling sweep profile bench"
 )
 CALLS = [
   *(("gpu_session.sh", (stage,), {}) for stage in SESSION_STAGES.split()),
@@ -42,6 +42,7 @@ CALLS = [
   *(("gpu_agile.sh", (stage,), {"RUNS": "runs"}) for stage in ("low", "react", "dodge", "agility")),
   ("gpu_agile.sh", ("nope",), {}),
   ("gpu_agile.sh", ("react",), {"ROBOTS": "go1", "SEEDS": "0 1", "K": "2", "LOW_go1": "go1/low.pt"}),
+  ("gpu_agile.sh", ("react",), {"ROBOTS": "go1", "EVALUATE": "0"}),
   ("gpu_agile.sh", ("low",), {"LOW_FLAGS": "--env.command-period 5 40", "MINUTES": "5.5"}),
   ("gpu_agile.sh", ("agility",), {"PACK": "1", "LOW_ant": "ant/low.pt"}),
 ]
