@@ -46,6 +46,7 @@ from wdodge.sac.collect import (
 )
 from wdodge.sac.learner import Learner, obs_mode
 from wdodge.sac.nstep import NStepWriter
+from wdodge.sac.overlap import ActingCopy
 from wdodge.sac.pixels import PixelConfig, pixel_agent
 from wdodge.sac.policy import FrozenPolicy
 
@@ -391,5 +392,6 @@ def high_level_learner(
   else:
     high = SAC(env.obs_size, action_size, sac_config, env.device)
     replay = ReplayBuffer(sac_config.buffer_size, env.obs_size, action_size, env.device)
-  collector = FeudalCollector(env, high, low, replay, feudal.k, form)
-  return Learner(high, replay, collector, env.num_worlds)
+  acting = ActingCopy(high) if sac_config.overlap_updates else None
+  collector = FeudalCollector(env, acting or high, low, replay, feudal.k, form)
+  return Learner(high, replay, collector, env.num_worlds, acting)

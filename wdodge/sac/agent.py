@@ -81,6 +81,11 @@ class SACConfig:
   n_step: int = 1
   """Transitions of a world summed into one replay transition (nstep.NStepWriter): the critic
   regresses on n discounted rewards and gamma^n V(s_t+n). 1 is the paper's one-step SAC."""
+  overlap_updates: bool = False
+  """Run each env step's collection on one CUDA stream beside the updates owed after the
+  step before on another (wdodge.sac.overlap): the same updates per env sample, the acting
+  policy at most one update phase old. CUDA only, one process (no torchrun), not with
+  cuda_graph_collect."""
 
   def __post_init__(self):
     plain_fields(self)  # NumPy scalars as Python numbers: the checks and JSON take them
@@ -103,7 +108,12 @@ class SACConfig:
     entropy = self.target_entropy
     check(entropy is None or is_finite(entropy), "target_entropy", "a finite float or None", entropy)
     check(self.precision in ("float32", "tf32", "bf16"), "precision", "'float32', 'tf32' or 'bf16'", self.precision)
-    check_bools(self, "normalize_obs", "compile", "cuda_graph", "cuda_graph_collect", "fused_critic")
+    check_bools(self, "normalize_obs", "compile", "cuda_graph", "cuda_graph_collect", "fused_critic", "overlap_updates")
+    # Before torch's per-capture RNG states, every graph drawing from the default generator reads
+    # one offset tensor that each replay rewrites: two graphs replayed on two streams would race on it.
+    check(not (self.overlap_updates and self.cuda_graph_collect), "cuda_graph_collect",
+          "False with overlap_updates (a captured collection and update would share the RNG's offset tensor)",
+          self.cuda_graph_collect)  # fmt: skip
 
 
 HEALTH = ("losses", "gradients", "parameters")  # what SAC.update's "nonfinite" metric flags, in order
@@ -141,6 +151,7 @@ def check_device(config: SACConfig, device: torch.device | str) -> torch.device:
     raise ValueError(f"device {str(where)!r} needs CUDA, which this machine lacks (torch.cuda.is_available() is "
                      "False): pass --device cpu with the paper preset, or run on a GPU machine")  # fmt: skip
   cuda_only = (("cuda_graph", config.cuda_graph), ("cuda_graph_collect", config.cuda_graph_collect),
+               ("overlap_updates", config.overlap_updates),
                ("precision='tf32'", config.precision == "tf32"))  # fmt: skip
   for flag, on in cuda_only:
     if on and where.type != "cuda":

@@ -7,6 +7,7 @@ from wdodge.checks import check
 from wdodge.sac.agent import SAC, SACConfig
 from wdodge.sac.collect import BatchedEnv, Collector, FlatCollector
 from wdodge.sac.graphed import UpdateStep
+from wdodge.sac.overlap import ActingCopy, Overlap
 from wdodge.sac.replay import ReplayBuffer
 
 
@@ -22,16 +23,24 @@ class Counters:
 @dataclasses.dataclass
 class Learner:
   """The pieces an epoch drives: one SAC agent, its replay buffer and its collector (a
-  FlatCollector, wdodge.feudal's FeudalCollector, or any wdodge.sac.collect.Collector)."""
+  FlatCollector, wdodge.feudal's FeudalCollector, or any wdodge.sac.collect.Collector).
+  Given ``acting`` (an ActingCopy of the agent, which sac.overlap_updates needs), the collector
+  acts and observes through it and the epochs run overlapped (wdodge.sac.overlap)."""
 
   agent: SAC
   replay: ReplayBuffer
   collector: Collector
   num_worlds: int
+  acting: ActingCopy | None = None
   update: UpdateStep = dataclasses.field(init=False)
+  overlap: Overlap | None = dataclasses.field(init=False)
 
   def __post_init__(self):
+    wanted = self.agent.config.overlap_updates
+    check(not wanted or self.acting is not None, "acting", "the ActingCopy the collector acts through with "
+          "sac.overlap_updates (as flat_learner builds it)", self.acting)  # fmt: skip
     self.update = UpdateStep(self.agent, self.replay)
+    self.overlap = Overlap(self) if self.acting is not None else None  # before any update is captured
 
 
 def obs_mode(env: BatchedEnv) -> str:
@@ -56,4 +65,5 @@ def flat_learner(env: BatchedEnv, sac_config: SACConfig) -> Learner:
   check_state_obs(env)
   agent = SAC(env.obs_size, env.action_size, sac_config, env.device)
   replay = ReplayBuffer(sac_config.buffer_size, env.obs_size, env.action_size, env.device)
-  return Learner(agent, replay, FlatCollector(env, agent, replay), env.num_worlds)
+  acting = ActingCopy(agent) if sac_config.overlap_updates else None
+  return Learner(agent, replay, FlatCollector(env, acting or agent, replay), env.num_worlds, acting)

@@ -95,6 +95,7 @@ def check_pixel_config(config: SACConfig) -> None:
   check(not config.compile, "sac.compile", "False with obs_mode 'depth'", config.compile)
   check(not config.cuda_graph_collect, "sac.cuda_graph_collect", "False with obs_mode 'depth'",
         config.cuda_graph_collect)  # fmt: skip
+  check(not config.overlap_updates, "sac.overlap_updates", "False with obs_mode 'depth'", config.overlap_updates)
 
 
 class PixelSAC(SAC):

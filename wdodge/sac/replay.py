@@ -56,6 +56,8 @@ class ReplayBuffer:
     }
     self.ptr = torch.zeros((), dtype=torch.long, device=self.device)
     self.size = torch.zeros((), dtype=torch.long, device=self.device)
+    self._window: tuple[torch.Tensor, torch.Tensor] | None = None  # hold_out's (ptr, size) at the last freeze
+    self._held_out = 0
 
   def __len__(self) -> int:
     return int(self.size)  # host sync: for logging and checks, not the hot loop
@@ -102,7 +104,25 @@ class ReplayBuffer:
   def _sample_rows(self, batch_size: int) -> torch.Tensor:
     # A 62-bit draw modulo the fill level: uniform up to a 2^-30 bias, with no host sync.
     draws = torch.randint(0, 2**62, (batch_size,), device=self.device)
+    if self._window is not None:
+      return window_rows(draws, *self._window, self.capacity, self._held_out)
     return draws % self.size.clamp(min=1)
+
+  def hold_out(self, rows: int) -> None:
+    """From here on, sample only the rows written by the last freeze(), less the oldest of them
+    that the next ``rows`` writes from there overwrite once the ring wraps: what a collection
+    step running beside the updates (wdodge.sac.overlap) cannot be writing. Call it before a
+    captured update (wdodge.sac.graphed) is recorded: the graph keeps the path it saw."""
+    if not 1 <= rows < self.capacity:
+      raise ValueError(f"rows must be in [1, capacity ({self.capacity:,})), got {rows}")
+    self._window = (self.ptr.clone(), self.size.clone())
+    self._held_out = rows
+
+  def freeze(self) -> None:
+    """Fixes hold_out's window at the current write position and fill level (device copies)."""
+    if self._window is not None:
+      self._window[0].copy_(self.ptr)
+      self._window[1].copy_(self.size)
 
   def state_dict(self) -> dict[str, torch.Tensor]:
     """The filled rows (in storage order) and the write position, as compact CPU copies:
@@ -120,3 +140,14 @@ class ReplayBuffer:
       value[:filled].copy_(state[name])  # copy_ moves across devices
     self.ptr.copy_(state["ptr"] % self.capacity)
     self.size.copy_(state["size"])
+
+
+def window_rows(
+  draws: torch.Tensor, ptr: torch.Tensor, size: torch.Tensor, capacity: int, held_out: int
+) -> torch.Tensor:
+  """Rows for draws (B,) (int64 >= 0), uniform over the ``size`` rows of a ring of ``capacity``
+  last written before ``ptr``, less the oldest ones that the next ``held_out`` writes from
+  ``ptr`` overwrite (rows [ptr, ptr + held_out) mod capacity). ptr, size: device scalars."""
+  skip = (size + held_out - capacity).clamp(min=0)  # the oldest rows the next writes reach
+  count = (size - skip).clamp(min=1)
+  return (ptr - size + skip + draws % count) % capacity

@@ -46,7 +46,7 @@ FREE = {
 NAMED = {
   "sac.actor_lr", "sac.critic_lr", "sac.alpha_lr", "sac.discount", "sac.tau", "sac.batch_size",
   "sac.target_entropy", "sac.compile", "sac.precision", "sac.fused_critic", "run.samples_per_epoch", "feudal.k",
-  "feudal.low_deterministic", "feudal.low_checkpoint", "sac.cuda_graph_collect",
+  "feudal.low_deterministic", "feudal.low_checkpoint", "sac.cuda_graph_collect", "sac.overlap_updates",
   "env.check_actions", "env.graph",
 }  # fmt: skip
 # Why a live run cannot take a new value of these, even when named.

@@ -170,23 +170,30 @@ def checked_run_dir(run: RunConfig, name: str, seed: int, config: dict) -> Path:
 
 
 def run_epoch(learner: Learner, schedule: UpdateSchedule, counters: Counters, steps: int) -> dict[str, float]:
-  """Collects steps env steps of every world with the updates owed in between. The row holds,
+  """Collects steps env steps of every world with the updates owed in between (overlapped on
+  two streams where the learner has an Overlap: wdodge.sac.overlap). The row holds,
   besides the logged values, nonfinite_<part> (the updates whose losses, gradients or
   parameters went non-finite, HEALTH) and nonfinite_at_end (1 where a learned tensor is
   non-finite after the epoch): flags summed on the device, read with the means."""
   agent, config = learner.agent, learner.agent.config
   metric_sums = torch.zeros(len(METRICS), device=agent.device)
   health = torch.zeros(len(HEALTH), device=agent.device)
-  updates = 0
+
+  def absorb(metrics: dict[str, torch.Tensor]) -> None:
+    metric_sums.add_(torch.stack([metrics[name] for name in METRICS]))
+    health.add_(metrics["nonfinite"])
+
   start = time.perf_counter()
-  for _ in range(steps):
-    learner.collector.step(random_actions=counters.env_samples < config.learning_starts)
-    counters.env_samples += learner.num_worlds
-    for _ in range(schedule.owed(counters.env_samples)):
-      metrics = learner.update()
-      metric_sums += torch.stack([metrics[name] for name in METRICS])
-      health += metrics["nonfinite"]
-      updates += 1
+  if learner.overlap is not None:
+    updates = learner.overlap.run(steps, schedule, counters, absorb)
+  else:
+    updates = 0
+    for _ in range(steps):
+      learner.collector.step(random_actions=counters.env_samples < config.learning_starts)
+      counters.env_samples += learner.num_worlds
+      for _ in range(schedule.owed(counters.env_samples)):
+        absorb(learner.update())
+        updates += 1
   counters.updates += updates
   at_end = (~agent.parameters_max_abs().isfinite()).to(health.dtype)[None]
   # Every rank makes the same updates on its own batch: the logged losses are the ranks' mean.
