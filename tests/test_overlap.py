@@ -10,7 +10,7 @@ import pytest
 import torch
 from gym_worlds import GymWorlds
 
-from wdodge.sac import SAC, ReplayBuffer, SACConfig, distributed, trainer
+from wdodge.sac import SAC, ReplayBuffer, SACConfig, distributed, logs, trainer
 from wdodge.sac.agent import UpdateSchedule, check_device
 from wdodge.sac.collect import FlatCollector
 from wdodge.sac.overlap import ActingCopy, Overlap, Phase, phases
@@ -199,3 +199,32 @@ def test_overlapped_cuda_epochs_match_the_sequential_counts_and_never_synchronis
   finally:
     torch.cuda.set_sync_debug_mode("default")
   assert made == 4 * 16 * CONFIG.utd_ratio
+
+
+def test_an_overlapped_run_resumed_from_its_checkpoint_matches_the_uninterrupted_one(tmp_path):
+  """Checkpoints fall between epochs, both streams joined: the resumed learner's acting copy
+  takes the restored weights and statistics, and its epochs are those of the run that never stopped."""
+  import wdodge  # noqa: PLC0415
+
+  config = dataclasses.replace(CONFIG, buffer_size=2_000, learning_starts=64, hidden_sizes=(32, 32), batch_size=32)
+
+  def learner():
+    torch.manual_seed(0)
+    env = wdodge.make("Direction-v0", num_worlds=4, seed=0, max_episode_steps=30)
+    agent = SAC(env.obs_size, env.action_size, config, "cpu")
+    replay = ReplayBuffer(config.buffer_size, env.obs_size, env.action_size, "cpu")
+    acting = ActingCopy(agent)
+    return trainer.Learner(agent, replay, FlatCollector(env, acting, replay), env.num_worlds, acting)
+
+  def run(directory, epochs, resume=False):
+    run_config = trainer.RunConfig(epochs=epochs, samples_per_epoch=80, checkpoint_every=1, progress=False,
+                                   resume=resume)  # fmt: skip
+    trainer.train(learner(), run_config, directory, seed=0, config={}, title="t")
+    return logs.read_csv(directory / logs.CSV_NAME)
+
+  straight = run(tmp_path / "straight", epochs=4)
+  run(tmp_path / "resumed", epochs=2)
+  resumed = run(tmp_path / "resumed", epochs=4, resume=True)
+  compared = ("episodes", "return", "critic_loss", "actor_loss", "alpha", "updates")
+  assert [[r[k] for k in compared] for r in resumed] == [[r[k] for k in compared] for r in straight]
+  assert [int(r["updates"]) for r in straight] == [8, 48, 88, 128]  # 0.5 per sample past 64 of 80 an epoch
