@@ -14,7 +14,8 @@
 #   bash bench/gpu_session.sh balls               # the env step with 1, 3 and 8 balls against bare mujoco-warp
 #   MINUTES=4 bash bench/gpu_session.sh ddp       # train_high gpu plain, then under torchrun --nproc-per-node 1
 #   bash bench/gpu_session.sh profile             # one epoch of each training script's gpu preset, by phase (profile_epoch.py)
-#   bash bench/gpu_session.sh bench               # the collection (eager, captured), its capture's drift, the profile, the depth step
+#   bash bench/gpu_session.sh bench               # the collection (eager, captured), its capture's drift, the profile, the depth step,
+#                                                 # collection and updates overlapped (overlap_speed.py)
 #   MINUTES=3 bash bench/gpu_session.sh arith     # train_high gpu at float32 and at tf32, 4,096 worlds each
 #   VARIANTS="tf32_w16k bf16" ...                # other variants (the arith stage's table), in this order;
 #                                                 # a later call's table adds the variants run before it
@@ -129,12 +130,13 @@ sys.exit(not ret[0] >= ret[1])  # NaN (no episode ended) loses" runs/low/summary
     python bench/profile_epoch.py --preset gpu --out-dir "$OUT"
     ;;
   bench)
-    # One after the other, each alone on the card (about 6 minutes in all).
+    # One after the other, each alone on the card (about 8 minutes in all).
     python bench/capture_divergence.py --out "$OUT/capture/divergence.json" 2>&1 | tail -60
     python bench/collect_speed.py --num-worlds 4096 16384 65536 --steps 100 --out-dir "$OUT/collect"
     python bench/profile_epoch.py --preset gpu --out-dir "$OUT/profile"
     python bench/depth_speed.py --device cuda:0 --num-worlds 1024 8192 32768 --render-every 1 --seconds 1 --rounds 2 \
       --out "$OUT/depth"
+    python bench/overlap_speed.py --out-dir "$OUT/overlap"
     ;;
   ddp)
     # One GPU: the plain run and the same run as one torchrun rank, one after the other (not

@@ -184,8 +184,9 @@ def run_epoch(learner: Learner, schedule: UpdateSchedule, counters: Counters, st
     health.add_(metrics["nonfinite"])
 
   start = time.perf_counter()
-  if learner.overlap is not None:
-    updates = learner.overlap.run(steps, schedule, counters, absorb)
+  overlap = getattr(learner, "overlap", None)  # a stand-in learner of one's own may have none
+  if overlap is not None:
+    updates = overlap.run(steps, schedule, counters, absorb)
   else:
     updates = 0
     for _ in range(steps):
