@@ -12,7 +12,9 @@ What both streams would touch is kept apart by construction:
     one update phase old (the sequential loop acts with U(t - 1)'s weights);
   - the obs normaliser: C(t) writes its statistics into the copy's normaliser, which is copied
     into the agent's at the phase's end, so U(t - 1) reads the agent's, after C(t - 1), as the
-    sequential loop does (and a captured update keeps reading the tensors it was captured on);
+    sequential loop does. The collection's writes land at the phase's end, rather than the
+    updates reading a snapshot, because acting reads the normaliser too (the copy serves both),
+    and the update, captured graph and checkpoint keep the agent's own tensors unchanged;
   - the replay buffer: U(t - 1) samples the rows written before the phase, less the oldest
     ones C(t) may overwrite once the ring is full (ReplayBuffer.hold_out, freeze);
   - the episode statistics are C(t)'s alone; the update's metrics are summed on its stream.
