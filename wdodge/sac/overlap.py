@@ -94,8 +94,8 @@ class ActingCopy:
 
   @torch.no_grad()
   def pull(self) -> None:
-    """Actor and normaliser from the agent (an epoch's start: a checkpoint may have been loaded)."""
-    self.refresh()
+    """The collection's normaliser from the agent's: an epoch's start, where a checkpoint may
+    have been loaded (the actor is refreshed at every phase's start)."""
     _copy_buffers(self.obs_norm, self.agent.obs_norm)
 
 
