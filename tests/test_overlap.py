@@ -123,10 +123,10 @@ def test_acting_uses_the_weights_of_two_update_phases_back_and_updates_read_the_
   learner.update = lambda: normaliser_counts.append(agent.obs_norm.count.item()) or update()
   acting.act = recording_act
   counters, _ = run_epochs(learner, epochs=1, steps=12)
-  assert counters.updates == sum(sequential_owed(0.5, 8, worlds=2, steps=12)) == 8
-  # U(t - 1) runs in phase t; step t - 1 was the (t)th collected: 2 t rows observed before it.
   owed = sequential_owed(0.5, 8, worlds=2, steps=12)
-  assert normaliser_counts == [2.0 * (t + 1) for t, k in enumerate(owed) for _ in range(k)]
+  assert counters.updates == sum(owed) == 8
+  # U(s), the updates owed after step s, read the statistics of steps 0..s: 2 (s + 1) rows, not C(s + 1)'s.
+  assert normaliser_counts == [2.0 * (s + 1) for s, k in enumerate(owed) for _ in range(k)]
   reference = copy.deepcopy(agent.actor)
 
   def action_with(weights: dict, seen: dict) -> torch.Tensor:
