@@ -105,30 +105,44 @@ class Dodger:
   def away(self) -> tuple[torch.Tensor, torch.Tensor]:
     """Per world: the unit direction (N, 2) away from the most imminent threat's line, and
     whether there is one (N,) bool."""
+    unit, threat, _ = self.imminent()
+    return unit, threat
+
+  def imminent(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``away()`` and the most imminent threat's time to its closest approach (N,) s, inf where none."""
     env = self.env
     rel = (env.ball_pos - env.root_pos[:, None])[..., :2]  # ball from root (N, B, 2)
     vel = env.ball_vel[..., :2]
     speed2 = (vel * vel).sum(-1).clamp(min=1e-12)
     time_to_closest = -(rel * vel).sum(-1) / speed2  # > 0: approaching
     miss = rel + time_to_closest[..., None] * vel  # closest point of the line from the root
-    shown = torch.ones(env.num_balls, dtype=torch.bool, device=env.device)
-    shown[list(self.hidden)] = False
-    threat = (env.info["ball_status"] == IN_FLIGHT) & shown & (time_to_closest > 0)
+    threat = (env.info["ball_status"] == IN_FLIGHT) & self.shown() & (time_to_closest > 0)
     threat &= miss.norm(dim=-1) < self.margin
-    imminent = torch.where(threat, time_to_closest, torch.inf).argmin(dim=1)
+    time = torch.where(threat, time_to_closest, torch.inf)
+    imminent = time.argmin(dim=1)
     rows = torch.arange(env.num_worlds, device=env.device)
     off, v = -miss[rows, imminent], vel[rows, imminent]  # root from the line; the flight
     left = torch.stack([-v[:, 1], v[:, 0]], dim=1)
     off = torch.where(off.norm(dim=1, keepdim=True) > 1e-6, off, left)
-    return off / off.norm(dim=1, keepdim=True).clamp(min=1e-12), threat.any(dim=1)
+    return off / off.norm(dim=1, keepdim=True).clamp(min=1e-12), threat.any(dim=1), time[rows, imminent]
+
+  def shown(self) -> torch.Tensor:
+    """(B,) bool: the balls it reads, those not in ``hidden``."""
+    shown = torch.ones(self.env.num_balls, dtype=torch.bool, device=self.env.device)
+    shown[list(self.hidden)] = False
+    return shown
 
   def __call__(self, obs: torch.Tensor) -> torch.Tensor:
     if self.steps % self.k == 0:
-      unit, threat = self.away()
-      self.direction = torch.where(threat[:, None], unit, self.direction)
-      self.goal = self.low.walk_command(self.direction)
+      self.decide()
     self.steps += 1
     return self.low(state_part(obs, self.env.state_size), self.goal)
+
+  def decide(self) -> None:
+    """Sets the command held for the next k steps: away from the most imminent threat, else on."""
+    unit, threat = self.away()
+    self.direction = torch.where(threat[:, None], unit, self.direction)
+    self.goal = self.low.walk_command(self.direction)
 
   def fork(self, env, hidden: frozenset[int] = frozenset()) -> "Dodger":
     twin = copy.copy(self)

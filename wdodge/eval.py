@@ -7,7 +7,9 @@ robot reacted to it; statistics with bootstrap confidence intervals, JSON and fi
 Controllers: the built-ins ``still`` (zero actions), ``steady`` (the low level walking one
 random direction per world for the whole episode), ``random`` (a new random direction
 every k steps), ``dodger`` (the scripted dodger: reads the true ball states from the
-simulator and walks away from the most imminent ball's line; wdodge.controllers), and
+simulator and walks away from the most imminent ball's line; wdodge.controllers), ``planner``
+(an oracle: the dodger's threat test, its command chosen among candidates each tried ahead in
+a copy of the simulator; wdodge.planner: a bound on what a high level over --low can get), and
 policies: ``feudal`` (each ``--high`` checkpoint over ``--low``) and ``flat`` (each
 ``--flat`` end-to-end checkpoint). Several checkpoints of one kind are training seeds. Each
 runs one episode of ``num_worlds`` worlds per env seed, fully and/or partially observed.
@@ -64,14 +66,15 @@ from wdodge.feudal import FeudalPolicy, FrozenLowLevel, check_subgoal_action_siz
 from wdodge.jsonfile import write_json
 from wdodge.kernels.dodgeball.respawn import WAITING
 from wdodge.machine import card_name
+from wdodge.planner import MAX_BEARINGS, MAX_HORIZON, Planner
 from wdodge.reaction import Twins
 from wdodge.sac.checkpoint import blame
 from wdodge.sac.pixels import FrozenPixelPolicy
 from wdodge.sac.policy import FrozenPolicy
 
-BUILT_INS = ("still", "steady", "random", "dodger")
+BUILT_INS = ("still", "steady", "random", "dodger", "planner")
 POLICIES = ("feudal", "flat")
-WALKERS = {"steady", "random", "dodger", "feudal"}  # the controllers that walk --low
+WALKERS = {"steady", "random", "dodger", "planner", "feudal"}  # the controllers that walk --low
 _PATHS = ("high", "high_partial", "flat", "flat_partial")
 
 
@@ -82,9 +85,10 @@ class EvalConfig:
   robot: str = "ant"
   """The robot (wdodge.robots) the policies were trained on."""
   controllers: tuple[str, ...] = ("still", "steady", "random", "feudal")
-  """Built-ins (still, steady, random, dodger) and policies (feudal: --low, --high or --high-partial; flat: --flat)."""
+  """Built-ins (still, steady, random, dodger, planner) and policies (feudal: --low, --high or --high-partial;
+  flat: --flat)."""
   low: pathlib.Path | None = None
-  """The pretrain_low policy.pt walked by steady, random, dodger and feudal."""
+  """The pretrain_low policy.pt walked by steady, random, dodger, planner and feudal."""
   high: tuple[pathlib.Path, ...] = ()
   """Feudal high-level policy.pt files (several: training seeds)."""
   high_partial: tuple[pathlib.Path, ...] = ()
@@ -94,7 +98,7 @@ class EvalConfig:
   flat_partial: tuple[pathlib.Path, ...] = ()
   """End-to-end policies for the partial observation variant; empty: --flat."""
   k: int = 5
-  """Env steps a subgoal is held (feudal, random, dodger)."""
+  """Env steps a subgoal is held (feudal, random, dodger, planner)."""
   observations: tuple[str, ...] = ("full",)
   """Observation variants to run each controller under: full, partial."""
   num_worlds: int = 64
@@ -108,7 +112,12 @@ class EvalConfig:
   reaction_threshold: float = 0.2
   """Difference (m/s) of the real and the twin roots' horizontal velocities that is a reaction."""
   dodger_margin: float = 2.0
-  """The dodger's threat radius (m): a ball whose straight line passes farther from the root is none."""
+  """The dodger's and the planner's threat radius (m): a ball whose straight line passes farther from the root is
+  none."""
+  planner_bearings: int = 8
+  """Compass bearings the planner tries besides the dodger's way out, its opposite, the held command and a stop."""
+  planner_horizon: int = 25
+  """The planner's longest lookahead (env steps); it looks to the threat's closest approach plus 3 steps."""
   arrival_margin: int = 5
   """Steps past a shot's straight arrival time its flight must last to count."""
   bootstrap: int = 2000
@@ -134,6 +143,9 @@ class EvalConfig:
     if set(self.observations) - {"full", "partial"} or not self.observations:
       raise ValueError(f"observations must be among ('full', 'partial'), got {self.observations}")
     check_counts(self, "k", "num_worlds", "bootstrap", "paths")
+    for name, most in (("planner_bearings", MAX_BEARINGS), ("planner_horizon", MAX_HORIZON)):
+      check(is_int(getattr(self, name)) and 1 <= getattr(self, name) <= most, name, f"an int in [1, {most}]",
+            getattr(self, name))  # fmt: skip
     check_bools(self, "reaction")
     check(is_int(self.arrival_margin) and self.arrival_margin >= 0, "arrival_margin", "an int >= 0 (env steps)",
           self.arrival_margin)  # fmt: skip
@@ -181,7 +193,7 @@ class EvalConfig:
 
 # ---- controllers ---------------------------------------------------------------------------
 
-Controller = Still | Walk | Dodger | Policy  # obs (N, obs_size) -> actions; fork(env, hidden) copies it
+Controller = Still | Walk | Dodger | Planner | Policy  # obs (N, obs_size) -> actions; fork(env, hidden) copies it
 
 
 def ball_view(obs: torch.Tensor, state_size: int, num_balls: int) -> torch.Tensor:
@@ -212,6 +224,8 @@ def make_controller(name: str, env, config: EvalConfig, seed: int, checkpoint: p
     return Policy(FeudalPolicy(high, low, config.k), functools.partial(_fit, policy_obs_size=high.obs_size, env=env))
   if name == "dodger":
     return Dodger(env, low, config.k, config.dodger_margin)
+  if name == "planner":
+    return Planner(env, low, config.k, config.dodger_margin, config.planner_bearings, config.planner_horizon)
   return Walk(env, low, seed, config.k if name == "random" else None)
 
 
