@@ -92,7 +92,7 @@ class Planner(Dodger):
     flipped, live = hit.clone(), ~hit  # live: the copy's episode has not ended (a reset world is another)
     closest = torch.full((look.num_worlds,), torch.inf, device=look.device)
     for _ in range(steps):
-      obs, _, _, _, info = look.step(self.low(state_part(obs, look.state_size), goal))
+      obs, _, _, _, info = look.step(self.act(obs, goal))
       touched = (info["ball_status"] == HIT) & (status != HIT) & shown
       hit |= live & touched.any(dim=1)
       flipped |= live & (look.root_up < 0.0)
@@ -102,6 +102,15 @@ class Planner(Dodger):
       status = info["ball_status"].clone()
     score = closest - PENALTY * (2.0 * hit.float() + flipped.float())
     return score.view(self.env.num_worlds, self.num_candidates)
+
+  def act(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+    """The low level's actions (N M, action_size) for the lookahead's obs and commands, one
+    candidate at a time: in batches of the real env's N rows, which the low level's matrix
+    products round as they round the real env's (a batch of another size may round otherwise,
+    and a copy of a world then parts from it)."""
+    n, m = self.env.num_worlds, self.num_candidates
+    s_o, goal = state_part(obs, self.env.state_size).unflatten(0, (n, m)), goal.unflatten(0, (n, m))
+    return torch.stack([self.low(s_o[:, c], goal[:, c]) for c in range(m)], dim=1).flatten(0, 1)
 
   def replicate(self) -> torch.Tensor:
     """Sets the lookahead env to the real env's state, world w's M copies at rows w M .. w M + M - 1;
