@@ -4,7 +4,7 @@
 Each is a small class with ``__call__(obs)`` and ``fork(env, hidden)``: an independent copy
 with the same internal state (its clock, held command and random stream) that acts in
 ``env`` (a twin of the same task, size and config) and ignores the balls in ``hidden`` where
-it reads the simulator rather than its obs (the scripted dodger). The reaction measure
+it reads the simulator rather than its obs (the scripted dodger and wdodge.planner). The reaction measure
 (wdodge.reaction) steps such a fork with those balls' obs entries zeroed.
 """
 

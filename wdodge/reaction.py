@@ -3,7 +3,7 @@
 At the step a ball is shot, the env is forked: a twin of the same task, size and config takes
 its state (``get_state`` / ``set_state``) and is stepped beside it by a fork of the controller
 (the same clock, held command and random stream; wdodge.controllers) that is given the obs with
-that ball's 6 entries zeroed, and (the scripted dodger) ignores that ball in the simulator. With
+that ball's 6 entries zeroed, and (the scripted dodger, the planner) ignores that ball in the simulator. With
 obs_mode "depth" the twin's camera renders without that ball (DodgeBallEnv.hide_from_camera: its
 geoms are moved out of sight for the render alone), so the image shows it no more than the state.
 Everything else is the same, so the two roots move apart only where the controller acted on
