@@ -190,21 +190,39 @@ def quantities() -> list[Row]:
 
 
 AGILE_REACT = "agile/h200/react/eval_react_ant/eval.json"
-# DodgeBallReact-v0 at k = 2: each robot's high level (trained on an H100) and the scripted dodger
-# over the same low level, evaluated together on the CPU; the robot's low level and training epochs.
-REACT_K2 = {"ant": ("react-k2/h100/eval-cpu-ant/eval.json", "agile", 18),
-            "Go1": ("react-k2/h100/eval-cpu-go1/eval.json", "direction", 4)}  # fmt: skip
-REACT_K2_COMMIT = "16aa7a6 (its README)"
+
+
+@dataclasses.dataclass(frozen=True)
+class ReactK2:
+  """DodgeBallReact-v0 at k = 2 for one robot: its feudal high level (trained on an H100), the
+  scripted dodger and the planner (an oracle) over the same low level, each a wdodge.eval file
+  of the CPU at env seed 23, with the commit it ran."""
+
+  feudal: tuple[str, str]
+  dodger: tuple[str, str]
+  planner: tuple[str, str]
+  low: str
+  epochs: int
+
+
+REACT_K2 = {
+  "ant": ReactK2(feudal=("react-k2-6min/h100/eval-cpu-ant/eval.json", "55693cd"),
+                 dodger=("react-k2/h100/eval-cpu-ant/eval.json", "bd6d5b1"),
+                 planner=("dodger/cpu/planner-ant-agile-k2/eval.json", "e293f8a"), low="agile", epochs=30),
+  "Go1": ReactK2(feudal=("react-k2-6min/h100/eval-cpu-go1/eval.json", "55693cd"),
+                 dodger=("react-k2/h100/eval-cpu-go1/eval.json", "bd6d5b1"),
+                 planner=("dodger/cpu/planner-go1-direction-k2/eval.json", "e293f8a"), low="direction", epochs=6),
+}  # fmt: skip
 
 
 def react_k2_rows() -> list[Row]:
   rows = []
-  for robot, (path, low, epochs) in REACT_K2.items():
-    where = f"over the {low} low level, k = 2"
-    rows.append(eval_row(path, "dodger", f"DodgeBallReact-v0, scripted dodger, {robot} {where}: balls hit (%)",
-                         commit=REACT_K2_COMMIT))  # fmt: skip
-    rows.append(eval_row(path, "feudal", f"DodgeBallReact-v0, feudal {robot} ({epochs} epochs) {where}: balls hit (%)",
-                         commit=REACT_K2_COMMIT))  # fmt: skip
+  for robot, runs in REACT_K2.items():
+    where = f"{robot} over the {runs.low} low level, k = 2"
+    for controller, name in (("dodger", "scripted dodger"), ("planner", "planner (an oracle)"),
+                             ("feudal", f"feudal ({runs.epochs} epochs)")):  # fmt: skip
+      path, commit = getattr(runs, controller)
+      rows.append(eval_row(path, controller, f"DodgeBallReact-v0, {name}, {where}: balls hit (%)", commit=commit))
   return rows
 
 
@@ -263,6 +281,15 @@ def learner_goal(path: str = "speed/h200/speed.json", batch: int = 8_192) -> Goa
   return Goal(f"learner >= 2x the graphed updates/s, batch {batch:,}", measured, "n/a (a rate)", "n/a", cited(path))
 
 
+def depth_goal(path: str = "depth/h100/results.jsonl", worlds: int = 8_192, ratio: float = 0.5) -> Goal:
+  """The env step with 32 x 32 depth every step at ``ratio`` or more of the state step's rate."""
+  row = next(r for r in read(path) if r["num_worlds"] == worlds and r["loop"] == "depth"
+             and r["resolution"] == "32x32" and r["render_every"] == 1)  # fmt: skip
+  measured = f"{row['ratio'] * 100:.0f} % on an {row['machine']}: {'met' if row['ratio'] >= ratio else 'not met'}"
+  goal = f"env step with 32 x 32 depth every step >= {ratio * 100:.0f} % of the state step's, {worlds:,} worlds"
+  return Goal(goal, measured, "n/a (a rate)", "n/a", cited(path))
+
+
 def react_goal(path: str = "eval/cpu/react/eval.json") -> Goal:
   hit = read(path)["results"]
   still, steady = hit["still"]["hit_rate"]["mean"], hit["steady"]["hit_rate"]["mean"]
@@ -274,15 +301,15 @@ def react_goal(path: str = "eval/cpu/react/eval.json") -> Goal:
 
 def react_k2_goal(robot: str, limit: float) -> Goal:
   """DodgeBallReact-v0: the learned feudal agent at most ``limit`` hit, and below the scripted
-  dodger over the same low level."""
-  path = REACT_K2[robot][0]
-  hit = read(path)["results"]
-  feudal, dodger = hit["feudal"]["hit_rate"]["mean"], hit["dodger"]["hit_rate"]["mean"]
+  dodger over the same low level; the planner's rate says what that low level allows."""
+  runs = REACT_K2[robot]
+  feudal, dodger, planner = (read(getattr(runs, name)[0])["results"][name]["hit_rate"]["mean"]
+                             for name in ("feudal", "dodger", "planner"))  # fmt: skip
   met = feudal <= limit and feudal < dodger
-  measured = (f"{feudal * 100:.1f} % against the dodger's {dodger * 100:.1f} % (one training seed): "
-              f"{'met' if met else 'not met'}")  # fmt: skip
+  measured = (f"{feudal * 100:.1f} % against the dodger's {dodger * 100:.1f} % and the planner's {planner * 100:.1f} % "
+              f"(one training seed): {'met' if met else 'not met'}")  # fmt: skip
   goal = f"DodgeBallReact-v0: the feudal {robot} is hit by at most {limit * 100:.0f} % and less than the dodger"
-  return Goal(goal, measured, "n/a (an evaluation)", "n/a", cited(path))
+  return Goal(goal, measured, "n/a (an evaluation)", "n/a", cited(runs.feudal[0]))
 
 
 def goals() -> list[Goal]:
@@ -297,6 +324,7 @@ def goals() -> list[Goal]:
     react_goal(),
     react_k2_goal("ant", 0.25),
     react_k2_goal("Go1", 0.15),
+    depth_goal(),
   ]
 
 
