@@ -191,8 +191,9 @@ def test_a_restart_is_recorded_from_epoch_0(tmp_path):
   record = json.loads((tmp_path / "launches.jsonl").read_text())
   assert (record["epochs_before"], record["epochs_after"]) == (0, 2)
   head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True)
-  assert record["commit"] == (head.stdout.strip() if head.returncode == 0 else "unknown")
-  assert len(record["commit"]) == 40 or record["commit"] == "unknown"
+  commit = record["commit"].removesuffix("-dirty")
+  assert commit == (head.stdout.strip() if head.returncode == 0 else "unknown")
+  assert len(commit) == 40 or commit == "unknown"
 
 
 def test_a_resume_is_recorded_from_its_checkpoint_epoch(tmp_path):

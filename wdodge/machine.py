@@ -27,12 +27,22 @@ def card_name(device: str | None) -> str:
 @functools.cache  # one git process per tree: a benchmark asks for every row it writes
 def git_commit(where: pathlib.Path = pathlib.Path(__file__).parent) -> str:
   """The commit of the code that runs (git rev-parse HEAD in this package's tree), so that a
-  result names what it ran; "unknown" outside a git checkout (an installed wheel)."""
+  result names what it ran; "<hash>-dirty" where tracked files differ from that commit
+  (uncommitted edits, or a copy of a newer tree over older git metadata); "unknown" outside a
+  git checkout (an installed wheel)."""
   try:
-    done = subprocess.run(["git", "rev-parse", "HEAD"], cwd=where, capture_output=True, text=True, timeout=10)
+    head = _git(where, "rev-parse", "HEAD")
+    if head.returncode != 0:
+      return "unknown"
+    status = _git(where, "status", "--porcelain", "--untracked-files=no")
   except (OSError, subprocess.TimeoutExpired):
     return "unknown"
-  return done.stdout.strip() if done.returncode == 0 else "unknown"
+  dirty = status.returncode == 0 and status.stdout.strip()
+  return head.stdout.strip() + ("-dirty" if dirty else "")
+
+
+def _git(where: pathlib.Path, *args: str) -> subprocess.CompletedProcess:
+  return subprocess.run(["git", *args], cwd=where, capture_output=True, text=True, timeout=10)
 
 
 def process_age() -> float:
