@@ -1,8 +1,10 @@
 """wdodge.eval of a feudal high level from pixels: loaded from its policy.pt as train_high writes it,
 stepped on a depth env of its run's camera, with the hit rate, the reaction twins and the frame strip."""
 
+import collections
 import dataclasses
 import json
+import pathlib
 
 import numpy as np
 import pytest
@@ -93,6 +95,27 @@ def test_a_pixel_high_level_is_evaluated_on_its_camera(files, tmp_path):
   strip = summary["_frames"]["feudal"]["strip_scene"]
   assert strip.shape[1:] == (240, 320, 3) and strip.std() > 5  # a scene, not a blank
   assert (tmp_path / "depth_strip.png").stat().st_size > 5000
+
+
+def count_loads(monkeypatch) -> collections.Counter:
+  """The torch.load calls from here on, by the file each reads."""
+  loads, load = collections.Counter(), torch.load
+
+  def counted(path, *args, **kwargs):
+    loads[pathlib.Path(path)] += 1
+    return load(path, *args, **kwargs)
+
+  monkeypatch.setattr(torch, "load", counted)
+  return loads
+
+
+def test_each_policy_file_is_read_once_per_evaluation(files, monkeypatch):
+  folder, _ = files
+  config = ev.EvalConfig(controllers=("steady", "feudal"), low=folder / "low.pt", high=(folder / "high.pt",),
+                         num_worlds=N, seeds=(3, 4), episode_steps=5, bootstrap=20, reaction=False)  # fmt: skip
+  loads = count_loads(monkeypatch)
+  ev.evaluate(config, log=lambda line: None)
+  assert loads == {folder / "low.pt": 1, folder / "high.pt": 1}  # the checks, the env's camera, both seeds' runs
 
 
 def test_without_opengl_the_strip_is_skipped_and_said_so(files, tmp_path, monkeypatch):

@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 import torch
-from test_eval_depth import SIZE, pixel_high_level
+from test_eval_depth import SIZE, count_loads, pixel_high_level
 
 import wdodge
 from wdodge import gl, render
@@ -268,3 +268,14 @@ def test_the_video_of_a_pixel_high_level_shows_its_depth_beside_the_scene(pixel_
   env = wdodge.make("DodgeBall-v0", num_worlds=1, seed=0)  # the state policy: the frames as before
   before = render.render(env.mjm, render.record_qpos(env, lambda obs: torch.zeros(1, 8), steps=3))
   np.testing.assert_array_equal(videos["still"], np.stack(before))
+
+
+def test_a_film_reads_each_policy_file_once(pixel_files, tmp_path, monkeypatch):
+  monkeypatch.setattr(gl, "ensure", lambda: "egl")  # no frame is rendered: the loads are what is counted
+  monkeypatch.setattr(render, "render", lambda mjm, qpos: [np.zeros((2, 2, 3), np.uint8)] * len(qpos))
+  monkeypatch.setattr(render, "save_video", lambda frames, path: path)
+  high = ["--high-checkpoint", str(pixel_files / "high.pt"), "--low-checkpoint", str(pixel_files / "low.pt")]
+  monkeypatch.setattr("sys.argv", ["render", "--steps", "2", "--out", str(tmp_path / "film.gif"), *high])
+  loads = count_loads(monkeypatch)
+  render.main()
+  assert loads == {pixel_files / "low.pt": 1, pixel_files / "high.pt": 1}  # the env's camera and the actor: one read

@@ -208,17 +208,20 @@ def ball_view(obs: torch.Tensor, state_size: int, num_balls: int) -> torch.Tenso
   return torch.cat([obs[:, :state_size], nearest], dim=1)
 
 
-def make_controller(name: str, env, config: EvalConfig, seed: int, checkpoint: pathlib.Path | None) -> Controller:
-  """A fresh controller (its clock at the episode's start) for ``env``: obs (N, obs_size) -> actions."""
-  device = env.device
+def make_controller(
+  name: str, env, config: EvalConfig, seed: int, checkpoint: pathlib.Path | None, files: "PolicyFiles | None" = None
+) -> Controller:
+  """A fresh controller (its clock at the episode's start) for ``env``: obs (N, obs_size) -> actions.
+  ``files``: the run's policies, read once (None: read here)."""
+  files = files or PolicyFiles(env.device)
   if name == "still":
     return Still(env)
   if name == "flat":
-    flat = FrozenPolicy.from_checkpoint(checkpoint, device)
+    flat = files.policy(checkpoint)
     return Policy(flat, functools.partial(_fit, policy_obs_size=flat.obs_size, env=env))
-  low = FrozenLowLevel.from_checkpoint(config.low, device, state_size=env.state_size)  # robot: check_policies
+  low = files.low(config.low, env.state_size)  # robot: check_policies
   if name == "feudal":
-    high = FrozenPolicy.from_checkpoint(checkpoint, device)
+    high = files.policy(checkpoint)
     if isinstance(high, FrozenPixelPolicy):  # the depth env's dict obs, as it trained on
       return Policy(FeudalPolicy(high, low, config.k), lambda obs: obs)
     return Policy(FeudalPolicy(high, low, config.k), functools.partial(_fit, policy_obs_size=high.obs_size, env=env))
@@ -243,12 +246,14 @@ def _fit(obs: torch.Tensor, policy_obs_size: int, env) -> torch.Tensor:
   raise ValueError(f"the policy takes obs of size {policy_obs_size}; the env gives {given}")
 
 
-def check_policies(config: EvalConfig, env) -> None:
-  """Loads every checkpoint the runs use and checks it fits ``env`` before any rollout, so
-  that a wrong file fails at once and names its argument, not after the runs before it."""
+def check_policies(config: EvalConfig, env, files: "PolicyFiles | None" = None) -> None:
+  """Loads every checkpoint the runs use (into ``files``, the run's; None: a fresh one) and
+  checks it fits ``env`` before any rollout, so that a wrong file fails at once and names its
+  argument, not after the runs before it."""
+  files = files or PolicyFiles(env.device)
   if set(config.controllers) & WALKERS:
     with blame("low", CheckpointMismatch):
-      FrozenLowLevel.from_checkpoint(config.low, env.device, state_size=env.state_size, robot=env.robot)
+      files.low(config.low, env.state_size, env.robot)
   partial_runs = collections.defaultdict(set)  # checkpoint: under which observations it runs
   for _, _, observation, path in runs(config):
     partial_runs[path].add(observation == "partial")
@@ -262,7 +267,7 @@ def check_policies(config: EvalConfig, env) -> None:
     used = {**(high_use if kind == "feudal" else {}), **task_fields(config.task)}  # a run of another task: warned
     for path in getattr(config, name):
       with blame(f"{name} '{path}'", CheckpointMismatch):
-        policy = FrozenPolicy.from_checkpoint(path, env.device)
+        policy = files.policy(path)
         policy.warn_if_trained_on_another(env.robot, path)
         for partial in sorted(partial_runs[path]):
           policy.warn_if_used_otherwise(path, {**used, "env.partial": partial})
@@ -290,13 +295,40 @@ def check_pixel_policy(policy: FrozenPixelPolicy, kind: str, env) -> None:
                      f"{(depth.channels, height, width)}")  # fmt: skip
 
 
-def env_fields(checkpoint: pathlib.Path | None, device) -> dict:
+def env_fields(policy: FrozenPolicy | None) -> dict:
   """The env options a run's policy needs beyond the task's: obs_mode "depth" and the camera
-  config its run trained on (a high level from pixels), else none."""
-  if checkpoint is None:
-    return {}
-  policy = FrozenPolicy.from_checkpoint(checkpoint, device)
+  config its run trained on (a high level from pixels), else none (also for no policy)."""
   return {"obs_mode": "depth", "depth": policy.depth_config} if isinstance(policy, FrozenPixelPolicy) else {}
+
+
+class PolicyFiles:
+  """The policy files of one evaluation or film, each read from disk once onto ``device``: the
+  checks before the runs, the env's fields and every run's controller share what its first read
+  gave. Frozen policies keep no state between calls (a FeudalPolicy's clock is its own), so one
+  copy serves every run; a fresh instance per run keeps a file rewritten between runs from being
+  served stale."""
+
+  def __init__(self, device: torch.device | str):
+    self.device = device
+    self._read: dict[tuple[type, pathlib.Path], FrozenPolicy] = {}
+
+  def policy(self, path: str | os.PathLike) -> FrozenPolicy:
+    """A high level or a flat policy (a FrozenPixelPolicy where it was trained from pixels)."""
+    return self._once(FrozenPolicy, path)
+
+  def low(
+    self, path: str | os.PathLike, state_size: int | None = None, robot: robots.Robot | None = None
+  ) -> FrozenLowLevel:
+    """A low level, checked against ``state_size`` and ``robot`` where given (FrozenLowLevel.check_fits)."""
+    low = self._once(FrozenLowLevel, path)
+    low.check_fits(path, state_size, robot)
+    return low
+
+  def _once(self, kind: type[FrozenPolicy], path: str | os.PathLike) -> FrozenPolicy:
+    key = (kind, pathlib.Path(path))
+    if key not in self._read:
+      self._read[key] = kind.from_checkpoint(path, self.device)
+    return self._read[key]
 
 
 class CheckpointMismatch(ValueError):
@@ -467,7 +499,8 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
   """Runs every controller under every observation variant and env seed; returns the
   statistics per label (``still``, ``feudal``, ``feudal/partial``, ..) and keeps each
   label's flights and first seed's frames (for figures) under ``_flights``/``_frames``."""
-  check_policies(config, wdodge.make(config.task, 1, config.device, robot=config.robot))
+  files = PolicyFiles(config.device)
+  check_policies(config, wdodge.make(config.task, 1, config.device, robot=config.robot), files)
   # One env per observation, reseeded per run: a reset with a seed restarts every world's
   # streams as a fresh make with that seed does, without a build and a graph capture each.
   envs, twin_pools = {}, collections.defaultdict(list)  # per observation: the env, idle twin envs
@@ -476,7 +509,7 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
   checkpoints = collections.Counter(label for label, *_ in planned)
   for label, name, observation, checkpoint in planned:
     per_seed = []
-    fields = env_fields(checkpoint if name == "feudal" else None, config.device)
+    fields = env_fields(files.policy(checkpoint) if name == "feudal" else None)
     for seed in config.seeds:
       partial = observation == "partial"
       key = (partial, fields.get("depth"))  # a high level from pixels steps a depth env of its run's camera
@@ -486,7 +519,7 @@ def evaluate(config: EvalConfig, log: Callable[[str], None] = print) -> dict:
       env = envs[key]
       steps = config.episode_steps or env.max_episode_steps - 1
       twins = Twins(env, steps, config.arrival_margin, twin_pools[key]) if config.reaction else None
-      frames = rollout(env, make_controller(name, env, config, seed, checkpoint), steps, seed, twins)
+      frames = rollout(env, make_controller(name, env, config, seed, checkpoint, files), steps, seed, twins)
       per_seed.append(flights(frames, config))
       if "strip_qpos" in frames and config.out is not None and label not in kept_frames:
         frames["strip_scene"] = _strip_scenes(env, frames, log)

@@ -134,13 +134,18 @@ class FrozenLowLevel(FrozenPolicy):
     warning tells of a low level pretrained on another version of ``robot`` (its run's
     robot_sha256: the asset or fields edited since; files of older runs hold none)."""
     low = super().from_checkpoint(path, device, deterministic)
-    if state_size is not None and low.obs_size != state_size + GOAL_SIZE:
+    low.check_fits(path, state_size, robot)
+    return low
+
+  def check_fits(self, path: str | os.PathLike, state_size: int | None = None, robot: "Robot | None" = None) -> None:
+    """Raises where it does not take ``state_size`` (when given) plus a goal; warns where it
+    was pretrained on another version of ``robot`` (when given). ``path``: its file, for the message."""
+    if state_size is not None and self.obs_size != state_size + GOAL_SIZE:
       raise ValueError(
-        f"a low level for this robot takes obs of size {state_size + GOAL_SIZE} (s_o, g); {path} has {low.obs_size}"
+        f"a low level for this robot takes obs of size {state_size + GOAL_SIZE} (s_o, g); {path} has {self.obs_size}"
       )
     if robot is not None:
-      low.warn_if_trained_on_another(robot, path)
-    return low
+      self.warn_if_trained_on_another(robot, path)
 
   @property
   def state_size(self) -> int:

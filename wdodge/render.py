@@ -16,7 +16,7 @@ import dataclasses
 import pathlib
 import weakref
 from collections.abc import Callable
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import mujoco
 import numpy as np
@@ -27,6 +27,9 @@ from wdodge import gl
 from wdodge.checks import check, check_counts, creatable, is_seed
 from wdodge.envs import BatchedEnv, TaskId, make, observation_fields, partial_tasks, task_fields
 from wdodge.sac.checkpoint import blame
+
+if TYPE_CHECKING:
+  from wdodge.eval import PolicyFiles
 
 Policy = Callable[[torch.Tensor | dict[str, torch.Tensor]], torch.Tensor]  # the dict: obs_mode "depth"
 
@@ -185,35 +188,39 @@ class RenderConfig:
     check(is_seed(self.seed), "seed", "an int in [0, 2**32)", self.seed)
 
 
-def make_env(config: RenderConfig) -> BatchedEnv:
+def make_env(config: RenderConfig, files: "PolicyFiles | None" = None) -> BatchedEnv:
   """One world of the task: of obs_mode "depth" and its run's camera config where the high
-  level was trained from pixels (wdodge.eval.env_fields), else the state obs."""
-  from wdodge.eval import env_fields  # noqa: PLC0415  (as the policies' modules: loaded when a film starts)
+  level was trained from pixels (wdodge.eval.env_fields), else the state obs. ``files``: the
+  film's policies, read once, that make_policy is given too (None: read here)."""
+  from wdodge.eval import PolicyFiles, env_fields  # noqa: PLC0415  (as the policies' modules: loaded when a film starts)
 
   fields = {"robot": config.robot, **observation_fields(config.task, config.partial)}
-  with blame("high_checkpoint"):
-    fields |= env_fields(config.high_checkpoint, config.device)
+  if config.high_checkpoint is not None:
+    with blame("high_checkpoint"):
+      fields |= env_fields((files or PolicyFiles(config.device)).policy(config.high_checkpoint))
   return make(config.task, num_worlds=1, device=config.device, seed=config.seed, **fields)
 
 
-def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
-  from wdodge.feudal import FeudalPolicy, FrozenLowLevel, feudal_use  # noqa: PLC0415
+def make_policy(config: RenderConfig, env: BatchedEnv, files: "PolicyFiles | None" = None) -> Policy:
+  """The film's policy; ``files``: its policies as make_env read them (None: read here)."""
+  from wdodge.eval import PolicyFiles  # noqa: PLC0415
+  from wdodge.feudal import FeudalPolicy, feudal_use  # noqa: PLC0415
+
+  files = files or PolicyFiles(env.device)
 
   if (config.high_checkpoint is None) != (config.low_checkpoint is None):
     raise ValueError("high_checkpoint and low_checkpoint go together (the feudal agent)")
   if config.high_checkpoint is not None:
     if config.task not in partial_tasks():
       raise ValueError(f"the feudal agent plays the dodge-ball tasks, got task {config.task!r}")
-    high = _policy_for(env, config, "high_checkpoint")
+    high = _policy_for(env, config, "high_checkpoint", files)
     with blame("low_checkpoint"):
-      low = FrozenLowLevel.from_checkpoint(
-        config.low_checkpoint, env.device, state_size=env.state_size, robot=env.robot
-      )
+      low = files.low(config.low_checkpoint, env.state_size, env.robot)
     used = {**feudal_use(config.k, config.low_checkpoint), "env.partial": config.partial, **task_fields(config.task)}
     high.warn_if_used_otherwise(config.high_checkpoint, used)
     return FeudalPolicy(high, low, config.k)
   if config.checkpoint is not None:
-    flat = _policy_for(env, config, "checkpoint")
+    flat = _policy_for(env, config, "checkpoint", files)
     if config.task in partial_tasks():
       flat.warn_if_used_otherwise(config.checkpoint, {"env.partial": config.partial, **task_fields(config.task)})
     return flat
@@ -222,14 +229,13 @@ def make_policy(config: RenderConfig, env: BatchedEnv) -> Policy:
   return lambda obs: torch.zeros(1, env.action_size, device=env.device)
 
 
-def _policy_for(env: BatchedEnv, config: RenderConfig, name: str):
+def _policy_for(env: BatchedEnv, config: RenderConfig, name: str, files: "PolicyFiles"):
   from wdodge.eval import check_pixel_policy  # noqa: PLC0415
   from wdodge.feudal import check_subgoal_action_size  # noqa: PLC0415
   from wdodge.sac.pixels import FrozenPixelPolicy  # noqa: PLC0415
-  from wdodge.sac.policy import FrozenPolicy  # noqa: PLC0415
 
   with blame(name):
-    policy = FrozenPolicy.from_checkpoint(getattr(config, name), env.device)
+    policy = files.policy(getattr(config, name))
   if isinstance(policy, FrozenPixelPolicy):
     if name != "high_checkpoint":
       raise ValueError(f"{name} is a policy from pixels (obs_mode 'depth'), a feudal high level: render it "
@@ -255,8 +261,11 @@ def main():
   config = tyro.cli(RenderConfig)
   try:  # a wrong argument or a machine without OpenGL, not a bug: its message, no traceback
     gl.ensure()  # before anything is built: a machine without OpenGL learns it at once
-    env = make_env(config)
-    policy = make_policy(config, env)
+    from wdodge.eval import PolicyFiles  # noqa: PLC0415
+
+    files = PolicyFiles(config.device)  # make_env reads a high level's camera from it, make_policy its actor
+    env = make_env(config, files)
+    policy = make_policy(config, env, files)
   except (ValueError, gl.NoOpenGL) as error:
     raise SystemExit(f"wdodge.render: error: {error}") from None
   qpos, depth = record(env, policy, config.steps)
