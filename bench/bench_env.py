@@ -52,14 +52,19 @@ class BenchConfig:
   """Append the results as JSON lines to this file."""
 
 
-def _timed(fn, device: wp.Device, seconds: float) -> float:
-  """Calls per second of ``fn``: a warm-up call, a short probe, then a timed loop."""
-  fn()
+def _timed(fn, device: wp.Device | torch.device | str, seconds: float | None = None, calls: int | None = None) -> float:
+  """Calls per second of ``fn`` over a loop synchronised with ``device`` at its ends only
+  (every stream of the card: Warp's and torch's alike): ``calls`` calls where given (the
+  caller warmed it up), else a warm-up call, a short probe, and as many as fill ``seconds``."""
+  device = wp.get_device(str(device))  # a torch.device names the same card
+  if calls is None:
+    fn()
+    wp.synchronize_device(device)
+    start = time.perf_counter()
+    fn()
+    wp.synchronize_device(device)
+    calls = max(3, int(seconds / max(time.perf_counter() - start, 1e-6)))
   wp.synchronize_device(device)
-  start = time.perf_counter()
-  fn()
-  wp.synchronize_device(device)
-  calls = max(3, int(seconds / max(time.perf_counter() - start, 1e-6)))
   start = time.perf_counter()
   for _ in range(calls):
     fn()

@@ -10,9 +10,10 @@ train_high gpu; "flat": SAC on Direction-v0, as pretrain_low gpu), three loops s
   eager: collector.step with the policies acting, its torch work launched from Python;
   captured: the same replayed as two CUDA graphs around the env's own graph (CUDA only).
 The networks are untrained (the speed is the same) and no update runs between steps. Each loop
-is timed over --steps steps closed by a device synchronize, in interleaved rounds; the median
-is kept. Every row goes to --out-dir/collect_speed.jsonl as it is measured (a row that fails,
-out of memory say, says why and the others go on); collect_speed.md holds the table.
+is timed over --steps steps closed by a device synchronize (bench_env's _timed, in its form of
+a fixed count), in interleaved rounds; the median is kept. Every row goes to
+--out-dir/collect_speed.jsonl as it is measured (a row that fails, out of memory say, says why
+and the others go on); collect_speed.md holds the table.
 """
 
 import dataclasses
@@ -20,12 +21,12 @@ import gc
 import json
 import pathlib
 import statistics
-import time
 import traceback
 
 import torch
 import tyro
 import warp as wp
+from bench_env import _timed
 
 import wdodge
 from wdodge.feudal import FeudalCollector, FrozenLowLevel
@@ -93,21 +94,6 @@ def loops(config: BenchConfig, learner: str, env) -> dict:
   return out
 
 
-def synchronize(device: torch.device) -> None:
-  if device.type == "cuda":
-    torch.cuda.synchronize(device)
-
-
-def timed(step, steps: int, device: torch.device) -> float:
-  """Seconds per step over ``steps`` steps."""
-  synchronize(device)
-  start = time.perf_counter()
-  for _ in range(steps):
-    step()
-  synchronize(device)
-  return (time.perf_counter() - start) / steps
-
-
 def measure(config: BenchConfig, learner: str, num_worlds: int) -> list[dict]:
   env = wdodge.make(TASKS[learner], num_worlds, device=config.device, check_actions=False)
   env.reset(seed=0)
@@ -118,7 +104,7 @@ def measure(config: BenchConfig, learner: str, num_worlds: int) -> list[dict]:
   seconds = {name: [] for name in steps}
   for _ in range(config.rounds):  # interleaved: a machine's drift hits every loop alike
     for name, step in steps.items():
-      seconds[name].append(timed(step, config.steps, env.device))
+      seconds[name].append(1 / _timed(step, env.device, calls=config.steps))  # seconds per step
   base = {"learner": learner, "task": TASKS[learner], "num_worlds": num_worlds, "device": config.device,
           "card": card_name(config.device), "commit": git_commit(), "steps": config.steps, "rounds": config.rounds,
           "hidden_sizes": list(config.hidden_sizes), "n_step": config.n_step}  # fmt: skip
