@@ -154,12 +154,17 @@ def test_sb3_vec_monitor_takes_the_env_without_a_warning():
 
   from wdodge.learners.sb3 import SB3VecEnv
 
+  class LoggedMonitor(VecMonitor):  # a subclass asks through VecMonitor.__init__ too
+    pass
+
   base = SB3VecEnv("Direction-v0", num_envs=NUM_ENVS, max_episode_steps=EPISODE)
   with warnings.catch_warnings():
     warnings.simplefilter("error")  # no "already wrapped with a `Monitor`" warning
     env = VecMonitor(base)
     VecMonitor(VecNormalize(base))
+    LoggedMonitor(base)
   assert base.env_is_wrapped(Monitor) == [True] * NUM_ENVS  # evaluate_policy's question still gets True
+  assert VecNormalize(base).env_is_wrapped(Monitor) == [True] * NUM_ENVS  # also through a wrapper's
   env.reset()
   returns = np.zeros(NUM_ENVS)
   for _ in range(EPISODE):

@@ -110,8 +110,18 @@ class SB3VecEnv(_vec_env.VecEnv):
 
 
 def _asked_by_vec_monitor() -> bool:
-  """Whether a VecMonitor's constructor asks (through any wrappers between): it asks only to
-  warn that its entries replace Monitor's, which here hold the same returns and lengths."""
+  """Whether a VecMonitor's constructor asks (through any wrappers between).
+
+  Stable-Baselines3 asks ``env_is_wrapped(Monitor)`` in two places, with the same arguments,
+  wanting opposite answers. ``evaluate_policy`` asks only where no VecMonitor wraps the env
+  (``is_vecenv_wrapped(env, VecMonitor) or env.env_is_wrapped(Monitor)[0]``); on True it reads
+  the returns from ``info["episode"]`` instead of summing the rewards a VecNormalize may have
+  scaled, on False it warns. ``VecMonitor.__init__`` asks before it links itself to its
+  ``venv``, only to warn that its ``episode`` entries (r, l, t; the task's metrics dropped)
+  replace Monitor's, which here hold the same returns and lengths. Neither the call, the env's
+  state nor the wrapper chain tells the two apart, so the asking frame does: the first above
+  the ``env_is_wrapped`` ones. Should a later SB3 ask from elsewhere, it is not found: the
+  warning comes back and evaluate_policy's answer is unchanged."""
   frame = sys._getframe(2)
   while frame is not None and frame.f_code.co_name == "env_is_wrapped":
     frame = frame.f_back
