@@ -11,6 +11,7 @@ import torch
 
 import wdodge
 from wdodge import eval as ev
+from wdodge.controllers import Dodger
 from wdodge.feudal import FrozenLowLevel
 from wdodge.kernels.dodgeball.respawn import HIT
 from wdodge.planner import PENALTY, Planner
@@ -85,7 +86,10 @@ def test_the_planner_takes_the_best_candidate_and_escapes_a_ball_the_steady_walk
   assert env.info["ball_spawned"].all()  # just shot
   state = env.get_state()
   away, threat, time = planner.imminent()
-  assert threat.tolist() == [False, True, True, True, False, True]  # worlds 0 and 4: the line misses by over 2 m
+  # The dodger reads each line against where the root stands: in worlds 0 and 4 it misses by
+  # over 2 m. Relative to the walking root, a ball led at it heads at it: a threat in every world.
+  assert Dodger(env, low, k=2, margin=2.0).imminent()[1].tolist() == [False, True, True, True, False, True]
+  assert threat.all()
   candidates = planner.candidates(away)
   torch.testing.assert_close(candidates[:, :3], torch.stack([away, -away, steady], dim=1))
   torch.testing.assert_close(candidates[0, 3:], torch.tensor([[math.cos(a), math.sin(a)] for a in

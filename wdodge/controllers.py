@@ -94,6 +94,10 @@ class Dodger:
   balls, walking on by 44 %). It is an upper baseline: a learned high level sees only its obs.
   """
 
+  relative_motion = False
+  """Read each flight relative to the root's own velocity (the planner does), rather than
+  against the root where it stands (the dodger's rule, whose committed numbers stand)."""
+
   def __init__(self, env, low: FrozenLowLevel, k: int, margin: float, hidden: frozenset[int] = frozenset()):
     self.env, self.low, self.k, self.margin = env, low, k, margin
     self.hidden = frozenset(hidden)
@@ -113,6 +117,8 @@ class Dodger:
     env = self.env
     rel = (env.ball_pos - env.root_pos[:, None])[..., :2]  # ball from root (N, B, 2)
     vel = env.ball_vel[..., :2]
+    if self.relative_motion:  # the flight as the walking root sees it: a lead-aimed ball heads at it
+      vel = vel - env.root_vel[:, None, :2]
     speed2 = (vel * vel).sum(-1).clamp(min=1e-12)
     time_to_closest = -(rel * vel).sum(-1) / speed2  # > 0: approaching
     miss = rel + time_to_closest[..., None] * vel  # closest point of the line from the root

@@ -24,9 +24,11 @@ PENALTY = 1.0e4  # m: more than any ball-to-root distance in a scene, so that a 
 
 
 class Planner(Dodger):
-  """The dodger's threat test, with the command chosen by lookahead.
+  """The dodger's threat test, read relative to the root's motion, with the command chosen by lookahead.
 
-  Every k steps, where a world has a threat (Dodger.imminent), it scores M candidate commands:
+  Every k steps, where a world has a threat (Dodger.imminent, each flight taken relative to the
+  root's velocity: a ball led at a walking root is a threat however far its line passes from
+  where the root stands), it scores M candidate commands:
   the dodger's way out, its opposite, the command held now, ``bearings`` compass directions at
   the low level's top speed and, over a velocity low level, a stop. A lookahead env of N M
   worlds takes the real env's state, M copies of each world, and walks each copy's candidate,
@@ -37,6 +39,8 @@ class Planner(Dodger):
   (DodgeBallConfig.ball_collisions False): a hidden ball then acts on the lookahead no more than
   on the real world.
   """
+
+  relative_motion = True
 
   def __init__(self, env, low: FrozenLowLevel, k: int, margin: float, bearings: int = 8, horizon: int = 25,
                horizon_margin: int = 3, hidden: frozenset[int] = frozenset()):  # fmt: skip
