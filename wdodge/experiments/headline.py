@@ -208,10 +208,10 @@ class ReactK2:
 REACT_K2 = {
   "ant": ReactK2(feudal=("react-k2-6min/h100/eval-cpu-ant/eval.json", "55693cd"),
                  dodger=("react-k2/h100/eval-cpu-ant/eval.json", "bd6d5b1"),
-                 planner=("dodger/cpu/planner-ant-agile-k2/eval.json", "e293f8a"), low="agile", epochs=30),
+                 planner=("dodger/cpu/planner-ant-agile-k2/eval.json", "9086f66"), low="agile", epochs=30),
   "Go1": ReactK2(feudal=("react-k2-6min/h100/eval-cpu-go1/eval.json", "55693cd"),
                  dodger=("react-k2/h100/eval-cpu-go1/eval.json", "bd6d5b1"),
-                 planner=("dodger/cpu/planner-go1-direction-k2/eval.json", "e293f8a"), low="direction", epochs=6),
+                 planner=("dodger/cpu/planner-go1-direction-k2/eval.json", "9086f66"), low="direction", epochs=6),
 }  # fmt: skip
 
 
