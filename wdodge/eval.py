@@ -8,8 +8,9 @@ Controllers: the built-ins ``still`` (zero actions), ``steady`` (the low level w
 random direction per world for the whole episode), ``random`` (a new random direction
 every k steps), ``dodger`` (the scripted dodger: reads the true ball states from the
 simulator and walks away from the most imminent ball's line; wdodge.controllers), ``planner``
-(an oracle: the dodger's threat test, its command chosen among candidates each tried ahead in
-a copy of the simulator; wdodge.planner: a bound on what a high level over --low can get), and
+(an oracle: the dodger's threat test relative to the root's motion, its command chosen among
+candidates each tried ahead in a copy of the simulator; wdodge.planner: a bound on what a high
+level over --low can get), and
 policies: ``feudal`` (each ``--high`` checkpoint over ``--low``) and ``flat`` (each
 ``--flat`` end-to-end checkpoint). Several checkpoints of one kind are training seeds. Each
 runs one episode of ``num_worlds`` worlds per env seed, fully and/or partially observed.
