@@ -10,10 +10,13 @@ copy and check). Both are replayed back to back and timed with a device synchron
 """
 
 import dataclasses
+import gc
 import json
 import pathlib
 import statistics
 import time
+import traceback
+from collections.abc import Callable
 
 import mujoco
 import mujoco_warp as mjw
@@ -70,6 +73,27 @@ def _timed(fn, device: wp.Device | torch.device | str, seconds: float | None = N
     fn()
   wp.synchronize_device(device)
   return calls / (time.perf_counter() - start)
+
+
+def record_rows(rows: list[dict], measure: Callable[[], list[dict]], failed: dict, device: str, out: pathlib.Path,
+                markdown: Callable[[list[dict]], str]) -> None:  # fmt: skip
+  """Appends measure()'s rows to ``rows``, or, where it raises (out of memory, say: the other rows
+  still come), one row of ``failed`` with the error; frees the memory it held; appends the new rows
+  to ``out`` (a .jsonl) as they come and rewrites the table beside it (.md) from all of ``rows``."""
+  try:
+    new = measure()
+  except Exception as error:
+    traceback.print_exc()
+    new = [{**failed, "error": repr(error)[:300]}]
+  gc.collect()  # the env and buffers measured go before the next are built
+  if device.startswith("cuda"):
+    torch.cuda.empty_cache()
+  rows += new
+  with open(out, "a") as f:
+    f.writelines(json.dumps(row) + "\n" for row in new)
+  out.with_suffix(".md").write_text(markdown(rows))
+  for row in new:
+    print(json.dumps(row), flush=True)
 
 
 def _capture(fn, device: wp.Device):

@@ -17,16 +17,13 @@ and the others go on); collect_speed.md holds the table.
 """
 
 import dataclasses
-import gc
-import json
 import pathlib
 import statistics
-import traceback
 
 import torch
 import tyro
 import warp as wp
-from bench_env import _timed
+from bench_env import _timed, record_rows
 
 import wdodge
 from wdodge.feudal import FeudalCollector, FrozenLowLevel
@@ -143,20 +140,9 @@ def main():
   rows = []
   for num_worlds in config.num_worlds:
     for learner in config.learners:
-      try:
-        new = measure(config, learner, num_worlds)
-      except Exception as error:  # out of memory at the largest count, say: the other rows still come
-        traceback.print_exc()
-        new = [{"learner": learner, "num_worlds": num_worlds, "device": config.device, "error": repr(error)[:300]}]
-      gc.collect()  # the env and buffers of this count go before the next is built
-      if config.device.startswith("cuda"):
-        torch.cuda.empty_cache()
-      rows += new
-      with open(config.out_dir / "collect_speed.jsonl", "a") as f:
-        f.writelines(json.dumps(row) + "\n" for row in new)
-      (config.out_dir / "collect_speed.md").write_text(markdown(rows))
-      for row in new:
-        print(json.dumps(row), flush=True)
+      failed = {"learner": learner, "num_worlds": num_worlds, "device": config.device}
+      record_rows(rows, lambda: measure(config, learner, num_worlds), failed, config.device,  # noqa: B023 (called at once)
+                  config.out_dir / "collect_speed.jsonl", markdown)  # fmt: skip
   print(markdown(rows))
 
 

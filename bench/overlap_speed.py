@@ -17,15 +17,13 @@ they are measured, with the card and commit; overlap_speed.md holds the table.
 """
 
 import dataclasses
-import gc
-import json
 import pathlib
 import statistics
-import traceback
 
 import torch
 import tyro
 import warp as wp
+from bench_env import record_rows
 
 import wdodge
 from wdodge.feudal import FeudalCollector, FrozenLowLevel
@@ -161,20 +159,9 @@ def main():
   config.out_dir.mkdir(parents=True, exist_ok=True)
   rows = []
   for learner in config.learners:
-    try:
-      new = measure(config, learner)
-    except Exception as error:  # out of memory, say: the other learner still comes
-      traceback.print_exc()
-      new = [{"learner": learner, "device": config.device, "error": repr(error)[:300]}]
-    gc.collect()
-    if config.device.startswith("cuda"):
-      torch.cuda.empty_cache()
-    rows += new
-    with open(config.out_dir / "overlap_speed.jsonl", "a") as f:
-      f.writelines(json.dumps(row) + "\n" for row in new)
-    (config.out_dir / "overlap_speed.md").write_text(markdown(rows))
-    for row in new:
-      print(json.dumps(row), flush=True)
+    failed = {"learner": learner, "device": config.device}
+    record_rows(rows, lambda: measure(config, learner), failed, config.device,  # noqa: B023 (called at once)
+                config.out_dir / "overlap_speed.jsonl", markdown)  # fmt: skip
   print(markdown(rows))
 
 
