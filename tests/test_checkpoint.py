@@ -8,6 +8,7 @@ import re
 import pytest
 import torch
 from gym_worlds import GymWorlds
+from resumed_runs import straight_and_resumed
 
 from wdodge.sac import SACConfig, UpdateSchedule, logs, rundir, trainer
 from wdodge.sac import checkpoint as ckpt
@@ -179,16 +180,7 @@ def test_resumed_run_of_a_wdodge_task_matches_the_uninterrupted_one(tmp_path, n_
     torch.manual_seed(0)
     return trainer.flat_learner(wdodge.make("Direction-v0", num_worlds=4, seed=0, max_episode_steps=30), config)
 
-  def run(directory, epochs, resume=False):
-    run_config = trainer.RunConfig(
-      epochs=epochs, samples_per_epoch=80, checkpoint_every=1, progress=False, resume=resume
-    )
-    trainer.train(learner(), run_config, directory, seed=0, config={}, title="t")
-    return logs.read_csv(directory / logs.CSV_NAME)
-
-  straight = run(tmp_path / "straight", epochs=4)
-  run(tmp_path / "resumed", epochs=2)
-  resumed = run(tmp_path / "resumed", epochs=4, resume=True)
+  straight, resumed = straight_and_resumed(learner, tmp_path)
   compared = ("episodes", "return", "length", "critic_loss", "actor_loss", "alpha")
   assert [[r[k] for k in compared] for r in resumed] == [[r[k] for k in compared] for r in straight]
   assert any(float(r["episodes"]) > 0 for r in straight[2:])  # episodes ended after the resume

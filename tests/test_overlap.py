@@ -9,8 +9,9 @@ import dataclasses
 import pytest
 import torch
 from gym_worlds import GymWorlds
+from resumed_runs import straight_and_resumed
 
-from wdodge.sac import SAC, ReplayBuffer, SACConfig, distributed, logs, trainer
+from wdodge.sac import SAC, ReplayBuffer, SACConfig, distributed, trainer
 from wdodge.sac.agent import UpdateSchedule, check_device
 from wdodge.sac.collect import FlatCollector
 from wdodge.sac.overlap import ActingCopy, Overlap, Phase, phases
@@ -216,15 +217,7 @@ def test_an_overlapped_run_resumed_from_its_checkpoint_matches_the_uninterrupted
     acting = ActingCopy(agent)
     return trainer.Learner(agent, replay, FlatCollector(env, acting, replay), env.num_worlds, acting)
 
-  def run(directory, epochs, resume=False):
-    run_config = trainer.RunConfig(epochs=epochs, samples_per_epoch=80, checkpoint_every=1, progress=False,
-                                   resume=resume)  # fmt: skip
-    trainer.train(learner(), run_config, directory, seed=0, config={}, title="t")
-    return logs.read_csv(directory / logs.CSV_NAME)
-
-  straight = run(tmp_path / "straight", epochs=4)
-  run(tmp_path / "resumed", epochs=2)
-  resumed = run(tmp_path / "resumed", epochs=4, resume=True)
+  straight, resumed = straight_and_resumed(learner, tmp_path)
   compared = ("episodes", "return", "critic_loss", "actor_loss", "alpha", "updates")
   assert [[r[k] for k in compared] for r in resumed] == [[r[k] for k in compared] for r in straight]
   assert [int(r["updates"]) for r in straight] == [8, 48, 88, 128]  # 0.5 per sample past 64 of 80 an epoch
