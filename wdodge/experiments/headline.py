@@ -209,9 +209,9 @@ REACT_K2 = {
   "ant": ReactK2(feudal=("react-k2-6min/h100/eval-cpu-ant/eval.json", "55693cd"),
                  dodger=("react-k2/h100/eval-cpu-ant/eval.json", "bd6d5b1"),
                  planner=("dodger/cpu/planner-ant-agile-k2/eval.json", "9086f66"), low="agile", epochs=30),
-  "Go1": ReactK2(feudal=("react-k2-6min/h100/eval-cpu-go1/eval.json", "55693cd"),
+  "Go1": ReactK2(feudal=("react-k2-long/h100/eval-cpu-go1/eval.json", "7466090"),
                  dodger=("react-k2/h100/eval-cpu-go1/eval.json", "bd6d5b1"),
-                 planner=("dodger/cpu/planner-go1-direction-k2/eval.json", "9086f66"), low="direction", epochs=6),
+                 planner=("dodger/cpu/planner-go1-direction-k2/eval.json", "9086f66"), low="direction", epochs=31),
 }  # fmt: skip
 
 
