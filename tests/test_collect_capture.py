@@ -191,10 +191,14 @@ def test_graphed_collection_is_refused_off_cuda():
 
 # ---- CUDA ----------------------------------------------------------------------------------
 
-GPU_WORLDS, GPU_STEPS, GPU_RANDOM = 32, 16, 6  # each layout of the absorbing step warms up twice, then replays
 # Two eager runs of one seed part by up to 1e-4 after 16 steps on an H100 (atomic sums in another
 # order; results/capture-check/h100/divergence.json): 12 steps stay well within the match's 1e-4.
 GPU_MATCH_STEPS = 12
+# Each key warms up twice and is captured on its third call; the absorbing step's key takes the
+# action's address, new on each eager acting call. With 4 random steps the random acting graph
+# replays on step 4, the policy's from step 7, and the absorbing step meets each obs buffer with
+# that action a third time on steps 11 and 12, within GPU_MATCH_STEPS.
+GPU_WORLDS, GPU_STEPS, GPU_RANDOM = 32, 16, 4
 
 
 class NaNActionAt:
