@@ -56,3 +56,14 @@ def test_time_goal_unreached_by_a_seed_is_not_met(results):
 def test_one_seed_gives_no_interval():
   assert headline.span({"mean": 9.5, "lo": float("nan"), "hi": float("nan")}) == "none (one seed)"
   assert headline.span({"mean": 0.2, "lo": 0.1, "hi": 0.3}, ".1f", 100) == "[10.0, 30.0]"
+
+
+@pytest.mark.parametrize("hit, flipped, verdict", [(0.008, 0.004, "met"), (0.008, 0.02, "not met"),
+                                                   (0.02, 0.0, "not met")])  # fmt: skip
+def test_dodgeball_goal_needs_both_the_dodged_share_and_few_flipped_shots(tmp_path, monkeypatch, hit, flipped, verdict):
+  monkeypatch.setattr(headline, "RESULTS", tmp_path)
+  feudal = {"flights": 1000, "hit_rate": {"mean": hit}, "flipped": {"mean": flipped}}
+  (tmp_path / "eval.json").write_text(json.dumps({"config": {"high": ["a", "b"]}, "results": {"feudal": feudal}}))
+  goal = headline.dodgeball_goal("ant", "eval.json")
+  dodged = f"{(1 - hit) * 100:.1f} % dodged, {flipped * 100:.1f} % shot at a flipped robot"
+  assert goal.epochs_only == f"{dodged} (1,000 flights, 2 trained): {verdict}"

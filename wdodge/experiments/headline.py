@@ -312,6 +312,19 @@ def react_k2_goal(robot: str, limit: float) -> Goal:
   return Goal(goal, measured, "n/a (an evaluation)", "n/a", cited(runs.feudal[0]))
 
 
+def dodgeball_goal(robot: str, path: str, dodged: float = 0.99, flipped: float = 0.01) -> Goal:
+  """DodgeBall-v0: the feudal agent dodges ``dodged`` or more of the counted flights in evaluation,
+  with at most ``flipped`` of them shot at a flipped robot (the low level's falls)."""
+  result = read(path)["results"]["feudal"]
+  hit, down = result["hit_rate"]["mean"], result["flipped"]["mean"]
+  met = 1.0 - hit >= dodged and down <= flipped
+  trained = len(read(path)["config"]["high"])
+  measured = (f"{(1.0 - hit) * 100:.1f} % dodged, {down * 100:.1f} % shot at a flipped robot "
+              f"({result['flights']:,} flights, {trained} trained): {'met' if met else 'not met'}")  # fmt: skip
+  goal = f"DodgeBall-v0: the feudal {robot} dodges >= {dodged * 100:.0f} %, <= {flipped * 100:.0f} % shot flipped"
+  return Goal(goal, measured, "n/a (an evaluation)", "n/a", cited(path))
+
+
 def goals() -> list[Goal]:
   h200, h100 = "gpu-healthy/h200/summary.json", "gpu-healthy/h100/summary.json"
   return [
@@ -324,6 +337,8 @@ def goals() -> list[Goal]:
     react_goal(),
     react_k2_goal("ant", 0.25),
     react_k2_goal("Go1", 0.15),
+    dodgeball_goal("ant", "gpu-healthy/h200/eval/eval.json"),
+    dodgeball_goal("Go1", "training-go1/h100/eval-cpu/eval.json"),
     depth_goal(),
   ]
 
