@@ -200,6 +200,23 @@ def test_flights_shot_at_a_flipped_robot_are_counted_apart():
   assert stats["hit_rate"]["mean"] == pytest.approx(2 / 3)
 
 
+def test_hit_rates_by_arrival_time_part_fast_balls_from_slow():
+  """Balls shot from 5 m at 2 m/s (2.5 s to arrive; one hit of two) and at 7 m/s (5/7 s; hit):
+  two bands, each with its own hit rate; the empty bands are left out."""
+  steps, hit = 80, np.zeros(80, bool)
+  hit[40:] = True
+  root, root_vel = _root(steps, 0, (0.0, 0.0, 0.0))
+  episodes = []
+  for speed, h in ((2.0, None), (2.0, hit), (7.0, hit)):
+    ball, ball_vel = _straight_ball(steps, velocity=(-speed, 0.0, 0.0))
+    episodes.append([_flight(_frames(steps, root, root_vel, ball, ball_vel, hit=h))])
+  assert [ep[0]["arrival"] for ep in episodes] == pytest.approx([2.5, 2.5, 5.0 / 7.0])
+  bands = ev.summarise([episodes], resamples=50)["hit_rate_by_arrival"]
+  assert list(bands) == ["0.7-0.8 s", "2-4 s"]
+  assert bands["0.7-0.8 s"]["mean"] == 1.0 and bands["0.7-0.8 s"]["n"] == 1
+  assert bands["2-4 s"]["mean"] == 0.5 and bands["2-4 s"]["n"] == 2
+
+
 @pytest.mark.parametrize("robot", ["ant", "go1"])
 def test_root_up_against_mujoco_on_random_orientations(robot):
   """env.root_up is the z-z entry of the root's rotation matrix (mju_quat2Mat) for any unit quaternion."""
@@ -380,7 +397,8 @@ def test_evaluate_end_to_end(tmp_path):
   counted = [f for world in flights for f in world if f["counted"]]
   assert saved["results"]["still"]["hit_rate"]["mean"] == pytest.approx(np.mean([f["hit"] for f in counted]))
   assert saved["results"]["still"]["flights"] == len(counted) > 0
-  for name in ("hit_rate.png", "reaction.png", "paths.png"):
+  assert sum(band["n"] for band in saved["results"]["still"]["hit_rate_by_arrival"].values()) == len(counted)
+  for name in ("hit_rate.png", "reaction.png", "paths.png", "hit_by_arrival.png"):
     assert (tmp_path / name).stat().st_size > 1000
   # Three steps: no flight lasts long enough to count, so no statistic has a value: null, not NaN.
   lines = []

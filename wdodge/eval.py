@@ -33,6 +33,8 @@ Per flight (a ball's shot, until its next shot or the episode's end):
     share of measured flights with a reaction, its time after the first seen step (s) and
     the ball's distance to the root then (m). A controller that never reads the ball never
     reacts; a flight whose world restarted its episode is not measured.
+  arrival: the ball's straight time to the root from its shot (s): distance over speed. Hit
+    rates are also reported per arrival band (ARRIVAL_BANDS): which balls come too fast.
   flipped: the robot was past its side when the ball was shot (its root's up axis pointing
     down, ``env.root_up`` < 0): an ant on its back cannot walk, so its hits are the low
     level's falls rather than the high level's dodging. Reported: the share of flights shot
@@ -403,12 +405,13 @@ def _flight(frames, w, b, start, stop, dt, config: EvalConfig) -> dict:
   ball, root = frames["ball_pos"][start:stop, w, b], frames["root_pos"][start:stop, w]
   distance = np.linalg.norm(ball - root, axis=1)
   closest = int(np.argmin(distance))
-  window = reaction.arrival_window(distance[0], np.linalg.norm(frames["ball_vel"][start, w, b]), dt,
-                                   config.arrival_margin)  # fmt: skip
+  speed = float(np.linalg.norm(frames["ball_vel"][start, w, b]))
+  window = reaction.arrival_window(distance[0], speed, dt, config.arrival_margin)
   hit = frames["hit"][start:stop, w, b]
   record = {
     "ball": b, "start": int(start), "hit": bool(hit.any()),
     "closest": float(distance.min()), "counted": bool(stop - start - 1 >= window),
+    "arrival": float(distance[0] / speed) if speed > 0 else float("inf"),
     "flipped": bool(frames["root_up"][start, w] < 0.0), "measured": False,
     "reaction_time": float("nan"), "reaction_distance": float("nan"),
   }  # fmt: skip
@@ -476,7 +479,24 @@ def summarise(episodes: list[list[list[dict]]], resamples: int) -> dict:
     "hit_rate_flipped": bootstrap(hit_if(True), resamples),
     "reaction_time": bootstrap(values(itemgetter("reaction_time")), resamples),
     "reaction_distance": bootstrap(values(itemgetter("reaction_distance")), resamples),
+    "hit_rate_by_arrival": by_arrival(values, resamples),
   }
+
+
+# Straight arrival times (s) that part the flights for hit_rate_by_arrival: DodgeBallReact-v0's
+# balls arrive in 0.4-1.0 s, DodgeBall-v0's in about 2.5 s.
+ARRIVAL_BANDS = (0.0, 0.5, 0.6, 0.7, 0.8, 1.0, 2.0, 4.0, float("inf"))
+
+
+def by_arrival(values: Callable, resamples: int) -> dict[str, dict]:
+  """The hit rate of the counted flights of each arrival band that holds any: "lo-hi s"
+  -> its bootstrap statistic (``values`` as in summarise)."""
+  out = {}
+  for lo, hi in zip(ARRIVAL_BANDS[:-1], ARRIVAL_BANDS[1:]):
+    stat = bootstrap(values(lambda f, lo=lo, hi=hi: float(f["hit"]) if lo <= f["arrival"] < hi else np.nan), resamples)
+    if stat["n"]:
+      out[f"{lo:g}-{hi:g} s"] = stat
+  return out
 
 
 # ---- the evaluation ------------------------------------------------------------------------
@@ -596,6 +616,7 @@ def write(summary: dict, flights_by_label: dict, frames_by_label: dict, config: 
   title = f"{summary['task']}, {config.robot}"
   eval_plots.hit_rates(summary["results"], out / "hit_rate.png", title)
   eval_plots.reactions(flights_by_label, out / "reaction.png", title)
+  eval_plots.hit_by_arrival(summary["results"], out / "hit_by_arrival.png", title)
   eval_plots.paths(frames_by_label, out / "paths.png", min(config.paths, config.num_worlds), title)
   for label, frames in frames_by_label.items():
     if frames.get("strip_scene") is not None:  # a high level from pixels: its image beside the scene

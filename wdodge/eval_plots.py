@@ -37,6 +37,31 @@ def hit_rates(results: dict, path: pathlib.Path, title: str) -> None:
   plt.close(fig)
 
 
+def hit_by_arrival(results: dict, path: pathlib.Path, title: str) -> None:
+  """Hit rate per straight arrival band (the ball's distance over its speed at the shot), one
+  line per controller label with its 95 % bootstrap interval: which balls come too fast."""
+  bands = list(dict.fromkeys(band for r in results.values() for band in r["hit_rate_by_arrival"]))
+  bands.sort(key=lambda band: float(band.split("-")[0]))
+  fig, ax = plt.subplots(figsize=(max(4.8, 1.5 + 0.9 * len(bands)), 3.2))
+  for i, (label, result) in enumerate(results.items()):
+    stats = result["hit_rate_by_arrival"]
+    x = [j for j, band in enumerate(bands) if band in stats]
+    mean = np.array([stats[bands[j]]["mean"] for j in x])
+    err = [mean - [stats[bands[j]]["lo"] for j in x], np.array([stats[bands[j]]["hi"] for j in x]) - mean]
+    ax.errorbar(np.array(x) + 0.06 * (i - len(results) / 2), mean, yerr=err, marker="o", ms=3, capsize=3,
+                color=f"C{i}", label=label)  # fmt: skip
+  ax.set_xticks(range(len(bands)), bands, fontsize=7)
+  ax.set_ylim(0.0, 1.0)
+  ax.set_xlabel("straight arrival time of the ball from its shot")
+  ax.set_ylabel("balls that hit (fraction)")
+  ax.set_title(f"{title}: hit rate by arrival time, 95% bootstrap CI", fontsize=9)
+  if results:
+    ax.legend(fontsize=7)
+  fig.tight_layout()
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+
+
 def reactions(flights_by_label: dict, path: pathlib.Path, title: str) -> None:
   """Histograms of reaction distance and time per label (full against partial where both ran),
   each label with the share of its measured flights that read a reaction: the root's velocity
