@@ -115,6 +115,7 @@ def _peak(device: wp.Device) -> float:
 def _allocated(device: wp.Device, build):
   """build() and the GiB it allocated."""
   wp.synchronize_device(device)
+  gc.collect()  # else garbage of earlier work freed during build() reads as memory it gave back
   before = _memory(device)
   made = build()
   wp.synchronize_device(device)
