@@ -4,8 +4,7 @@ how far two eager runs of the same seed drift from each other, step by step (CUD
     python bench/capture_divergence.py --out results/capture-check/<card>/divergence.json
 
 For the flat collector (Direction-v0, as pretrain_low) and the feudal one (DodgeBall-v0, as
-train_high; the feudal collector refuses the flag, so its step is swapped for a captured one
-here), three collectors of the same seed run one after the other: eager A, eager B and
+train_high), three collectors of the same seed run one after the other: eager A, eager B and
 captured C. Per step it records max |obs_A - obs_B| and max |obs_A - obs_C| (obs after the
 step). Where the GPU's physics is
 not bitwise repeatable (atomic sums in another order), A and B drift apart too; a capture
@@ -23,7 +22,6 @@ import wdodge
 from wdodge.feudal import FeudalCollector, FrozenLowLevel
 from wdodge.machine import card_name, git_commit
 from wdodge.sac import SAC, ReplayBuffer, SACConfig
-from wdodge.sac.capture import CollectStep
 from wdodge.sac.collect import FlatCollector
 from wdodge.sac.networks import Actor
 from wdodge.sac.normalizer import RunningNormalizer
@@ -51,11 +49,8 @@ def feudal(device: str, num_worlds: int, graphs: bool) -> FeudalCollector:
   torch.manual_seed(0)
   env = wdodge.make("DodgeBall-v0", num_worlds, device=device, check_actions=False)
   low = FrozenLowLevel(Actor(env.state_size + 2, env.action_size, (32, 32)), RunningNormalizer(env.state_size + 2))
-  high = SAC(env.obs_size, 2, SACConfig(hidden_sizes=(32, 32)), device)
-  collector = FeudalCollector(env, high, low.to(device), ReplayBuffer(4096, env.obs_size, 2, device), k=3)
-  if graphs:  # past the collector's refusal: the step it would build with the flag on
-    collector._step = CollectStep(collector._act, env, collector._absorb, True, key=lambda: high.generation)
-  return collector
+  high = SAC(env.obs_size, 2, SACConfig(hidden_sizes=(32, 32), cuda_graph_collect=graphs), device)
+  return FeudalCollector(env, high, low.to(device), ReplayBuffer(4096, env.obs_size, 2, device), k=3)
 
 
 def trace(build, config: DivergenceConfig, graphs: bool) -> list[torch.Tensor]:
