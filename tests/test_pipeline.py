@@ -218,3 +218,12 @@ def test_bad_values_are_refused_by_name(args, message, capsys):
   assert exit_info.value.code == 2
   captured = capsys.readouterr()
   assert message in " ".join((captured.out + captured.err).split())
+
+
+def test_the_go1_react_preset_trains_both_levels_on_the_go1_and_the_high_one_on_react(tiny):
+  directory, _ = tiny  # the cpu preset's balls are no registered preset's: the result says so
+  assert json.loads((directory / RESULT).read_text())["eval"]["task"] == "DodgeBall-v0, fields of its own"
+  config = pipeline.PRESETS["go1-react"][1]
+  assert config.low.env.robot == config.high.env.robot == "go1"
+  assert wdodge.envs.task_of(config.high.env) == "DodgeBallReact-v0" and config.high.feudal.k == 2
+  assert wdodge.envs.task_of(pipeline.PRESETS["gpu"][1].high.env) == "DodgeBall-v0"

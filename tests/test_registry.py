@@ -53,3 +53,12 @@ def test_the_tasks_with_a_partial_observation_and_their_fields():
     wdodge.envs.observation_fields("Direction-v0", True)
   with pytest.raises(ValueError, match=r"partial must be False on Velocity-v0 \(no partial observation\), got True"):
     wdodge.envs.observation_fields("Velocity-v0", True)
+
+
+def test_task_of_names_the_preset_a_config_is():
+  for task, entry in TASKS.items():
+    assert wdodge.envs.task_of(entry.config) == task
+  react = dataclasses.replace(TASKS["DodgeBallReact-v0"].config, robot="go1", partial=True, max_episode_steps=500)
+  assert wdodge.envs.task_of(react) == "DodgeBallReact-v0"  # the fields a run sets of its own aside
+  assert wdodge.envs.task_of(dataclasses.replace(react, ball_speed=(5.0, 8.0))) is None
+  assert wdodge.envs.task_of(wdodge.DodgeBallConfig(num_balls=2)) is None

@@ -5,6 +5,7 @@ threshold: from the process's start, and summed over the launches of a run resum
   python -m wdodge.train.pipeline gpu --seed 1                   # Direction-v0 walker, then DodgeBall-v0
   python -m wdodge.train.pipeline gpu --low-minutes 4 --high-minutes 2
   python -m wdodge.train.pipeline agile                          # Velocity-v0 walker, velocity subgoals
+  python -m wdodge.train.pipeline go1-react                      # the Go1, its high level on DodgeBallReact-v0
   python -m wdodge.train.pipeline cpu --dir /tmp/tiny            # a tiny run on the CPU (a minute)
 The run directory holds low/ (a pretrain_low run), high/ (a train_high run over low/policy.pt),
 evals.jsonl (one row per evaluation), launches.json (each launch's start and wall time, to its
@@ -29,6 +30,7 @@ from tqdm import tqdm  # noqa: E402
 
 import wdodge  # noqa: E402
 from wdodge.checks import check, check_bools, is_finite, is_int  # noqa: E402
+from wdodge.envs import task_fields  # noqa: E402
 from wdodge.feudal import FeudalConfig  # noqa: E402
 from wdodge.sac import SACConfig, rundir, trainer  # noqa: E402
 from wdodge.train import pretrain_low, train_high  # noqa: E402
@@ -94,6 +96,16 @@ _TINY_BALLS = wdodge.DodgeBallConfig(max_episode_steps=50, respawn_period=50, sp
 _GPU_LOW, _GPU_HIGH = pretrain_low.PRESETS["gpu"][1], train_high.PRESETS["gpu"][1]
 # 1,024 worlds of one 1,000-step episode (about 10,000 flights) every 2nd epoch of 7 s.
 _GPU_EVAL = EvalSchedule(every=2, num_worlds=1024)
+_REACT = {name.removeprefix("env."): value for name, value in task_fields("DodgeBallReact-v0").items()}
+# The Go1 on DodgeBallReact-v0 at k = 2 (results/react-k2-long/h100: 8.3 % hit after 31 epochs of
+# 29 s): its direction walker, then the high level on the React preset's balls.
+_GO1_REACT = Config(
+  low=dataclasses.replace(_GPU_LOW, env=dataclasses.replace(_GPU_LOW.env, robot="go1")),
+  high=dataclasses.replace(_GPU_HIGH, env=dataclasses.replace(_GPU_HIGH.env, robot="go1", **_REACT),
+                           feudal=dataclasses.replace(_GPU_HIGH.feudal, k=2)),
+  name="go1-react", low_minutes=5.0, high_minutes=15.0, thresholds=(0.8, 0.85, 0.9),
+  evaluation=EvalSchedule(every=2, num_worlds=256),
+)  # fmt: skip
 
 PRESETS = {
   "gpu": (
@@ -105,6 +117,11 @@ PRESETS = {
     "pretrain_low agile (Velocity-v0) for 5.5 minutes, then train_high gpu with velocity subgoals for 2.",
     Config(low=pretrain_low.PRESETS["agile"][1], name="agile", low_minutes=5.5, high_minutes=2.0,
            high=dataclasses.replace(_GPU_HIGH, feudal=FeudalConfig(subgoal="velocity")), evaluation=_GPU_EVAL),
+  ),
+  "go1-react": (
+    "The Go1 on DodgeBallReact-v0: pretrain_low gpu for 5 minutes, then train_high gpu on the React preset at k = 2 "
+    "for 15, evaluated every 2nd epoch on 256 worlds of an unseen seed; thresholds 80, 85 and 90 % dodged.",
+    _GO1_REACT,
   ),
   "cpu": (
     "A tiny run on the CPU: 4 worlds, 2 epochs each level (of 120 and 200 env samples), small networks (a test's "

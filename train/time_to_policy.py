@@ -16,6 +16,7 @@ import torch
 import wdodge
 from wdodge import eval as ev
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, is_int
+from wdodge.envs import task_of
 from wdodge.feudal import FeudalPolicy, FrozenLowLevel, implied_subgoal
 from wdodge.jsonfile import strict, write_json
 from wdodge.machine import card_name, git_commit
@@ -131,7 +132,11 @@ class Evaluator:
       "launches": len(launches),
       "total_over_launches_s": sum(launch["seconds"] for launch in launches),
       "eval_seeds": list(self.schedule.seeds),
-      "eval": {**dataclasses.asdict(self.schedule), "task": "DodgeBall-v0", "policy": "mean actions of both levels"},
+      "eval": {
+        **dataclasses.asdict(self.schedule),
+        "task": task_of(self.high.env) or "DodgeBall-v0, fields of its own",
+        "policy": "mean actions of both levels",
+      },
       "card": card_name(self.high.device),
       "commit": git_commit(),
       **self.launch,

@@ -69,6 +69,17 @@ def task_fields(task: str) -> dict[str, object]:
   return {f"env.{name}": config[name] for name in names}
 
 
+def task_of(config: SimConfig) -> str | None:
+  """The registered task whose preset ``config`` is: of its config type, with that task's
+  task_fields values (the fields a run may set otherwise, such as the robot, aside); None for
+  a config that is no preset's."""
+  for task, entry in TASKS.items():
+    fields = task_fields(task).items()
+    if type(entry.config) is type(config) and all(getattr(config, n.removeprefix("env.")) == v for n, v in fields):
+      return task
+  return None
+
+
 def make(
   task: str, num_worlds: int = 1, device: str = "cpu", seed: int = 0, config: SimConfig | None = None, **fields
 ) -> BatchedEnv:
