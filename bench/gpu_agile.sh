@@ -10,6 +10,8 @@
 #   K=2 ...                                      # the high level's decision period (env steps)
 #   LOW_FLAGS="--env.command-period 5 40" ...    # more flags for pretrain_low agile
 #   EXTRA="--device cpu ..." ...                 # more flags for every training run
+#   VARIANT=lr1e3 EXTRA="--sac.actor-lr 1e-3" ...  # the runs' names take the variant: two variants of
+#                                                # one robot run side by side in one RUNS and OUT
 #   EVALUATE=0 ...                               # train only (a later call, or the CPU, evaluates)
 #   PACK=1 ...                                   # the stage's files as one $OUT/<stage>.tgz (a call
 #                                                # brings back at most 8 files)
@@ -78,8 +80,8 @@ case "$STAGE" in
     done
     wait
     ;;
-  react) high DodgeBallReact-v0 react "${react[@]}" ;;
-  dodge) high DodgeBall-v0 dodge ;;
+  react) high DodgeBallReact-v0 "react${VARIANT:+_$VARIANT}" "${react[@]}" ;;
+  dodge) high DodgeBall-v0 "dodge${VARIANT:+_$VARIANT}" ;;
   agility)
     for robot in "${robots[@]}"; do
       python bench/agility.py --low "$(low "$robot")" --device cuda --num-worlds 1024 \

@@ -43,6 +43,7 @@ CALLS = [
   ("gpu_agile.sh", ("nope",), {}),
   ("gpu_agile.sh", ("react",), {"ROBOTS": "go1", "SEEDS": "0 1", "K": "2", "LOW_go1": "go1/low.pt"}),
   ("gpu_agile.sh", ("react",), {"ROBOTS": "go1", "EVALUATE": "0"}),
+  ("gpu_agile.sh", ("react",), {"ROBOTS": "ant", "VARIANT": "lr1e3", "EXTRA": "--sac.actor-lr 1e-3"}),
   ("gpu_agile.sh", ("low",), {"LOW_FLAGS": "--env.command-period 5 40", "MINUTES": "5.5"}),
   ("gpu_agile.sh", ("agility",), {"PACK": "1", "LOW_ant": "ant/low.pt"}),
 ]
