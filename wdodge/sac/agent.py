@@ -320,8 +320,10 @@ class SAC:
 
   @torch.no_grad()
   def _update_targets(self) -> None:
-    for target, online in zip(self.critic_target.parameters(), self.critic.parameters()):
-      target.lerp_(online, self.config.tau)
+    # One multi-tensor launch on CUDA for every weight, as torch.optim's foreach steps do, rather
+    # than one per weight: the graphed update is bound by its kernel count (results/profile/h100).
+    targets = list(self.critic_target.parameters())
+    torch._foreach_lerp_(targets, list(self.critic.parameters()), self.config.tau)
 
   def state_dict(self) -> dict:
     """Everything needed to continue training, plus the sizes that rebuild the networks."""
