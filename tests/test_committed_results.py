@@ -1,5 +1,6 @@
 """The committed results under results/ are strict JSON, so that any parser (jq, JavaScript, a
-browser) reads the numbers that the docs quote: Python's json would write and read NaN."""
+browser) reads the numbers that the docs quote: Python's json would write and read NaN; and
+every results folder is in results/README.md's index, with its README."""
 
 import json
 import pathlib
@@ -20,3 +21,10 @@ def test_committed_results_are_strict_json(path):
   lines = text.splitlines() if path.suffix == ".jsonl" else [text]
   for line in filter(str.strip, lines):
     json.loads(line, parse_constant=refuse)
+
+
+def test_every_results_folder_is_indexed_and_has_a_readme():
+  index = (RESULTS / "README.md").read_text()
+  for folder in sorted(p for p in RESULTS.iterdir() if p.is_dir()):
+    assert f"[`{folder.name}`]({folder.name}/)" in index, f"results/README.md does not list {folder.name}"
+    assert any(folder.rglob("README.md")), f"results/{folder.name} has no README.md"
