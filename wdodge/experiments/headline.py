@@ -196,7 +196,7 @@ AGILE_REACT = "agile/h200/react/eval_react_ant/eval.json"
 class ReactK2:
   """DodgeBallReact-v0 at k = 2 for one robot: its feudal high level (trained on an H100), the
   scripted dodger and the planner (an oracle) over the same low level, each a wdodge.eval file
-  of the CPU at env seed 23, with the commit it ran."""
+  of the CPU at unseen env seeds (23; the Go1's feudal and dodger rows 23-25), with the commit it ran."""
 
   feudal: tuple[str, str]
   dodger: tuple[str, str]
@@ -209,8 +209,8 @@ REACT_K2 = {
   "ant": ReactK2(feudal=("react-k2-6min/h100/eval-cpu-ant/eval.json", "55693cd"),
                  dodger=("react-k2/h100/eval-cpu-ant/eval.json", "bd6d5b1"),
                  planner=("dodger/cpu/planner-ant-agile-k2/eval.json", "9086f66"), low="agile", epochs=30),
-  "Go1": ReactK2(feudal=("react-k2-long/h100/eval-cpu-go1/eval.json", "7466090"),
-                 dodger=("react-k2/h100/eval-cpu-go1/eval.json", "bd6d5b1"),
+  "Go1": ReactK2(feudal=("react-k2-long/h100/eval-cpu-go1-seeds/eval.json", "472cde7"),
+                 dodger=("react-k2-long/h100/eval-cpu-go1-seeds/eval.json", "472cde7"),
                  planner=("dodger/cpu/planner-go1-direction-k2/eval.json", "9086f66"), low="direction", epochs=31),
 }  # fmt: skip
 
