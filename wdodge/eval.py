@@ -69,7 +69,7 @@ from wdodge.feudal import FeudalPolicy, FrozenLowLevel, check_subgoal_action_siz
 from wdodge.jsonfile import write_json
 from wdodge.kernels.dodgeball.respawn import WAITING
 from wdodge.machine import card_name
-from wdodge.planner import MAX_BEARINGS, MAX_HORIZON, Planner
+from wdodge.planner import Planner, check_lookahead
 from wdodge.reaction import Twins
 from wdodge.sac.checkpoint import blame
 from wdodge.sac.pixels import FrozenPixelPolicy
@@ -146,9 +146,7 @@ class EvalConfig:
     if set(self.observations) - {"full", "partial"} or not self.observations:
       raise ValueError(f"observations must be among ('full', 'partial'), got {self.observations}")
     check_counts(self, "k", "num_worlds", "bootstrap", "paths")
-    for name, most in (("planner_bearings", MAX_BEARINGS), ("planner_horizon", MAX_HORIZON)):
-      check(is_int(getattr(self, name)) and 1 <= getattr(self, name) <= most, name, f"an int in [1, {most}]",
-            getattr(self, name))  # fmt: skip
+    check_lookahead(self.planner_bearings, self.planner_horizon, ("planner_bearings", "planner_horizon"))
     check_bools(self, "reaction")
     check(is_int(self.arrival_margin) and self.arrival_margin >= 0, "arrival_margin", "an int >= 0 (env steps)",
           self.arrival_margin)  # fmt: skip

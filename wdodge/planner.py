@@ -23,6 +23,12 @@ MAX_HORIZON = 100  # env steps a lookahead may run (5 s at DodgeBall's 0.05 s: l
 PENALTY = 1.0e4  # m: more than any ball-to-root distance in a scene, so that a hit or a flip outranks any distance
 
 
+def check_lookahead(bearings: int, horizon: int, names: tuple[str, str] = ("bearings", "horizon")) -> None:
+  """Refuses a planner's bearings or horizon out of range, named as the caller calls them."""
+  check(is_int(bearings) and 1 <= bearings <= MAX_BEARINGS, names[0], f"an int in [1, {MAX_BEARINGS}]", bearings)
+  check(is_int(horizon) and 1 <= horizon <= MAX_HORIZON, names[1], f"an int in [1, {MAX_HORIZON}] (env steps)", horizon)
+
+
 class Planner(Dodger):
   """The dodger's threat test, read relative to the root's motion, with the command chosen by lookahead.
 
@@ -44,9 +50,7 @@ class Planner(Dodger):
 
   def __init__(self, env, low: FrozenLowLevel, k: int, margin: float, bearings: int = 8, horizon: int = 25,
                horizon_margin: int = 3, hidden: frozenset[int] = frozenset()):  # fmt: skip
-    check(is_int(bearings) and 1 <= bearings <= MAX_BEARINGS, "bearings", f"an int in [1, {MAX_BEARINGS}]", bearings)
-    check(is_int(horizon) and 1 <= horizon <= MAX_HORIZON, "horizon", f"an int in [1, {MAX_HORIZON}] (env steps)",
-          horizon)  # fmt: skip
+    check_lookahead(bearings, horizon)
     check(is_int(horizon_margin) and 0 <= horizon_margin <= MAX_HORIZON, "horizon_margin",
           f"an int in [0, {MAX_HORIZON}] (env steps)", horizon_margin)  # fmt: skip
     super().__init__(env, low, k, margin, hidden)
