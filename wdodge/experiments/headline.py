@@ -315,10 +315,11 @@ def react_k2_goal(robot: str, limit: float) -> Goal:
 def dodgeball_goal(robot: str, path: str, dodged: float = 0.99, flipped: float = 0.01) -> Goal:
   """DodgeBall-v0: the feudal agent dodges ``dodged`` or more of the counted flights in evaluation,
   with at most ``flipped`` of them shot at a flipped robot (the low level's falls)."""
-  result = read(path)["results"]["feudal"]
+  evaluation = read(path)
+  result = evaluation["results"]["feudal"]
   hit, down = result["hit_rate"]["mean"], result["flipped"]["mean"]
   met = 1.0 - hit >= dodged and down <= flipped
-  trained = len(read(path)["config"]["high"])
+  trained = len(evaluation["config"]["high"])
   measured = (f"{(1.0 - hit) * 100:.1f} % dodged, {down * 100:.1f} % shot at a flipped robot "
               f"({result['flights']:,} flights, {trained} trained): {'met' if met else 'not met'}")  # fmt: skip
   goal = f"DodgeBall-v0: the feudal {robot} dodges >= {dodged * 100:.0f} %, <= {flipped * 100:.0f} % shot flipped"
