@@ -194,24 +194,27 @@ AGILE_REACT = "agile/h200/react/eval_react_ant/eval.json"
 
 @dataclasses.dataclass(frozen=True)
 class ReactK2:
-  """DodgeBallReact-v0 at k = 2 for one robot: its feudal high level (trained on an H100), the
-  scripted dodger and the planner (an oracle) over the same low level, each a wdodge.eval file
-  of the CPU at unseen env seeds (23; the Go1's feudal and dodger rows 23-25), with the commit it ran."""
+  """DodgeBallReact-v0 at k = 2 for one robot: its feudal high level (trained on the card its
+  results README names), the scripted dodger and the planner (an oracle) over the same low level,
+  each a wdodge.eval file of the CPU at unseen env seeds (23; the Go1's feudal and dodger rows
+  23-25), with the commit it ran."""
 
   feudal: tuple[str, str]
   dodger: tuple[str, str]
   planner: tuple[str, str]
   low: str
-  epochs: int
+  trained: str  # how long, and how the learner differed from the gpu preset
 
 
 REACT_K2 = {
-  "ant": ReactK2(feudal=("react-k2-6min/h100/eval-cpu-ant/eval.json", "55693cd"),
+  "ant": ReactK2(feudal=("react-nstep/h200/eval-cpu-nstep3/eval.json", "38e8d61"),
                  dodger=("react-k2/h100/eval-cpu-ant/eval.json", "bd6d5b1"),
-                 planner=("dodger/cpu/planner-ant-agile-k2/eval.json", "9086f66"), low="agile", epochs=30),
+                 planner=("dodger/cpu/planner-ant-agile-k2/eval.json", "9086f66"), low="agile",
+                 trained="45 epochs, 3-step returns"),
   "Go1": ReactK2(feudal=("react-k2-long/h100/eval-cpu-go1-seeds/eval.json", "472cde7"),
                  dodger=("react-k2-long/h100/eval-cpu-go1-seeds/eval.json", "472cde7"),
-                 planner=("dodger/cpu/planner-go1-direction-k2/eval.json", "9086f66"), low="direction", epochs=31),
+                 planner=("dodger/cpu/planner-go1-direction-k2/eval.json", "9086f66"), low="direction",
+                 trained="31 epochs"),
 }  # fmt: skip
 
 
@@ -220,7 +223,7 @@ def react_k2_rows() -> list[Row]:
   for robot, runs in REACT_K2.items():
     where = f"{robot} over the {runs.low} low level, k = 2"
     for controller, name in (("dodger", "scripted dodger"), ("planner", "planner (an oracle)"),
-                             ("feudal", f"feudal ({runs.epochs} epochs)")):  # fmt: skip
+                             ("feudal", f"feudal ({runs.trained})")):  # fmt: skip
       path, commit = getattr(runs, controller)
       rows.append(eval_row(path, controller, f"DodgeBallReact-v0, {name}, {where}: balls hit (%)", commit=commit))
   return rows
