@@ -103,8 +103,15 @@ def run(collector, steps: int = STEPS, random_steps: int = RANDOM_STEPS):
   return collector
 
 
-def assert_same(a, b, exact: bool = True) -> None:
-  tol = {"rtol": 0.0, "atol": 0.0} if exact else {"rtol": 1e-4, "atol": 1e-4}
+def storage_gap(a, b) -> float:
+  """The largest difference of two collectors' replay rows (NaN rows equal)."""
+  rows = [(a.replay.storage[name][:-1], b.replay.storage[name][:-1]) for name in a.replay.storage]
+  return max(float((x.float().nan_to_num() - y.float().nan_to_num()).abs().max()) for x, y in rows)
+
+
+def assert_same(a, b, atol: float = 0.0) -> None:
+  exact = atol == 0.0
+  tol = {"rtol": 0.0, "atol": atol}
   for name, value in a.replay.storage.items():  # the last row is the masked-out rows' scratch
     torch.testing.assert_close(b.replay.storage[name][:-1], value[:-1], equal_nan=True, msg=name, **tol)
   assert int(a.replay.ptr) == int(b.replay.ptr) and int(a.replay.size) == int(b.replay.size)
@@ -120,7 +127,7 @@ def assert_same(a, b, exact: bool = True) -> None:
   stats_a, stats_b = a.stats.read(), b.stats.read()
   assert stats_a.keys() == stats_b.keys()
   for name, value in stats_a.items():
-    same = stats_b[name] == value if exact else math.isclose(stats_b[name], value, rel_tol=1e-4, abs_tol=1e-4)
+    same = stats_b[name] == value if exact else math.isclose(stats_b[name], value, rel_tol=atol, abs_tol=atol)
     assert same or math.isnan(stats_b[name]) and math.isnan(value), name
 
 
@@ -184,6 +191,15 @@ def test_state_keeps_its_addresses_across_steps_and_resets(build, collector_type
   assert addresses() == before
 
 
+def test_a_drift_tolerance_still_catches_a_wrong_row():
+  a, b = run(feudal(FeudalCollector, 1)), run(feudal(FeudalCollector, 1))
+  assert storage_gap(a, b) == 0.0  # the CPU's physics repeats to the bit
+  b.replay.storage["obs"][2, 0] += 0.5  # one stale or misplaced entry
+  assert storage_gap(a, b) == pytest.approx(0.5)
+  with pytest.raises(AssertionError, match="obs"):
+    assert_same(a, b, atol=DRIFT_FACTOR * MAX_DRIFT)
+
+
 def test_graphed_collection_is_refused_off_cuda():
   with pytest.raises(ValueError, match="sac.cuda_graph_collect needs a CUDA device .*got device 'cpu'"):
     SAC(4, 2, SACConfig(cuda_graph_collect=True), "cpu")
@@ -192,8 +208,11 @@ def test_graphed_collection_is_refused_off_cuda():
 # ---- CUDA ----------------------------------------------------------------------------------
 
 # Two eager runs of one seed part by up to 1e-4 after 16 steps on an H100 (atomic sums in another
-# order; results/capture-check/h100/divergence.json): 12 steps stay well within the match's 1e-4.
-GPU_MATCH_STEPS = 12
+# order; results/capture-check/h100/divergence.json), and by more than 1e-4 within 12 steps of the
+# feudal collector on an H200 (results/capture-check/h200): the captured run is held to 1e-4 or to
+# DRIFT_FACTOR times what a second eager run parts by, whichever is larger. A capture fault (a
+# stale buffer, a branch baked in) parts by the obs' own scale, far beyond either.
+GPU_MATCH_STEPS, GPU_ATOL, DRIFT_FACTOR, MAX_DRIFT = 12, 1e-4, 10.0, 1e-3
 # Each key warms up twice and is captured on its third call; the absorbing step's key takes the
 # action's address, new on each eager acting call. With 4 random steps the random acting graph
 # replays on step 4, the policy's from step 7, and the absorbing step meets each obs buffer with
@@ -240,12 +259,14 @@ def gpu_feudal(graphs: bool):
 @cuda
 @pytest.mark.parametrize("build", [gpu_flat, gpu_feudal], ids=["flat", "feudal"])
 def test_captured_collection_matches_eager(build):
-  eager = run(build(graphs=False), GPU_MATCH_STEPS, GPU_RANDOM)
+  eager, again = (run(build(graphs=False), GPU_MATCH_STEPS, GPU_RANDOM) for _ in range(2))
   captured = run(build(graphs=True), GPU_MATCH_STEPS, GPU_RANDOM)
   assert len(captured._step._act._graphs) == 2  # random and policy acting were both replayed
   assert len(captured._step._absorb._graphs) >= 2  # each obs buffer of the env's
   assert eager.stats.faults[0] > 0  # the NaN action's world was reset as bad
-  assert_same(eager, captured, exact=False)
+  drift = storage_gap(eager, again)
+  assert drift <= MAX_DRIFT, f"two eager runs part by {drift:.2e}: GPU_MATCH_STEPS outlasts the physics' repeatability"
+  assert_same(eager, captured, atol=max(GPU_ATOL, DRIFT_FACTOR * drift))
 
 
 @cuda

@@ -25,6 +25,7 @@ from wdodge.checks import check, check_count, is_seed, plain
 from wdodge.envs import params as rules
 from wdodge.envs import physics
 from wdodge.envs.config import SimConfig
+from wdodge.gc_pause import gc_paused
 from wdodge.kernels import action as action_kernels
 from wdodge.kernels import episode, rng
 
@@ -457,7 +458,7 @@ class BatchedEnv:
     # Captured on Warp's own stream of the device (PyTorch's default stream cannot be
     # captured), which is also the stream mujoco-warp allocates its scratch arrays on.
     self._graphs = []
-    with wp.ScopedDevice(self._wp_device):
+    with wp.ScopedDevice(self._wp_device), gc_paused(self._wp_device.is_cuda):
       for parity in (0, 1):
         with wp.ScopedCapture() as capture:
           self._step_body(parity)

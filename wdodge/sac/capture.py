@@ -24,6 +24,7 @@ from collections.abc import Callable, Hashable
 
 import torch
 
+from wdodge.gc_pause import gc_paused
 from wdodge.sac import distributed
 
 WARMUP_CALLS = 2  # eager calls of each variant before its capture: lazy inits (cuBLAS handles) happen outside it
@@ -82,7 +83,7 @@ class GraphedCall:
     """Captures fn(*args) and runs it once (capture records the step without running it)."""
     graph = torch.cuda.CUDAGraph()
     # thread_local: CUDA calls of other threads (Warp's, a logger's) do not break the capture.
-    with torch.cuda.graph(graph, capture_error_mode="thread_local"):
+    with gc_paused(), torch.cuda.graph(graph, capture_error_mode="thread_local"):
       outputs = self.fn(*args)
     graph.replay()
     return graph, outputs

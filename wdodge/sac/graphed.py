@@ -9,6 +9,7 @@ optimiser states (Adam with capturable=True keeps its step count on the device).
 
 import torch
 
+from wdodge.gc_pause import gc_paused
 from wdodge.sac.agent import SAC
 from wdodge.sac.replay import ReplayBuffer
 
@@ -60,6 +61,6 @@ class UpdateStep:
 
   def _capture(self) -> None:
     graph = torch.cuda.CUDAGraph()
-    with torch.cuda.graph(graph):
+    with gc_paused(), torch.cuda.graph(graph):
       self._outputs = self._update()
     self._graph = graph
