@@ -62,3 +62,14 @@ def test_task_of_names_the_preset_a_config_is():
   assert wdodge.envs.task_of(react) == "DodgeBallReact-v0"  # the fields a run sets of its own aside
   assert wdodge.envs.task_of(dataclasses.replace(react, ball_speed=(5.0, 8.0))) is None
   assert wdodge.envs.task_of(wdodge.DodgeBallConfig(num_balls=2)) is None
+
+
+def test_with_task_sets_a_tasks_fields_and_keeps_the_rest():
+  mine = wdodge.DodgeBallConfig(robot="go1", partial=True, num_balls=2)
+  react = wdodge.envs.with_task(mine, "DodgeBallReact-v0")
+  assert wdodge.envs.task_of(react) == "DodgeBallReact-v0"
+  assert (react.robot, react.partial, react.num_balls) == ("go1", True, TASKS["DodgeBallReact-v0"].config.num_balls)
+  back = wdodge.envs.with_task(react, "DodgeBall-v0")
+  assert back == dataclasses.replace(mine, num_balls=TASKS["DodgeBall-v0"].config.num_balls)
+  with pytest.raises(ValueError, match="config must be a DodgeBallConfig for DodgeBallReact-v0, got 'DirectionConfig'"):
+    wdodge.envs.with_task(wdodge.DirectionConfig(), "DodgeBallReact-v0")

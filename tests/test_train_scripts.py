@@ -420,3 +420,12 @@ def test_a_run_that_would_make_no_update_says_so():
   with warnings.catch_warnings():
     warnings.simplefilter("error")
     train_e2e.Config(num_worlds=4, sac=sac, run=trainer.RunConfig(epochs=4, samples_per_epoch=30))
+
+
+def test_the_react_preset_is_the_gpu_preset_on_react_balls_at_k_2_with_3_step_returns():
+  gpu, react = train_high.PRESETS["gpu"][1], train_high.PRESETS["react"][1]
+  assert wdodge.envs.task_of(react.env) == "DodgeBallReact-v0" and wdodge.envs.task_of(gpu.env) == "DodgeBall-v0"
+  assert (react.feudal.k, react.sac.n_step) == (2, 3)
+  as_gpu = dataclasses.replace(react, env=gpu.env, feudal=gpu.feudal, sac=dataclasses.replace(react.sac, n_step=1))
+  assert as_gpu == gpu  # worlds, batch, updates per sample, epochs: the gpu preset's
+  assert "DodgeBallReact-v0" in train_high.PRESETS["react"][0]

@@ -48,11 +48,13 @@ def train_task(
   after_epoch: trainer.AfterEpoch | None = None,
 ) -> dict[str, float]:
   """trainer.train for a script's Config on ``task``: run directory and plot title from its obs
-  (full, or partial where the task has one) and agent; the run directory is checked before
-  make_learner builds the env."""
+  (full, or partial where the task has one) and agent, the title naming the registered task
+  config.env is (DodgeBallReact-v0 for DodgeBall-v0's script on its balls); the run directory is
+  checked before make_learner builds the env."""
   partial = getattr(config.env, "partial", False)
   name = f"{script}-partial" if partial else script
   directory = trainer.checked_run_dir(config.run, name, config.seed, dataclasses.asdict(config))
+  task = wdodge.envs.task_of(config.env) or f"{task}, fields of its own"
   title = f"{task} ({'partial' if partial else 'full'} obs), {agent}"
   return trainer.train(make_learner(), config.run, directory, config.seed, saved_config(config), title, after_epoch)
 

@@ -30,7 +30,6 @@ from tqdm import tqdm  # noqa: E402
 
 import wdodge  # noqa: E402
 from wdodge.checks import check, check_bools, is_finite, is_int  # noqa: E402
-from wdodge.envs import task_fields  # noqa: E402
 from wdodge.feudal import FeudalConfig  # noqa: E402
 from wdodge.sac import SACConfig, rundir, trainer  # noqa: E402
 from wdodge.train import pretrain_low, train_high  # noqa: E402
@@ -96,13 +95,13 @@ _TINY_BALLS = wdodge.DodgeBallConfig(max_episode_steps=50, respawn_period=50, sp
 _GPU_LOW, _GPU_HIGH = pretrain_low.PRESETS["gpu"][1], train_high.PRESETS["gpu"][1]
 # 1,024 worlds of one 1,000-step episode (about 10,000 flights) every 2nd epoch of 7 s.
 _GPU_EVAL = EvalSchedule(every=2, num_worlds=1024)
-_REACT = {name.removeprefix("env."): value for name, value in task_fields("DodgeBallReact-v0").items()}
+_REACT_HIGH = train_high.PRESETS["react"][1]
 # The Go1 on DodgeBallReact-v0 at k = 2 (results/react-k2-long/h100: 8.3 % hit after 31 epochs of
-# 29 s): its direction walker, then the high level on the React preset's balls.
+# 29 s, with one-step returns, as run there): its direction walker, then train_high react.
 _GO1_REACT = Config(
   low=dataclasses.replace(_GPU_LOW, env=dataclasses.replace(_GPU_LOW.env, robot="go1")),
-  high=dataclasses.replace(_GPU_HIGH, env=dataclasses.replace(_GPU_HIGH.env, robot="go1", **_REACT),
-                           feudal=dataclasses.replace(_GPU_HIGH.feudal, k=2)),
+  high=dataclasses.replace(_REACT_HIGH, env=dataclasses.replace(_REACT_HIGH.env, robot="go1"),
+                           sac=dataclasses.replace(_REACT_HIGH.sac, n_step=1)),
   name="go1-react", low_minutes=5.0, high_minutes=15.0, thresholds=(0.8, 0.85, 0.9),
   evaluation=EvalSchedule(every=2, num_worlds=256),
 )  # fmt: skip

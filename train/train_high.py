@@ -2,6 +2,7 @@
 
   python -m wdodge.train.train_high paper --feudal.low-checkpoint runs/pretrain_low-seed0/policy.pt
   python -m wdodge.train.train_high paper --env.partial ...   # partially observed ball
+  python -m wdodge.train.train_high react --feudal.low-checkpoint ...   # DodgeBallReact-v0 at k = 2
   python -m wdodge.train.train_high paper --env.obs-mode depth --sac.no-cuda-graph ...   # from pixels
 The high level's action (2-D, normalised to a unit direction g) is held for k env steps;
 see wdodge.feudal for how windows, rewards and episode ends are handled.
@@ -33,6 +34,16 @@ class Config(trainer.ScriptConfig):
 
 
 PRESETS = common.dodge_presets(Config)
+_GPU = PRESETS["gpu"][1]
+# A React ball arrives 0.4-1.0 s after its shot: a subgoal held 0.25 s (k = 5) is much of that, and
+# k = 2 cut the scripted dodger's hits by 11-17 points (docs/results.md). 3-step returns carry a
+# hit's -5 three decisions back in one update: the ant was hit by 39.4 % after 45 epochs, against
+# 45.5 % with one-step returns after 30 (results/react-nstep/h200).
+PRESETS["react"] = (
+  "DodgeBallReact-v0's balls (3 a world, 5-7 m/s from 3-5 m, led): the gpu preset at k = 2 with 3-step returns.",
+  dataclasses.replace(_GPU, env=wdodge.envs.with_task(_GPU.env, "DodgeBallReact-v0"),
+                      feudal=dataclasses.replace(_GPU.feudal, k=2), sac=dataclasses.replace(_GPU.sac, n_step=3)),
+)  # fmt: skip
 
 
 def feudal_learner(config: Config, where: trainer.Placement) -> trainer.Learner:

@@ -69,6 +69,14 @@ def task_fields(task: str) -> dict[str, object]:
   return {f"env.{name}": config[name] for name in names}
 
 
+def with_task(config: SimConfig, task: str) -> SimConfig:
+  """``config`` with ``task``'s task_fields, its other fields (the robot, the obs) kept: a
+  preset of a script on another registered task of the same config type."""
+  accepted = f"a {type(TASKS[task].config).__name__} for {task}"
+  check(type(config) is type(TASKS[task].config), "config", accepted, type(config).__name__)
+  return dataclasses.replace(config, **{name.removeprefix("env."): v for name, v in task_fields(task).items()})
+
+
 def task_of(config: SimConfig) -> str | None:
   """The registered task whose preset ``config`` is: of its config type, with that task's
   task_fields values (the fields a run may set otherwise, such as the robot, aside); None for
