@@ -43,3 +43,11 @@ def test_a_resume_cuts_the_epochs_past_the_checkpoint_and_says_so(tmp_path, caps
   logs.EpochLog(tmp_path, resume_epoch=3, resume_step=300, metrics=("return",)).close()
   assert [row["epoch"] for row in logs.read_csv(tmp_path / logs.CSV_NAME)] == ["0", "1", "2"]
   assert "2 row(s) past the checkpoint's epoch 3 are trained again" in capsys.readouterr().err
+
+
+def test_the_return_plot_draws_the_epochs_with_episodes_and_says_when_there_are_none():
+  rows = [row(0, 0, math.nan, 1.0), row(1, 4, -30.0, 1.0), row(2, 0, math.nan, 1.0), row(3, 4, -20.0, 1.0)]
+  (line,) = logs.return_figure(rows, "t").axes[0].get_lines()
+  assert list(line.get_xdata()) == [1, 3] and list(line.get_ydata()) == [-30.0, -20.0]
+  empty = logs.return_figure(rows[:1] + rows[2:3], "t").axes[0]
+  assert not empty.get_lines() and [t.get_text() for t in empty.texts] == ["no episode ended in 2 epochs"]

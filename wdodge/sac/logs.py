@@ -98,11 +98,17 @@ def read_csv(path: Path) -> list[dict]:
 def plot_returns(rows: list[dict], path: Path, title: str) -> None:
   """PNG of the mean episode return per epoch (epochs in which no episode ended are skipped)."""
   try:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415
-    from matplotlib.figure import Figure  # noqa: PLC0415
+    figure = return_figure(rows, title)
   except ImportError:
     warnings.warn(f"matplotlib is not installed: no plot at {path}", stacklevel=2)
     return
+  figure.savefig(path, dpi=100)
+
+
+def return_figure(rows: list[dict], title: str):
+  """plot_returns' matplotlib Figure; ImportError without matplotlib."""
+  from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415
+  from matplotlib.figure import Figure  # noqa: PLC0415
 
   points = [(int(r["epoch"]), float(r["return"])) for r in rows if math.isfinite(float(r["return"]))]
   fig = Figure(figsize=(7, 4))
@@ -111,10 +117,12 @@ def plot_returns(rows: list[dict], path: Path, title: str) -> None:
   if points:
     epochs, returns = zip(*points)
     ax.plot(epochs, returns, marker="." if len(points) < 50 else None)
+  else:  # an empty frame would read as a broken plot
+    ax.text(0.5, 0.5, f"no episode ended in {len(rows)} epochs", ha="center", va="center", transform=ax.transAxes)
   ax.set(xlabel="epoch", ylabel="mean episode return", title=title)
   ax.grid(alpha=0.3)
   fig.tight_layout()
-  fig.savefig(path, dpi=100)
+  return fig
 
 
 def summarize(rows: list[dict], metrics: tuple[str, ...], last: int = 10) -> dict[str, float]:
