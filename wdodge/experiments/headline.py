@@ -196,8 +196,8 @@ AGILE_REACT = "agile/h200/react/eval_react_ant/eval.json"
 class ReactK2:
   """DodgeBallReact-v0 at k = 2 for one robot: its feudal high level (trained on the card its
   results README names), the scripted dodger and the planner (an oracle) over the same low level,
-  each a wdodge.eval file of the CPU at unseen env seeds (23; the Go1's feudal and dodger rows
-  23-25), with the commit it ran."""
+  each a wdodge.eval file of the CPU at unseen env seeds (23; the feudal and dodger rows 23-25),
+  with the commit it ran."""
 
   feudal: tuple[str, str]
   dodger: tuple[str, str]
@@ -207,8 +207,8 @@ class ReactK2:
 
 
 REACT_K2 = {
-  "ant": ReactK2(feudal=("react-nstep/h200/eval-cpu-nstep3/eval.json", "38e8d61"),
-                 dodger=("react-k2/h100/eval-cpu-ant/eval.json", "bd6d5b1"),
+  "ant": ReactK2(feudal=("react-nstep/h200/eval-cpu-nstep3-seeds/eval.json", "63a2b5f"),
+                 dodger=("react-nstep/h200/eval-cpu-nstep3-seeds/eval.json", "63a2b5f"),
                  planner=("dodger/cpu/planner-ant-agile-k2/eval.json", "9086f66"), low="agile",
                  trained="45 epochs, 3-step returns"),
   "Go1": ReactK2(feudal=("react-k2-long/h100/eval-cpu-go1-seeds/eval.json", "472cde7"),
