@@ -54,8 +54,7 @@ def train_task(
   partial = getattr(config.env, "partial", False)
   name = f"{script}-partial" if partial else script
   directory = trainer.checked_run_dir(config.run, name, config.seed, dataclasses.asdict(config))
-  task = wdodge.envs.task_of(config.env) or f"{task}, fields of its own"
-  title = f"{task} ({'partial' if partial else 'full'} obs), {agent}"
+  title = f"{wdodge.envs.task_label(config.env, task)} ({'partial' if partial else 'full'} obs), {agent}"
   return trainer.train(make_learner(), config.run, directory, config.seed, saved_config(config), title, after_epoch)
 
 

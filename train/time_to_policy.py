@@ -16,7 +16,7 @@ import torch
 import wdodge
 from wdodge import eval as ev
 from wdodge.checks import SEEDS_ACCEPTED, are_seeds, check, check_counts, is_int
-from wdodge.envs import task_of
+from wdodge.envs import task_label
 from wdodge.feudal import FeudalPolicy, FrozenLowLevel, implied_subgoal
 from wdodge.jsonfile import strict, write_json
 from wdodge.machine import card_name, git_commit
@@ -134,7 +134,7 @@ class Evaluator:
       "eval_seeds": list(self.schedule.seeds),
       "eval": {
         **dataclasses.asdict(self.schedule),
-        "task": task_of(self.high.env) or "DodgeBall-v0, fields of its own",
+        "task": task_label(self.high.env, "DodgeBall-v0"),
         "policy": "mean actions of both levels",
       },
       "card": card_name(self.high.device),

@@ -57,35 +57,46 @@ def observation_fields(task: str, partial: bool) -> dict:
   return {"partial": partial} if has_partial else {}
 
 
-def task_fields(task: str) -> dict[str, object]:
-  """What sets ``task`` apart from the other presets of its config type: ``env.<name>`` for
-  each config field that some such preset sets off the type's default, with ``task``'s value:
-  a policy trained on another preset differs there."""
+def preset_fields(task: str) -> dict[str, object]:
+  """What sets ``task`` apart from the other presets of its config type: each config field that
+  some such preset sets off the type's default, with ``task``'s value."""
   config_type = type(TASKS[task].config)
   default = dataclasses.asdict(config_type())
   presets = [dataclasses.asdict(entry.config) for entry in TASKS.values() if type(entry.config) is config_type]
   names = sorted({name for preset in presets for name, value in preset.items() if value != default[name]})
   config = dataclasses.asdict(TASKS[task].config)
-  return {f"env.{name}": config[name] for name in names}
+  return {name: config[name] for name in names}
+
+
+def task_fields(task: str) -> dict[str, object]:
+  """preset_fields as a run's dotted config fields, ``env.<name>``: a policy trained on another
+  preset differs there."""
+  return {f"env.{name}": value for name, value in preset_fields(task).items()}
 
 
 def with_task(config: SimConfig, task: str) -> SimConfig:
-  """``config`` with ``task``'s task_fields, its other fields (the robot, the obs) kept: a
+  """``config`` with ``task``'s preset_fields, its other fields (the robot, the obs) kept: a
   preset of a script on another registered task of the same config type."""
   accepted = f"a {type(TASKS[task].config).__name__} for {task}"
   check(type(config) is type(TASKS[task].config), "config", accepted, type(config).__name__)
-  return dataclasses.replace(config, **{name.removeprefix("env."): v for name, v in task_fields(task).items()})
+  return dataclasses.replace(config, **preset_fields(task))
 
 
 def task_of(config: SimConfig) -> str | None:
   """The registered task whose preset ``config`` is: of its config type, with that task's
-  task_fields values (the fields a run may set otherwise, such as the robot, aside); None for
+  preset_fields values (the fields a run may set otherwise, such as the robot, aside); None for
   a config that is no preset's."""
   for task, entry in TASKS.items():
-    fields = task_fields(task).items()
-    if type(entry.config) is type(config) and all(getattr(config, n.removeprefix("env.")) == v for n, v in fields):
+    fields = preset_fields(task).items()
+    if type(entry.config) is type(config) and all(getattr(config, name) == value for name, value in fields):
       return task
   return None
+
+
+def task_label(config: SimConfig, script_task: str) -> str:
+  """The registered task ``config`` is, or "``script_task``, fields of its own" for a config that
+  is no preset's (a script's env of its own balls): how runs and results name their task."""
+  return task_of(config) or f"{script_task}, fields of its own"
 
 
 def make(
